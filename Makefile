@@ -1,0 +1,83 @@
+# racepaper build entry point.  `make help` lists the public targets.
+# On a fresh clone with only python3, any target below builds .venv from environment.txt first.
+
+SHELL := bash
+.SHELLFLAGS := -eu -o pipefail -c
+.DEFAULT_GOAL := help
+.DELETE_ON_ERROR:
+.SUFFIXES:
+MAKEFLAGS += --no-builtin-rules
+
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+PROFILE ?= full
+BUILD := build
+PYTEST_ARGS ?=
+
+# Written last by the venv recipe: its presence means .venv is complete.
+STAMP := $(VENV)/.installed
+# The setuptools pin from environment.txt, installed before the editable install needs it.
+SETUPTOOLS_PIN := $(shell grep -E '^setuptools==' environment.txt 2>/dev/null)
+
+# Notebooks executed by `make figures`; each writes its figures into figures/.
+FIGURE_NOTEBOOKS := notebooks/01_tracks_and_tracking.ipynb
+EXECUTED_NOTEBOOKS := $(patsubst notebooks/%.ipynb,$(BUILD)/notebooks/%.ipynb,$(FIGURE_NOTEBOOKS))
+PACKAGE_SOURCES := $(shell find src -name '*.py' 2>/dev/null)
+# Holds the PROFILE of the last `make figures`; rewritten only when PROFILE changes.
+PROFILE_FILE := $(BUILD)/.profile
+
+.PHONY: help venv test bench figures strip clean distclean FORCE
+
+help: ## show this help (default goal)
+	@echo "Usage: make <target> [PROFILE=$(PROFILE)] [PYTEST_ARGS=...]"
+	@echo
+	@printf '  %-10s %s\n' target description ------ -----------
+	@grep -hE '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) \
+		| awk 'BEGIN {FS = ":.*## "} {printf "  %-10s %s\n", $$1, $$2}'
+
+venv: $(STAMP) ## create/refresh .venv (from environment.txt, editable install, Jupyter kernel)
+
+$(STAMP): environment.txt pyproject.toml
+	@if [ ! -x $(PY) ]; then echo "creating $(VENV) with $(PYTHON)"; $(PYTHON) -m venv $(VENV); fi
+	$(PY) -m pip install --upgrade pip $(SETUPTOOLS_PIN)
+	$(PY) -m pip install -r environment.txt
+	$(PY) -m pip install --no-deps --no-build-isolation -e .
+	$(PY) -m ipykernel install --sys-prefix --name racepaper --display-name "racepaper (.venv)"
+	touch $@
+
+test: $(STAMP) ## run the test suite (extra pytest flags: PYTEST_ARGS=...)
+	$(VENV)/bin/pytest -q $(PYTEST_ARGS)
+
+bench: $(STAMP) ## print benchmark medians and write build/bench.json
+	@mkdir -p $(BUILD)
+	$(PY) -m racepaper.bench --profile $(PROFILE) --out $(BUILD)/bench.json
+
+figures: $(EXECUTED_NOTEBOOKS) ## regenerate every figure with papermill (PROFILE=full|...)
+
+# One recipe per notebook, each writing only its own executed copy (and its own figures): -j2 safe.
+# A failed run is kept as build/notebooks/X.failed.ipynb for inspection, never as the target.
+$(BUILD)/notebooks/%.ipynb: notebooks/%.ipynb $(STAMP) $(PACKAGE_SOURCES) $(PROFILE_FILE)
+	@mkdir -p $(BUILD)/notebooks figures
+	$(VENV)/bin/papermill -k racepaper --cwd notebooks --execution-timeout 1800 \
+		-p profile $(PROFILE) $< $@ \
+		|| { status=$$?; [ -f $@ ] && mv -f $@ $(basename $@).failed.ipynb; exit $$status; }
+
+$(PROFILE_FILE): FORCE
+	@mkdir -p $(@D)
+	@if [ "$$(cat $@ 2>/dev/null)" != "$(PROFILE)" ]; then echo "$(PROFILE)" > $@; fi
+
+FORCE:
+
+strip: ## strip outputs from committed notebooks
+	@nbs="$(wildcard notebooks/*.ipynb)"; \
+	if [ -z "$$nbs" ]; then echo "no notebooks in notebooks/"; else $(PYTHON) tools/strip_notebooks.py $$nbs; fi
+
+clean: ## remove build outputs, keep .venv
+	rm -rf $(BUILD) .pytest_cache src/*.egg-info
+	find figures -mindepth 1 ! -name .gitkeep -delete 2>/dev/null || true
+	find . -path ./$(VENV) -prune -o -type d \( -name __pycache__ -o -name .ipynb_checkpoints \) -prune -print0 \
+		| xargs -0 -r rm -rf
+
+distclean: clean ## also remove .venv
+	rm -rf $(VENV)
