@@ -1,0 +1,217 @@
+"""THE vehicle model: a dynamic bicycle with Pacejka lateral tires, in Frenet coordinates.
+
+The continuous-time right-hand side is written exactly once, as a CasADi expression, in
+:func:`frenet_rhs`.  Everything else derives from it:
+
+* :class:`VehicleModel.sim_step` -- the simulator's 0.1 s control period: 100 explicit-Euler
+  sub-steps at 1 ms of the Frenet state *and* the global pose, with the track curvature kappa(s)
+  evaluated inside every sub-step, compiled into one CasADi function (no Python loop per ms);
+* :meth:`VehicleModel.discrete` -- the same Euler integration with a frozen curvature, the
+  discrete-time model the optimizers use;
+* :meth:`VehicleModel.linearize` -- its exact Jacobians (CasADi algorithmic differentiation),
+  giving the affine models ``x+ = A x + B u + C`` of the paper's eqs. (3) and (4).
+
+State ``x = [vx, vy, wz, epsi, s, ey]`` and input ``u = [a, delta]``, the paper's order.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from .params import NU, NX, SimParams, VehicleParams
+
+__all__ = ["frenet_rhs", "global_rhs", "VehicleModel", "NX", "NU", "NXG"]
+
+#: Size of the simulator state: the six Frenet states plus the global pose (X, Y, psi).
+NXG = NX + 3
+
+
+def tire_forces(x, u, vehicle: VehicleParams):
+    """Front and rear lateral axle forces of the Pacejka law ``Fy = 2 D sin(C atan(B alpha))``.
+
+    Parameters
+    ----------
+    x, u : casadi.SX or casadi.MX
+        State (at least ``vx, vy, wz`` in its first three entries) and input ``[a, delta]``.
+    vehicle : VehicleParams
+        Vehicle parameters.
+
+    Returns
+    -------
+    Fyf, Fyr : casadi expressions
+        Lateral forces of the front and rear axle [N].
+    """
+    vx, vy, wz = x[0], x[1], x[2]
+    delta = u[1]
+    alpha_f = delta - ca.atan2(vy + vehicle.lf * wz, vx)
+    alpha_r = -ca.atan2(vy - vehicle.lr * wz, vx)
+    D, B, C = vehicle.D, vehicle.B, vehicle.C
+    Fyf = 2.0 * D * ca.sin(C * ca.atan(B * alpha_f))
+    Fyr = 2.0 * D * ca.sin(C * ca.atan(B * alpha_r))
+    return Fyf, Fyr
+
+
+def frenet_rhs(x, u, kappa, vehicle: VehicleParams):
+    """Continuous-time dynamics ``x' = f(x, u)`` in Frenet coordinates (the paper's eq. (1)).
+
+    Parameters
+    ----------
+    x : casadi.SX or casadi.MX, shape (6,)
+        ``[vx, vy, wz, epsi, s, ey]``.
+    u : casadi.SX or casadi.MX, shape (2,)
+        ``[a, delta]``.
+    kappa : casadi expression
+        Centre-line curvature at the vehicle's ``s`` [1/m].
+    vehicle : VehicleParams
+        Vehicle parameters.
+
+    Returns
+    -------
+    casadi expression, shape (6,)
+        Time derivative of the state.
+    """
+    vx, vy, wz, epsi, _s, ey = (x[i] for i in range(NX))
+    a, delta = u[0], u[1]
+    Fyf, Fyr = tire_forces(x, u, vehicle)
+    m, Iz, lf, lr = vehicle.m, vehicle.Iz, vehicle.lf, vehicle.lr
+    s_dot = (vx * ca.cos(epsi) - vy * ca.sin(epsi)) / (1.0 - kappa * ey)
+    return ca.vertcat(
+        a - Fyf * ca.sin(delta) / m + wz * vy,
+        (Fyf * ca.cos(delta) + Fyr) / m - wz * vx,
+        (lf * Fyf * ca.cos(delta) - lr * Fyr) / Iz,
+        wz - kappa * s_dot,
+        s_dot,
+        vx * ca.sin(epsi) + vy * ca.cos(epsi),
+    )
+
+
+def global_rhs(x, psi):
+    """Time derivative of the global pose ``(X, Y, psi)`` given body velocities ``x[:3]``."""
+    vx, vy, wz = x[0], x[1], x[2]
+    return ca.vertcat(
+        vx * ca.cos(psi) - vy * ca.sin(psi),
+        vx * ca.sin(psi) + vy * ca.cos(psi),
+        wz,
+    )
+
+
+def _curvature_expr(s, track):
+    """kappa(s) of a track as a CasADi expression (piecewise constant, s wrapped to one lap)."""
+    L = float(track.lap_length)
+    s_w = s - L * ca.floor(s / L)
+    starts = np.asarray(track.s_start, dtype=float)[1:]
+    kappas = np.asarray(track.curvatures, dtype=float)
+    if starts.size == 0:
+        return ca.DM(kappas[0])
+    return ca.pw_const(s_w, ca.DM(starts), ca.DM(kappas))
+
+
+@dataclass(frozen=True)
+class LinearModel:
+    """Affine discrete-time model ``x+ = A x + B u + C``."""
+
+    A: np.ndarray
+    """State matrix, shape (6, 6) (or (N, 6, 6) for a sequence)."""
+    B: np.ndarray
+    """Input matrix, shape (6, 2) (or (N, 6, 2))."""
+    C: np.ndarray
+    """Affine term, shape (6,) (or (N, 6))."""
+
+
+class VehicleModel:
+    """Numeric functions derived from :func:`frenet_rhs`, built once.
+
+    Parameters
+    ----------
+    vehicle : VehicleParams, optional
+        Vehicle parameters.
+    sim : SimParams, optional
+        Control period and number of Euler sub-steps.
+    """
+
+    def __init__(self, vehicle: VehicleParams | None = None, sim: SimParams | None = None):
+        self.vehicle = vehicle or VehicleParams()
+        self.sim = sim or SimParams()
+        self.dt = float(self.sim.dt)
+        self.h = self.dt / int(self.sim.substeps)
+        x = ca.SX.sym("x", NX)
+        u = ca.SX.sym("u", NU)
+        kappa = ca.SX.sym("kappa")
+        self.f = ca.Function("f", [x, u, kappa], [frenet_rhs(x, u, kappa, self.vehicle)],
+                             ["x", "u", "kappa"], ["xdot"])
+        # Discrete model with frozen curvature: substeps Euler steps, unrolled at build time.
+        xk = x
+        for _ in range(int(self.sim.substeps)):
+            xk = xk + self.h * frenet_rhs(xk, u, kappa, self.vehicle)
+        self._F = ca.Function("F", [x, u, kappa], [xk], ["x", "u", "kappa"], ["xnext"])
+        A = ca.jacobian(xk, x)
+        B = ca.jacobian(xk, u)
+        self._lin = ca.Function("lin", [x, u, kappa], [xk, A, B],
+                                ["x", "u", "kappa"], ["xnext", "A", "B"])
+        self._lin_maps: dict[int, ca.Function] = {}
+        self._sim_steps: dict[int, tuple[ca.Function, object]] = {}
+
+    # ------------------------------------------------------------------ optimizer side
+    def discrete(self, x, u, kappa=0.0) -> np.ndarray:
+        """One control period of the noise-free model with the curvature held at ``kappa``."""
+        return np.asarray(self._F(x, u, kappa)).ravel()
+
+    @property
+    def discrete_function(self) -> ca.Function:
+        """The CasADi function ``(x, u, kappa) -> x+`` behind :meth:`discrete` (for optimizers)."""
+        return self._F
+
+    def linearize(self, x, u, kappa=0.0) -> LinearModel:
+        """Affine model ``x+ ~ A x + B u + C`` of one control period around ``(x, u, kappa)``.
+
+        If ``x`` has shape (N, 6) (and ``u`` (N, 2), ``kappa`` (N,)), returns stacked matrices
+        of shapes (N, 6, 6), (N, 6, 2), (N, 6), evaluated in one vectorised call.
+        """
+        x = np.asarray(x, dtype=float)
+        u = np.asarray(u, dtype=float)
+        if x.ndim == 1:
+            xn, A, B = self._lin(x, u, float(kappa))
+            A = np.asarray(A)
+            B = np.asarray(B)
+            C = np.asarray(xn).ravel() - A @ x - B @ u
+            return LinearModel(A, B, C)
+        N = x.shape[0]
+        kap = np.broadcast_to(np.asarray(kappa, dtype=float), (N,))
+        fmap = self._lin_maps.get(N)
+        if fmap is None:
+            fmap = self._lin_maps[N] = self._lin.map(N)
+        xn, A, B = fmap(x.T, u.T, kap[None, :])
+        A = np.asarray(A).reshape(NX, N, NX).transpose(1, 0, 2)
+        B = np.asarray(B).reshape(NX, N, NU).transpose(1, 0, 2)
+        xn = np.asarray(xn).T
+        C = xn - np.einsum("nij,nj->ni", A, x) - np.einsum("nij,nj->ni", B, u)
+        return LinearModel(A, B, C)
+
+    # ------------------------------------------------------------------ simulator side
+    def sim_step_function(self, track) -> ca.Function:
+        """Compiled simulator step for ``track``: ``(xg, u) -> xg+`` over one control period.
+
+        ``xg = [vx, vy, wz, epsi, s, ey, X, Y, psi]``.  The curvature is evaluated from ``s``
+        inside each of the 1 ms Euler sub-steps, so segment changes inside a period are exact
+        to the sub-step.  Built once per track (cached on the model).
+        """
+        key = id(track)
+        cached = self._sim_steps.get(key)
+        if cached is not None and cached[1] is track:
+            return cached[0]
+        xg = ca.SX.sym("xg", NXG)
+        u = ca.SX.sym("u", NU)
+        kap = _curvature_expr(xg[4], track)
+        xdot = ca.vertcat(frenet_rhs(xg[:NX], u, kap, self.vehicle), global_rhs(xg[:NX], xg[8]))
+        one = ca.Function("euler1", [xg, u], [xg + self.h * xdot])
+        acc = one.mapaccum("euler", int(self.sim.substeps))
+        xs = ca.MX.sym("xg", NXG)
+        us = ca.MX.sym("u", NU)
+        out = acc(xs, ca.repmat(us, 1, int(self.sim.substeps)))
+        fn = ca.Function("sim_step", [xs, us], [out[:, -1]], ["xg", "u"], ["xg_next"])
+        fn = fn.expand()
+        self._sim_steps[key] = (fn, track)  # holding the track keeps its id() unique
+        return fn

@@ -1,0 +1,163 @@
+"""Every number of the project in one place: frozen dataclasses whose defaults are the paper's.
+
+The values come from the paper (He, Zeng, Sreenath, ICRA 2022) and, where the paper is
+silent, from the authors' public code as summarised in ``shared/DESIGN.md`` section 1.
+Each field is documented where it is declared.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+#: Names of the six Frenet states, in the paper's order.
+STATE_NAMES: tuple[str, ...] = ("vx", "vy", "wz", "epsi", "s", "ey")
+#: Names of the two inputs, in the paper's order.
+INPUT_NAMES: tuple[str, ...] = ("a", "delta")
+NX = len(STATE_NAMES)
+NU = len(INPUT_NAMES)
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    """Dynamic bicycle model with Pacejka lateral tire forces (1:10 RC car)."""
+
+    m: float = 1.98
+    """Mass [kg]."""
+    lf: float = 0.125
+    """Distance from the centre of gravity to the front axle [m]."""
+    lr: float = 0.125
+    """Distance from the centre of gravity to the rear axle [m]."""
+    Iz: float = 0.024
+    """Yaw moment of inertia [kg m^2]."""
+    B: float = 1.0
+    """Pacejka stiffness factor (front = rear)."""
+    C: float = 1.25
+    """Pacejka shape factor (front = rear)."""
+    g: float = 9.81
+    """Gravitational acceleration [m/s^2]."""
+    length: float = 0.4
+    """Body length l, used for collision checks and the CBF [m]."""
+    width: float = 0.2
+    """Body width d, used for collision checks and the CBF [m]."""
+
+    @property
+    def D(self) -> float:
+        """Pacejka peak factor D = 0.8 m g / 2 [N]; the axle force is 2 D sin(C atan(B alpha))."""
+        return 0.8 * self.m * self.g / 2.0
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Input and state bounds of the vehicle (the sets U and X of the paper)."""
+
+    a_min: float = -1.0
+    """Lowest longitudinal acceleration [m/s^2]."""
+    a_max: float = 1.0
+    """Highest longitudinal acceleration [m/s^2]."""
+    delta_max: float = 0.5
+    """Largest steering angle magnitude [rad]."""
+    vx_min: float = 0.0
+    """Lowest longitudinal speed [m/s]."""
+    vx_max: float = 10.0
+    """Highest longitudinal speed [m/s]."""
+
+    @property
+    def u_min(self) -> np.ndarray:
+        """Lower input bound ``[a_min, -delta_max]``."""
+        return np.array([self.a_min, -self.delta_max])
+
+    @property
+    def u_max(self) -> np.ndarray:
+        """Upper input bound ``[a_max, delta_max]``."""
+        return np.array([self.a_max, self.delta_max])
+
+
+@dataclass(frozen=True)
+class NoiseParams:
+    """Process noise added once per control period, after the 1 kHz sub-steps.
+
+    ``x[i] += gain * clip(N(0, std[i]^2), -clip[i], clip[i])`` for i in (vx, vy, wz).
+    """
+
+    enabled: bool = True
+    """Switch the noise on or off."""
+    std: tuple[float, float, float] = (0.01, 0.01, 0.005)
+    """Standard deviations of the draws for (vx, vy, wz)."""
+    clip: tuple[float, float, float] = (0.05, 0.1, 0.05)
+    """Clipping bounds of the draws for (vx, vy, wz)."""
+    gain: float = 0.5
+    """Factor applied to the clipped draw."""
+
+
+@dataclass(frozen=True)
+class SimParams:
+    """Time discretisation of the simulator."""
+
+    dt: float = 0.1
+    """Control period [s]; inputs are held over it."""
+    substeps: int = 100
+    """Explicit-Euler sub-steps per control period (100 -> 1 ms, 1 kHz)."""
+
+
+@dataclass(frozen=True)
+class PIDParams:
+    """PID tracking of the centre line used for the very first lap."""
+
+    v_target: float = 0.7
+    """Target speed v_t [m/s]."""
+    ey_target: float = 0.0
+    """Target lateral offset e_y,t [m]."""
+    k_ey: float = 0.6
+    """Steering gain on the lateral error: delta = -k_ey (e_y - e_y,t) - k_epsi e_psi."""
+    k_epsi: float = 0.9
+    """Steering gain on the heading error."""
+    k_v: float = 1.5
+    """Acceleration gain: a = k_v (v_t - v_x)."""
+
+
+@dataclass(frozen=True)
+class TrackingMPCParams:
+    """LTI-MPC tracking of the centre line at a target speed (first laps)."""
+
+    N: int = 10
+    """Horizon length (steps of SimParams.dt)."""
+    Q: tuple[float, ...] = (10.0, 0.0, 0.0, 4.0, 0.0, 40.0)
+    """State weights on (vx, vy, wz, epsi, s, ey) deviations from the reference."""
+    R: tuple[float, float] = (0.1, 0.1)
+    """Input weights on (a, delta)."""
+    v_target: float = 0.8
+    """Target speed [m/s]."""
+    ey_target: float = 0.0
+    """Target lateral offset [m]."""
+    max_iter: int = 200
+    """OSQP iteration cap per solve."""
+    eps: float = 1e-5
+    """OSQP absolute and relative tolerance."""
+
+
+@dataclass(frozen=True)
+class TrackParams:
+    """Which track to drive on."""
+
+    name: str = "l_shape"
+    """One of ``l_shape``, ``m_shape``, ``goggle``, ``ellipse`` (l_shape is the paper's)."""
+    half_width: float = 1.0
+    """Half of the track width [m] (the paper's track is 2 m wide)."""
+
+
+@dataclass(frozen=True)
+class Config:
+    """Bundle of the parameter groups a closed-loop run needs."""
+
+    vehicle: VehicleParams = field(default_factory=VehicleParams)
+    """Vehicle model parameters."""
+    limits: Limits = field(default_factory=Limits)
+    """Input and state bounds."""
+    noise: NoiseParams = field(default_factory=NoiseParams)
+    """Process noise."""
+    sim: SimParams = field(default_factory=SimParams)
+    """Simulator time discretisation."""
+    track: TrackParams = field(default_factory=TrackParams)
+    """Track choice."""

@@ -1,0 +1,414 @@
+"""Multi-vehicle closed loop: one ego vehicle driven by a controller, opponents at constant speed.
+
+The ego is integrated by :meth:`racepaper.dynamics.VehicleModel.sim_step_function` (100 Euler
+sub-steps at 1 ms per 0.1 s control period, compiled), then the process noise of
+:class:`racepaper.params.NoiseParams` is drawn from the caller's ``numpy.random.Generator``.
+Opponents move along a constant lateral offset at constant speed (the paper's setup); their
+future is known exactly, so controllers may query :meth:`RaceState.opponents_at`.
+
+Every step checks the ego for collisions with each opponent (oriented ``l x d`` rectangles in
+the global frame, separating-axis test) and for track departures (any corner of the footprint
+beyond the track edge), and records lap times.  A non-finite state or an input outside its
+bounds stops the run with ``status="error"`` and a message naming the step; nothing is
+propagated silently.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Protocol, Sequence
+
+import numpy as np
+import pandas as pd
+
+from .dynamics import NXG, VehicleModel
+from .params import Config, NX, STATE_NAMES
+
+__all__ = [
+    "Opponent", "RaceState", "ControlAction", "Controller", "Simulator", "SimulationError",
+    "ClosedLoopResult", "run_closed_loop", "rectangles_overlap", "LOG_COLUMNS",
+]
+
+#: Columns of the closed-loop log, one row per vehicle per control step.
+LOG_COLUMNS = ["case", "t", "vehicle", *STATE_NAMES, "X", "Y", "psi", "a", "delta", "lap",
+               "mode", "region", "solve_ms", "success"]
+
+
+class SimulationError(RuntimeError):
+    """A run cannot continue: non-finite state, or an input outside its bounds."""
+
+
+@dataclass(frozen=True)
+class Opponent:
+    """A vehicle driving at constant speed ``vx`` along the constant lateral offset ``ey``."""
+
+    s0: float
+    """Start position along the centre line [m] (cumulative, may exceed one lap)."""
+    ey: float
+    """Constant lateral offset [m]."""
+    vx: float
+    """Constant speed [m/s]."""
+
+    def s_at(self, t):
+        """Cumulative ``s`` at time(s) ``t``."""
+        return self.s0 + self.vx * np.asarray(t, dtype=float)
+
+
+@dataclass
+class RaceState:
+    """What a controller may see at one control step."""
+
+    t: float
+    """Time [s]."""
+    x: np.ndarray
+    """Ego Frenet state ``[vx, vy, wz, epsi, s, ey]`` (``s`` cumulative)."""
+    track: object
+    """The :class:`racepaper.track.Track`."""
+    opponents: Sequence[Opponent] = ()
+    """All opponents."""
+    dt: float = 0.1
+    """Control period [s]."""
+
+    def opponents_at(self, k: int = 0) -> np.ndarray:
+        """Opponents' ``(s, ey, vx)`` at ``t + k dt``, shape (n, 3) (``s`` cumulative)."""
+        tk = self.t + k * self.dt
+        return np.array([[o.s_at(tk), o.ey, o.vx] for o in self.opponents]).reshape(-1, 3)
+
+
+@dataclass
+class ControlAction:
+    """A controller's answer for one step."""
+
+    u: np.ndarray
+    """Input ``[a, delta]`` to apply."""
+    mode: str = "tracking"
+    """Which strategy produced it (e.g. ``pid``, ``mpc``, ``lmpc``, ``overtake``)."""
+    solve_ms: float = float("nan")
+    """Solver time of this step [ms] (NaN for controllers without a solver)."""
+    success: bool = True
+    """False when the solver failed and a fallback input was applied."""
+    region: int = -1
+    """The overtaking planner's chosen homotopy region (-1 when not overtaking)."""
+    info: dict = field(default_factory=dict)
+    """Anything else worth logging (not stored in the tidy log)."""
+
+
+class Controller(Protocol):
+    """Anything with ``reset()`` and ``control(state) -> ControlAction``."""
+
+    def reset(self) -> None: ...
+
+    def control(self, state: RaceState) -> ControlAction: ...
+
+
+def _corners(X, Y, psi, length, width):
+    """Corners of oriented rectangles, shape (n, 4, 2)."""
+    X, Y, psi = (np.atleast_1d(np.asarray(v, dtype=float)) for v in (X, Y, psi))
+    c, s = np.cos(psi), np.sin(psi)
+    hl, hw = 0.5 * length, 0.5 * width
+    local = np.array([[hl, hw], [hl, -hw], [-hl, -hw], [-hl, hw]])
+    cx = X[:, None] + local[None, :, 0] * c[:, None] - local[None, :, 1] * s[:, None]
+    cy = Y[:, None] + local[None, :, 0] * s[:, None] + local[None, :, 1] * c[:, None]
+    return np.stack([cx, cy], axis=-1)
+
+
+def rectangles_overlap(pose_a, pose_b, length: float, width: float) -> np.ndarray:
+    """Separating-axis test between oriented ``length x width`` rectangles.
+
+    Parameters
+    ----------
+    pose_a, pose_b : array_like, shape (3,) or (n, 3)
+        ``(X, Y, psi)`` of the rectangles' centres; broadcast against each other.
+    length, width : float
+        Rectangle size [m].
+
+    Returns
+    -------
+    numpy.ndarray of bool, shape (n,)
+        True where the rectangles intersect (touching counts as intersecting).
+    """
+    pa, pb = np.broadcast_arrays(np.atleast_2d(pose_a), np.atleast_2d(pose_b))
+    ca_ = _corners(pa[:, 0], pa[:, 1], pa[:, 2], length, width)
+    cb_ = _corners(pb[:, 0], pb[:, 1], pb[:, 2], length, width)
+    overlap = np.ones(pa.shape[0], dtype=bool)
+    for psi in (pa[:, 2], pb[:, 2]):
+        for ang in (psi, psi + 0.5 * np.pi):
+            axis = np.stack([np.cos(ang), np.sin(ang)], axis=-1)[:, None, :]
+            pa_ = np.sum(ca_ * axis, axis=-1)
+            pb_ = np.sum(cb_ * axis, axis=-1)
+            sep = (pa_.max(1) < pb_.min(1)) | (pb_.max(1) < pa_.min(1))
+            overlap &= ~sep
+    return overlap
+
+
+class Simulator:
+    """The ego vehicle's plant on a track: compiled 1 kHz integration plus seeded noise.
+
+    Parameters
+    ----------
+    track : racepaper.track.Track
+        The track.
+    config : Config, optional
+        Vehicle, limits, noise and time discretisation.
+    rng : numpy.random.Generator, optional
+        Source of every random draw.  Required when the noise is enabled.
+    model : VehicleModel, optional
+        A model to reuse (its compiled step is cached per track).
+    """
+
+    def __init__(self, track, config: Config | None = None, rng: np.random.Generator | None = None,
+                 model: VehicleModel | None = None):
+        self.track = track
+        self.config = config or Config()
+        if self.config.noise.enabled and not isinstance(rng, np.random.Generator):
+            raise ValueError("noise is enabled: pass rng=numpy.random.default_rng(seed) "
+                             "(or switch it off with NoiseParams(enabled=False))")
+        self.rng = rng
+        self.model = model or VehicleModel(self.config.vehicle, self.config.sim)
+        self.dt = self.model.dt
+        self._step = self.model.sim_step_function(track)
+        nz = self.config.noise
+        self._noise_std = np.asarray(nz.std, dtype=float)
+        self._noise_clip = np.asarray(nz.clip, dtype=float)
+
+    def initial_state(self, s: float = 0.0, ey: float = 0.0, vx: float = 0.0, epsi: float = 0.0,
+                      vy: float = 0.0, wz: float = 0.0) -> np.ndarray:
+        """Simulator state ``[vx, vy, wz, epsi, s, ey, X, Y, psi]`` with a consistent global pose."""
+        X, Y, psi_c = self.track.to_global(s, ey)
+        return np.array([vx, vy, wz, epsi, s, ey, float(X), float(Y), float(psi_c) + epsi])
+
+    def check_input(self, u) -> np.ndarray:
+        """Return ``u`` as an array, or raise :class:`SimulationError` if it is not admissible."""
+        u = np.asarray(u, dtype=float).reshape(-1)
+        lim = self.config.limits
+        if u.shape != (2,) or not np.all(np.isfinite(u)):
+            raise SimulationError(f"input must be two finite numbers [a, delta], got {u!r}")
+        tol = 1e-6
+        if not (lim.a_min - tol <= u[0] <= lim.a_max + tol):
+            raise SimulationError(f"acceleration a={u[0]:.4g} outside [{lim.a_min}, {lim.a_max}]")
+        if abs(u[1]) > lim.delta_max + tol:
+            raise SimulationError(f"steering delta={u[1]:.4g} outside +-{lim.delta_max}")
+        return u
+
+    def step(self, xg, u, noise: bool | None = None) -> np.ndarray:
+        """Advance one control period from simulator state ``xg`` under input ``u``.
+
+        Parameters
+        ----------
+        xg : array_like, shape (9,)
+            ``[vx, vy, wz, epsi, s, ey, X, Y, psi]``.
+        u : array_like, shape (2,)
+            ``[a, delta]``, held over the period; must be inside the input bounds.
+        noise : bool, optional
+            Override ``config.noise.enabled`` for this step.
+
+        Returns
+        -------
+        numpy.ndarray, shape (9,)
+        """
+        u = self.check_input(u)
+        xg = np.asarray(xg, dtype=float)
+        if xg.shape != (NXG,) or not np.all(np.isfinite(xg)):
+            raise SimulationError(f"state must be 9 finite numbers, got {xg!r}")
+        out = np.asarray(self._step(xg, u)).ravel()
+        use_noise = self.config.noise.enabled if noise is None else noise
+        if use_noise:
+            if self.rng is None:
+                raise ValueError("noise requested but the simulator has no rng")
+            draw = self.rng.normal(0.0, self._noise_std)
+            out[:3] += self.config.noise.gain * np.clip(draw, -self._noise_clip, self._noise_clip)
+        if not np.all(np.isfinite(out)):
+            raise SimulationError(f"non-finite state after the step: {out!r}")
+        return out
+
+    def departed(self, s, ey, epsi) -> np.ndarray:
+        """True where any corner of the footprint is beyond the track edge (|e_y| test)."""
+        v = self.config.vehicle
+        reach = 0.5 * (v.length * np.abs(np.sin(epsi)) + v.width * np.abs(np.cos(epsi)))
+        return np.abs(np.asarray(ey)) + reach > self.track.half_width
+
+
+@dataclass
+class ClosedLoopResult:
+    """Outcome of :func:`run_closed_loop`."""
+
+    log: pd.DataFrame
+    """Tidy log, one row per vehicle per control step, columns :data:`LOG_COLUMNS`."""
+    laps: pd.DataFrame
+    """One row per completed ego lap: ``lap, t_start, t_end, lap_time``."""
+    collisions: pd.DataFrame
+    """One row per (step, opponent) in contact: ``t, opponent``."""
+    departures: pd.DataFrame
+    """One row per step with the ego's footprint beyond the track edge: ``t, s, ey``."""
+    status: str
+    """``"ok"`` (laps done), ``"timeout"`` (t_max reached) or ``"error"``."""
+    message: str = ""
+    """Why the run stopped, when it is not ``ok``."""
+    wall_time: float = 0.0
+    """Wall-clock time of the run [s]."""
+
+    @property
+    def n_collisions(self) -> int:
+        """Number of steps with the ego in contact with some opponent."""
+        return int(self.collisions["t"].nunique()) if len(self.collisions) else 0
+
+    @property
+    def n_departures(self) -> int:
+        """Number of steps with the ego beyond the track edge."""
+        return len(self.departures)
+
+    @property
+    def n_failures(self) -> int:
+        """Number of ego steps whose solver failed (a fallback input was applied)."""
+        ego = self.log[self.log["vehicle"] == "ego"]
+        return int((~ego["success"].astype(bool)).sum())
+
+    @property
+    def ego(self) -> pd.DataFrame:
+        """The ego's rows of the log."""
+        return self.log[self.log["vehicle"] == "ego"].reset_index(drop=True)
+
+
+def run_closed_loop(sim: Simulator, controller: Controller, x0, opponents: Sequence[Opponent] = (),
+                    n_laps: int = 1, t_max: float | None = None, case: int = 0,
+                    progress: bool = False) -> ClosedLoopResult:
+    """Drive the ego with ``controller`` until it completes ``n_laps`` laps or ``t_max`` passes.
+
+    Parameters
+    ----------
+    sim : Simulator
+        The plant.
+    controller : Controller
+        Called once per control step with a :class:`RaceState`.
+    x0 : array_like, shape (6,) or (9,)
+        Initial Frenet state (global pose derived from the track) or full simulator state.
+    opponents : sequence of Opponent
+        Constant-speed opponents.
+    n_laps : int
+        Number of laps (counted from the start ``s``) after which the run stops.
+    t_max : float, optional
+        Time limit [s]; default ``120 n_laps``.
+    case : int
+        Value of the ``case`` column of the log.
+    progress : bool
+        Show a tqdm progress bar over the laps.
+
+    Returns
+    -------
+    ClosedLoopResult
+    """
+    if n_laps < 1:
+        raise ValueError(f"n_laps must be >= 1, got {n_laps}")
+    track, dt = sim.track, sim.dt
+    L = track.lap_length
+    t_max = 120.0 * n_laps if t_max is None else float(t_max)
+    x0 = np.asarray(x0, dtype=float)
+    xg = sim.initial_state(*x0[[4, 5, 0, 3, 1, 2]]) if x0.shape == (NX,) else x0.copy()
+    s_begin = xg[4]
+    vehicle = sim.config.vehicle
+    opp = list(opponents)
+    controller.reset()
+    rows_x, rows_u, rows_meta = [], [], []
+    laps, collisions, departures = [], [], []
+    status, message = "timeout", f"t_max = {t_max} s reached"
+    lap_start_t, laps_done = 0.0, 0
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+        bar = tqdm(total=n_laps, desc="laps", unit="lap")
+    wall0 = time.perf_counter()
+    n_steps = int(math.ceil(t_max / dt - 1e-9))
+    t = 0.0
+    for k in range(n_steps + 1):
+        t = k * dt
+        # --- checks on the current state
+        if opp:
+            o = np.array([[o_.s_at(t), o_.ey] for o_ in opp])
+            Xo, Yo, psio = track.to_global(o[:, 0], o[:, 1])
+            hit = rectangles_overlap(xg[[6, 7, 8]], np.stack([Xo, Yo, psio], 1),
+                                     vehicle.length, vehicle.width)
+            for j in np.flatnonzero(hit):
+                collisions.append((t, int(j)))
+        if sim.departed(xg[4], xg[5], xg[3]):
+            departures.append((t, xg[4], xg[5]))
+        # --- lap bookkeeping
+        done_now = int(np.floor((xg[4] - s_begin) / L + 1e-12))
+        if done_now > laps_done and k > 0:
+            prev_s = rows_x[-1][4]
+            for lap in range(laps_done, min(done_now, n_laps)):
+                s_cross = s_begin + (lap + 1) * L
+                frac = (s_cross - prev_s) / max(xg[4] - prev_s, 1e-12)
+                t_cross = t - dt + frac * dt
+                laps.append((lap, lap_start_t, t_cross, t_cross - lap_start_t))
+                lap_start_t = t_cross
+            if bar is not None:
+                bar.update(min(done_now, n_laps) - laps_done)
+            laps_done = done_now
+        if laps_done >= n_laps:
+            rows_x.append(xg.copy())
+            rows_u.append(np.zeros(2))
+            rows_meta.append(("done", -1, np.nan, True))
+            status, message = "ok", ""
+            break
+        if k == n_steps:
+            rows_x.append(xg.copy())
+            rows_u.append(np.zeros(2))
+            rows_meta.append(("timeout", -1, np.nan, True))
+            break
+        # --- control and plant
+        state = RaceState(t=t, x=xg[:NX].copy(), track=track, opponents=opp, dt=dt)
+        try:
+            act = controller.control(state)
+            u = sim.check_input(act.u)
+        except SimulationError as err:
+            status, message = "error", f"step {k} (t = {t:.1f} s): {err}"
+            break
+        rows_x.append(xg.copy())
+        rows_u.append(u)
+        rows_meta.append((act.mode, act.region, act.solve_ms, act.success))
+        try:
+            xg = sim.step(xg, u)
+        except SimulationError as err:
+            status, message = "error", f"step {k} (t = {t:.1f} s): {err}"
+            break
+    if bar is not None:
+        bar.close()
+    log = _build_log(case, dt, rows_x, rows_u, rows_meta, opp, track, L)
+    return ClosedLoopResult(
+        log=log,
+        laps=pd.DataFrame(laps, columns=["lap", "t_start", "t_end", "lap_time"]),
+        collisions=pd.DataFrame(collisions, columns=["t", "opponent"]),
+        departures=pd.DataFrame(departures, columns=["t", "s", "ey"]),
+        status=status, message=message, wall_time=time.perf_counter() - wall0,
+    )
+
+
+def _build_log(case, dt, rows_x, rows_u, rows_meta, opp, track, L) -> pd.DataFrame:
+    n = len(rows_x)
+    X = np.array(rows_x).reshape(n, NXG)
+    U = np.array(rows_u).reshape(n, 2)
+    t = np.arange(n) * dt
+    meta = list(zip(*rows_meta)) if n else [[], [], [], []]
+    ego = pd.DataFrame({
+        "case": case, "t": t, "vehicle": "ego",
+        **{name: X[:, i] for i, name in enumerate(STATE_NAMES)},
+        "X": X[:, 6], "Y": X[:, 7], "psi": X[:, 8], "a": U[:, 0], "delta": U[:, 1],
+        "lap": np.floor((X[:, 4] - (X[0, 4] if n else 0.0)) / L).astype(int),
+        "mode": list(meta[0]), "region": np.array(meta[1], dtype=int),
+        "solve_ms": np.array(meta[2], dtype=float), "success": np.array(meta[3], dtype=bool),
+    })
+    frames = [ego]
+    for j, o in enumerate(opp):
+        s = o.s_at(t)
+        Xo, Yo, psio = track.to_global(s, np.full(n, o.ey))
+        kap = track.curvature(s)
+        frames.append(pd.DataFrame({
+            "case": case, "t": t, "vehicle": f"opp{j}", "vx": o.vx, "vy": 0.0,
+            "wz": o.vx * kap, "epsi": 0.0, "s": s, "ey": o.ey,
+            "X": Xo, "Y": Yo, "psi": psio, "a": 0.0, "delta": 0.0,
+            "lap": np.floor((s - s[0]) / L).astype(int) if n else 0, "mode": "opponent",
+            "region": -1, "solve_ms": np.nan, "success": True,
+        }))
+    return pd.concat(frames, ignore_index=True)[LOG_COLUMNS]

@@ -1,0 +1,105 @@
+"""Physical checks of the one vehicle model and of the simulator built on it."""
+
+import numpy as np
+import pytest
+
+from racepaper.params import Config, NoiseParams
+from racepaper.sim import Simulator
+
+NOISE_OFF = Config(noise=NoiseParams(enabled=False))
+
+
+def test_straight_line_acceleration_is_analytic(tracks, model):
+    # ellipse starts with a 3 m straight: a = 0.5 m/s^2 for 1 s from 1 m/s stays on it
+    sim = Simulator(tracks["ellipse"], NOISE_OFF, model=model)
+    xg = sim.initial_state(vx=1.0)
+    for _ in range(10):
+        xg = sim.step(xg, [0.5, 0.0])
+    assert xg[0] == pytest.approx(1.5, abs=1e-9)
+    # Euler at 1 ms: s error a h T / 2 = 2.5e-4 m
+    assert xg[4] == pytest.approx(1.0 + 0.5 * 0.5, abs=5e-4)
+    assert xg[6] == pytest.approx(xg[4], abs=1e-9)   # X == s on the first straight
+    np.testing.assert_allclose(xg[[1, 2, 3, 5, 7, 8]], 0.0, atol=1e-12)
+
+
+def test_zero_steer_keeps_lateral_states_zero(tracks, model):
+    sim = Simulator(tracks["ellipse"], NOISE_OFF, model=model)
+    xg = sim.initial_state(vx=2.0)
+    for _ in range(10):
+        xg = sim.step(xg, [-0.3, 0.0])
+        assert abs(xg[1]) < 1e-12 and abs(xg[2]) < 1e-12
+
+
+def test_steady_state_cornering_matches_linear_tire_limit(model):
+    # equal axles and equal tires: neutral steer, so the linear-tire yaw rate is v delta / (lf + lr)
+    v, delta = 1.0, 0.03
+    x = np.array([v, 0, 0, 0, 0, 0.0])
+    wz = []
+    for _ in range(100):                       # 10 s, speed held by a P loop on a
+        a = np.clip(5.0 * (v - x[0]), -1, 1)
+        x = model.discrete(x, [a, delta], 0.0)
+        wz.append(x[2])
+    wz = np.array(wz[-20:])
+    assert np.ptp(wz) < 1e-4                  # constant yaw rate
+    r_lin = x[0] * delta / (model.vehicle.lf + model.vehicle.lr)
+    assert wz.mean() == pytest.approx(r_lin, rel=0.02)
+
+
+def test_linearization_matches_finite_differences(model):
+    x = np.array([1.5, 0.05, 0.3, 0.1, 2.0, 0.2])
+    u = np.array([0.3, 0.1])
+    lin = model.linearize(x, u, 0.5)
+    eps = 1e-6
+    for j in range(6):
+        dx = np.zeros(6)
+        dx[j] = eps
+        fd = (model.discrete(x + dx, u, 0.5) - model.discrete(x - dx, u, 0.5)) / (2 * eps)
+        np.testing.assert_allclose(lin.A[:, j], fd, atol=1e-6)
+    np.testing.assert_allclose(lin.A @ x + lin.B @ u + lin.C, model.discrete(x, u, 0.5), atol=1e-12)
+    # the vectorised form gives the same matrices
+    lin3 = model.linearize(np.tile(x, (3, 1)), np.tile(u, (3, 1)), [0.5, 0.5, 0.5])
+    np.testing.assert_allclose(lin3.A[1], lin.A, atol=1e-12)
+    np.testing.assert_allclose(lin3.C[2], lin.C, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", ["l_shape", "m_shape", "goggle", "ellipse"])
+def test_frenet_and_global_pose_stay_consistent_over_a_lap(tracks, model, name):
+    from racepaper.controllers.tracking import TrackingMPC
+    from racepaper.params import TrackingMPCParams
+    from racepaper.sim import run_closed_loop
+
+    track = tracks[name]
+    sim = Simulator(track, NOISE_OFF, model=model)
+    res = run_closed_loop(sim, TrackingMPC(track, TrackingMPCParams(v_target=1.5), model=model),
+                          np.zeros(6), n_laps=1)
+    assert res.status == "ok", res.message
+    ego = res.ego
+    X, Y, psi_c = track.to_global(ego["s"].to_numpy(), ego["ey"].to_numpy())
+    drift = np.hypot(X - ego["X"], Y - ego["Y"])
+    assert drift.max() < 0.05
+    dpsi = np.angle(np.exp(1j * (psi_c + ego["epsi"] - ego["psi"])))
+    assert np.abs(dpsi).max() < 0.02
+
+
+def test_noise_is_seeded_and_bounded(tracks, model):
+    track = tracks["ellipse"]
+    runs = []
+    for seed in (7, 7, 8):
+        sim = Simulator(track, Config(), rng=np.random.default_rng(seed), model=model)
+        xg = sim.initial_state(vx=1.0)
+        out = [xg := sim.step(xg, [0.0, 0.0]) for _ in range(5)]
+        runs.append(np.array(out))
+    np.testing.assert_array_equal(runs[0], runs[1])
+    assert not np.array_equal(runs[0], runs[2])
+    # noise only touches vx, vy, wz, by at most gain * clip
+    sim = Simulator(track, NOISE_OFF, model=model)
+    xg = sim.initial_state(vx=1.0)
+    clean = np.array([xg := sim.step(xg, [0.0, 0.0]) for _ in range(1)])
+    noisy = runs[0][0]
+    assert abs(noisy[0] - clean[0, 0]) <= 0.5 * 0.05 + 1e-12
+    assert abs(noisy[2] - clean[0, 2]) <= 0.5 * 0.05 + 1e-12
+
+
+def test_noise_needs_a_generator(tracks):
+    with pytest.raises(ValueError, match="rng"):
+        Simulator(tracks["l_shape"], Config())
