@@ -161,3 +161,38 @@ class Config:
     """Simulator time discretisation."""
     track: TrackParams = field(default_factory=TrackParams)
     """Track choice."""
+
+
+@dataclass(frozen=True)
+class LMPCParams:
+    """Learning MPC (Rosolia & Borrelli) used when no opponent is near (the paper's Sec. II-B)."""
+
+    N: int = 12
+    """Horizon length."""
+    n_laps: int = 2
+    """k: number of most recent laps whose data form the safe set."""
+    n_points: int = 22
+    """Consecutive safe-set points taken from each of those laps (44 in all by default)."""
+    q_weight: float = 1.0
+    """Weight of the interpolated cost-to-go (in steps) relative to the input costs."""
+    R: tuple[float, float] = (0.01, 0.01)
+    """Input weights on (a, delta).  The authors' (1, 0.25) with rate (4, 0) make accelerating
+    cost more than the steps it saves here: measured on l_shape, laps stay at 24-31 s."""
+    R_rate: tuple[float, float] = (0.1, 0.1)
+    """Input-rate weights on (a, delta), including the change from the last applied input."""
+    slack_weight: float = 1e4
+    """Quadratic weight on the terminal-set slack (x_N - SS lambda)."""
+    track_slack_weight: float = 1e3
+    """Quadratic (and 10x that linear) weight on the soft lateral track bound."""
+    ey_margin: float = 0.2
+    """The lateral bound is |e_y| <= half_width - ey_margin (room for the car's footprint)."""
+    n_neighbors: int = 40
+    """Data points per local regression of the (vx, vy, wz) dynamics (paper's eq. (4))."""
+    data_model: bool = False
+    """Identify the (vx, vy, wz) rows from the stored data (the paper's eq. (4); True) or use
+    the exact linearization of the one model (False).  Measured on l_shape, 10 LMPC laps, seed 0:
+    the exact rows give steadier laps (8.1-8.8 s against 7.8-11.3 s), hence the default."""
+    eps: float = 1e-3
+    """OSQP tolerance."""
+    max_iter: int = 4000
+    """OSQP iteration cap."""

@@ -287,7 +287,8 @@ def run_closed_loop(sim: Simulator, controller: Controller, x0, opponents: Seque
     opponents : sequence of Opponent
         Constant-speed opponents.
     n_laps : int
-        Number of laps (counted from the start ``s``) after which the run stops.
+        Number of finish-line crossings (``s`` passing a multiple of the lap length) after
+        which the run stops.  The first lap's time is measured from the start.
     t_max : float, optional
         Time limit [s]; default ``120 n_laps``.
     case : int
@@ -306,7 +307,7 @@ def run_closed_loop(sim: Simulator, controller: Controller, x0, opponents: Seque
     t_max = 120.0 * n_laps if t_max is None else float(t_max)
     x0 = np.asarray(x0, dtype=float)
     xg = sim.initial_state(*x0[[4, 5, 0, 3, 1, 2]]) if x0.shape == (NX,) else x0.copy()
-    s_begin = xg[4]
+    lap0 = int(np.floor(xg[4] / L + 1e-12))   # laps are counted at the finish line s = k L
     vehicle = sim.config.vehicle
     opp = list(opponents)
     controller.reset()
@@ -334,11 +335,11 @@ def run_closed_loop(sim: Simulator, controller: Controller, x0, opponents: Seque
         if sim.departed(xg[4], xg[5], xg[3]):
             departures.append((t, xg[4], xg[5]))
         # --- lap bookkeeping
-        done_now = int(np.floor((xg[4] - s_begin) / L + 1e-12))
+        done_now = int(np.floor(xg[4] / L + 1e-12)) - lap0
         if done_now > laps_done and k > 0:
             prev_s = rows_x[-1][4]
             for lap in range(laps_done, min(done_now, n_laps)):
-                s_cross = s_begin + (lap + 1) * L
+                s_cross = (lap0 + lap + 1) * L
                 frac = (s_cross - prev_s) / max(xg[4] - prev_s, 1e-12)
                 t_cross = t - dt + frac * dt
                 laps.append((lap, lap_start_t, t_cross, t_cross - lap_start_t))
@@ -395,7 +396,7 @@ def _build_log(case, dt, rows_x, rows_u, rows_meta, opp, track, L) -> pd.DataFra
         "case": case, "t": t, "vehicle": "ego",
         **{name: X[:, i] for i, name in enumerate(STATE_NAMES)},
         "X": X[:, 6], "Y": X[:, 7], "psi": X[:, 8], "a": U[:, 0], "delta": U[:, 1],
-        "lap": np.floor((X[:, 4] - (X[0, 4] if n else 0.0)) / L).astype(int),
+        "lap": np.floor(X[:, 4] / L + 1e-12).astype(int),
         "mode": list(meta[0]), "region": np.array(meta[1], dtype=int),
         "solve_ms": np.array(meta[2], dtype=float), "success": np.array(meta[3], dtype=bool),
     })
@@ -408,7 +409,7 @@ def _build_log(case, dt, rows_x, rows_u, rows_meta, opp, track, L) -> pd.DataFra
             "case": case, "t": t, "vehicle": f"opp{j}", "vx": o.vx, "vy": 0.0,
             "wz": o.vx * kap, "epsi": 0.0, "s": s, "ey": o.ey,
             "X": Xo, "Y": Yo, "psi": psio, "a": 0.0, "delta": 0.0,
-            "lap": np.floor((s - s[0]) / L).astype(int) if n else 0, "mode": "opponent",
+            "lap": np.floor(s / L + 1e-12).astype(int), "mode": "opponent",
             "region": -1, "solve_ms": np.nan, "success": True,
         }))
     return pd.concat(frames, ignore_index=True)[LOG_COLUMNS]

@@ -105,7 +105,7 @@ class TrackingMPC:
                            np.concatenate([beq, self._uhi]), eps_abs=p.eps, eps_rel=p.eps,
                            max_iter=p.max_iter)
         # affine term as a function of curvature: c(kappa) = F(x_bar, u_bar, kappa) - A x_bar - B u_bar
-        self._c0 = lin.C
+        self._c_cache: dict[float, np.ndarray] = {}
         self.fallback = Fallback(lim, self.dt)
         self.reset()
 
@@ -124,7 +124,11 @@ class TrackingMPC:
         kap = np.asarray(self.track.curvature(s_k), dtype=float)
         c = np.empty((self.N, NX))
         for k, kk in enumerate(kap):
-            c[k] = self.model.discrete(self.x_bar, self.u_bar, kk) - self.A @ self.x_bar
+            ck = self._c_cache.get(float(kk))
+            if ck is None:   # a track has a handful of curvatures: evaluate each once
+                ck = self._c_cache[float(kk)] = (self.model.discrete(self.x_bar, self.u_bar, kk)
+                                                 - self.A @ self.x_bar)
+            c[k] = ck
         return c
 
     def solve(self, x) -> SolveResult:

@@ -1,0 +1,351 @@
+"""Timing benchmarks of the project's hot paths: ``python -m racepaper.bench``.
+
+Usage::
+
+    python -m racepaper.bench [--profile full|smoke] [--out build/bench.json] [--only NAME]...
+
+Every benchmark is a function in :data:`BENCHMARKS` (name -> callable). It takes the profile
+name (``"full"`` or ``"smoke"``, which sets how many repetitions it makes) and returns the wall
+times of the timed calls in **seconds**, warm-up excluded.  The command prints, per benchmark,
+the number of repetitions, the median and the 90th percentile in milliseconds next to its target
+in :data:`TARGETS_MS` (targets are reported, never asserted: the exit status is 0 whatever the
+numbers), and writes a JSON file::
+
+    {
+      "sim_period_ms": <median>, "mpc_tracking_ms": <median>,        # one key per benchmark
+      "benchmarks": {NAME: {"median_ms", "p90_ms", "mean_ms", "min_ms", "max_ms",
+                            "n", "target_ms", "within_target", "description"}},
+      "profile": ..., "timestamp": <ISO 8601, UTC>, "machine": {...}, "wall_time_s": ...
+    }
+
+To add a benchmark, write ``def bench_x(profile: str) -> list[float]`` (use :func:`reps` for
+the per-profile counts), then register it in :data:`BENCHMARKS`, :data:`TARGETS_MS` and
+:data:`DESCRIPTIONS`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import gc
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["BENCHMARKS", "TARGETS_MS", "DESCRIPTIONS", "PROFILES", "REPS", "reps",
+           "bench_sim_period", "bench_mpc_tracking", "summarize", "machine_info", "run", "main"]
+
+#: Accepted values of ``--profile``.
+PROFILES: tuple[str, ...] = ("full", "smoke")
+
+#: Repetition counts per benchmark and profile: ``REPS[name][profile] -> dict``.
+REPS: dict[str, dict[str, dict[str, int]]] = {
+    # `calls` timed Simulator.step calls after `warmup` untimed ones.
+    "sim_period_ms": {"full": {"warmup": 200, "calls": 2000},
+                      "smoke": {"warmup": 20, "calls": 200}},
+    # `laps` closed-loop MPC laps on l_shape; the first `warmup` solves are not counted.
+    "mpc_tracking_ms": {"full": {"warmup": 10, "laps": 3},
+                        "smoke": {"warmup": 5, "laps": 1}},
+}
+
+_SEED = 0
+_TRACK = "l_shape"
+_V_TARGET = 0.8
+
+
+def reps(name: str, profile: str) -> dict[str, int]:
+    """Repetition counts of benchmark ``name`` under ``profile`` (see :data:`REPS`)."""
+    if profile not in PROFILES:
+        raise ValueError(f"profile {profile!r}: expected one of {PROFILES}")
+    return REPS[name][profile]
+
+
+# --------------------------------------------------------------------------- benchmarks
+def bench_sim_period(profile: str = "full") -> list[float]:
+    """Wall time of one :meth:`racepaper.sim.Simulator.step` call (0.1 s of simulated time).
+
+    Ego only, process noise on, on ``l_shape``.  The inputs come from a PID tracking the centre
+    line at 0.8 m/s, so the states are those of real laps (curvature changes included); the PID
+    and the bookkeeping run outside the timed region.
+
+    Parameters
+    ----------
+    profile : str
+        ``"full"`` (2000 timed calls) or ``"smoke"`` (200).
+
+    Returns
+    -------
+    list of float
+        Seconds per call, warm-up calls excluded.
+    """
+    from .controllers.tracking import PIDController
+    from .params import PIDParams
+    from .sim import RaceState, Simulator
+    from .track import Track
+
+    n = reps("sim_period_ms", profile)
+    track = Track.from_name(_TRACK)
+    sim = Simulator(track, rng=np.random.default_rng(_SEED))
+    pid = PIDController(PIDParams(v_target=_V_TARGET))
+    xg = sim.initial_state()
+    times: list[float] = []
+    step, clock = sim.step, time.perf_counter
+    for k in range(n["warmup"] + n["calls"]):
+        u = pid.control(RaceState(t=k * sim.dt, x=xg[:6], track=track, dt=sim.dt)).u
+        t0 = clock()
+        xg = step(xg, u)
+        t1 = clock()
+        if k >= n["warmup"]:
+            times.append(t1 - t0)
+    return times
+
+
+def bench_mpc_tracking(profile: str = "full") -> list[float]:
+    """Wall time of :meth:`racepaper.controllers.tracking.TrackingMPC.solve` in closed loop.
+
+    The MPC drives laps on ``l_shape`` at 0.8 m/s with the noise on (through
+    :func:`racepaper.sim.run_closed_loop`, so the states, warm starts and curvature previews are
+    those of a real lap); every ``solve(x)`` call is timed from outside (QP vector updates, the
+    curvature lookup and the OSQP solve, i.e. everything but the controller's bookkeeping).
+
+    Parameters
+    ----------
+    profile : str
+        ``"full"`` (3 laps, about 730 solves) or ``"smoke"`` (1 lap, about 240).
+
+    Returns
+    -------
+    list of float
+        Seconds per solve, the first warm-up solves excluded.
+
+    Raises
+    ------
+    RuntimeError
+        If the laps do not complete: a timing of a broken run would mean nothing.
+    """
+    from .controllers.tracking import TrackingMPC
+    from .params import TrackingMPCParams
+    from .sim import Simulator, run_closed_loop
+    from .track import Track
+
+    n = reps("mpc_tracking_ms", profile)
+    track = Track.from_name(_TRACK)
+    sim = Simulator(track, rng=np.random.default_rng(_SEED))
+    mpc = TrackingMPC(track, TrackingMPCParams(v_target=_V_TARGET))
+    times: list[float] = []
+    solve, clock = mpc.solve, time.perf_counter
+
+    def timed_solve(x):
+        t0 = clock()
+        res = solve(x)
+        times.append(clock() - t0)
+        return res
+
+    mpc.solve = timed_solve  # instance attribute: control() calls self.solve
+    res = run_closed_loop(sim, mpc, np.zeros(6), n_laps=n["laps"])
+    if res.status != "ok":
+        raise RuntimeError(f"MPC benchmark run did not complete: {res.status} {res.message}")
+    return times[n["warmup"]:]
+
+
+#: The benchmarks, in the order they run: name -> callable(profile) -> list of seconds.
+BENCHMARKS: dict[str, Callable[[str], list[float]]] = {
+    "sim_period_ms": bench_sim_period,
+    "mpc_tracking_ms": bench_mpc_tracking,
+}
+
+#: Targets of the medians [ms] (reported next to the numbers, not asserted).
+TARGETS_MS: dict[str, float] = {
+    "sim_period_ms": 0.2,
+    "mpc_tracking_ms": 2.0,
+}
+
+#: One line per benchmark for the table and the JSON.
+DESCRIPTIONS: dict[str, str] = {
+    "sim_period_ms": "Simulator.step, ego only, noise on (0.1 s = 100 Euler sub-steps)",
+    "mpc_tracking_ms": "TrackingMPC.solve(x) over closed-loop MPC laps on l_shape",
+}
+
+
+# --------------------------------------------------------------------------- reporting
+def summarize(seconds, target_ms: float | None = None) -> dict:
+    """Statistics of a list of wall times.
+
+    Parameters
+    ----------
+    seconds : sequence of float
+        Wall times [s].
+    target_ms : float, optional
+        Target of the median [ms].
+
+    Returns
+    -------
+    dict
+        ``n, median_ms, p90_ms, mean_ms, min_ms, max_ms, target_ms, within_target``
+        (``within_target`` is None without a target).
+    """
+    ms = 1e3 * np.asarray(seconds, dtype=float)
+    if ms.size == 0:
+        raise ValueError("no timings to summarize")
+    median = float(np.median(ms))
+    return {
+        "n": int(ms.size),
+        "median_ms": median,
+        "p90_ms": float(np.percentile(ms, 90)),
+        "mean_ms": float(ms.mean()),
+        "min_ms": float(ms.min()),
+        "max_ms": float(ms.max()),
+        "target_ms": target_ms,
+        "within_target": None if target_ms is None else bool(median <= target_ms),
+    }
+
+
+def _cpu_model() -> str | None:
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as f:
+            for line in f:
+                if line.lower().startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or None
+
+
+def _git(*args: str) -> str | None:
+    """Output of a git command in the package's folder, None when git or the repository is missing."""
+    try:
+        out = subprocess.run(["git", *args], capture_output=True, text=True, timeout=10,
+                             cwd=Path(__file__).resolve().parent)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout.strip() if out.returncode == 0 else None
+
+
+def machine_info() -> dict:
+    """Platform, CPU, Python and solver versions of this machine (for the JSON)."""
+    import casadi
+    import osqp
+    import scipy
+
+    from . import __version__
+
+    try:
+        affinity = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        affinity = None
+    return {
+        "platform": platform.platform(),
+        "machine": platform.machine(),
+        "cpu_model": _cpu_model(),
+        "cpu_count": os.cpu_count(),
+        "cpus_available": affinity,
+        "python": platform.python_version(),
+        "implementation": platform.python_implementation(),
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+        "casadi": casadi.__version__,
+        "osqp": getattr(osqp, "__version__", None),
+        "racepaper": __version__,
+        "git_commit": _git("rev-parse", "HEAD") or None,
+        # True when the working tree differs from that commit (untracked files included).
+        "git_dirty": None if (st := _git("status", "--porcelain")) is None else bool(st),
+    }
+
+
+def _fmt(x: float | None) -> str:
+    return "-" if x is None else f"{x:.4f}"
+
+
+def format_table(results: dict[str, dict]) -> str:
+    """Fixed-width table of :func:`summarize` outputs, one row per benchmark."""
+    head = f"{'benchmark':<17} {'n':>6} {'median ms':>10} {'p90 ms':>10} {'target ms':>10}  ok"
+    lines = [head, "-" * len(head)]
+    for name, r in results.items():
+        ok = "-" if r["within_target"] is None else ("yes" if r["within_target"] else "NO")
+        target = "-" if r["target_ms"] is None else f"<= {r['target_ms']:g}"
+        lines.append(f"{name:<17} {r['n']:>6} {_fmt(r['median_ms']):>10} {_fmt(r['p90_ms']):>10} "
+                     f"{target:>10}  {ok}")
+    return "\n".join(lines)
+
+
+def run(names=None, profile: str = "full", echo: Callable[[str], None] | None = print) -> dict:
+    """Run benchmarks and collect the report.
+
+    Parameters
+    ----------
+    names : sequence of str, optional
+        Benchmarks to run (keys of :data:`BENCHMARKS`); all of them by default.
+    profile : str
+        ``"full"`` or ``"smoke"``.
+    echo : callable, optional
+        Progress messages (``None`` for silence).
+
+    Returns
+    -------
+    dict
+        The report written as JSON by :func:`main`.
+    """
+    if profile not in PROFILES:
+        raise ValueError(f"profile {profile!r}: expected one of {PROFILES}")
+    names = list(BENCHMARKS) if not names else list(dict.fromkeys(names))
+    unknown = [n for n in names if n not in BENCHMARKS]
+    if unknown:
+        raise ValueError(f"unknown benchmark(s) {unknown}; known: {', '.join(BENCHMARKS)}")
+    wall0 = time.perf_counter()
+    results: dict[str, dict] = {}
+    for name in names:
+        if echo:
+            echo(f"running {name} ({profile}) ...")
+        gc_was_enabled = gc.isenabled()
+        gc.collect()
+        gc.disable()  # as timeit does: no collector pauses inside the timed calls
+        try:
+            seconds = BENCHMARKS[name](profile)
+        finally:
+            if gc_was_enabled:
+                gc.enable()
+        results[name] = {**summarize(seconds, TARGETS_MS.get(name)),
+                         "description": DESCRIPTIONS.get(name, "")}
+    report: dict = {name: r["median_ms"] for name, r in results.items()}
+    report.update({
+        "benchmarks": results,
+        "profile": profile,
+        "repetitions": {name: REPS.get(name, {}).get(profile) for name in names},
+        "timestamp": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "machine": machine_info(),
+        "wall_time_s": round(time.perf_counter() - wall0, 3),
+    })
+    return report
+
+
+def main(argv=None) -> int:
+    """Command-line entry point (see the module docstring)."""
+    ap = argparse.ArgumentParser(prog="python -m racepaper.bench", description=__doc__.splitlines()[0])
+    ap.add_argument("--profile", choices=PROFILES, default="full",
+                    help="full: the reported numbers; smoke: few repetitions (default: full)")
+    ap.add_argument("--out", type=Path, default=None, help="write the JSON report here")
+    ap.add_argument("--only", action="append", choices=list(BENCHMARKS), metavar="NAME",
+                    help=f"run only this benchmark (repeatable); one of {', '.join(BENCHMARKS)}")
+    args = ap.parse_args(argv)
+    report = run(args.only, args.profile)
+    m = report["machine"]
+    print(f"\nprofile {report['profile']}, {m['cpu_model']} ({m['cpu_count']} cpus), "
+          f"python {m['python']}, casadi {m['casadi']}, osqp {m['osqp']}")
+    print(format_table(report["benchmarks"]))
+    print("(targets are informative, not asserted)")
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
+        print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
