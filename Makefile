@@ -20,6 +20,14 @@ STAMP := $(VENV)/.installed
 # The setuptools pin from environment.txt, installed before the editable install needs it.
 SETUPTOOLS_PIN := $(shell grep -E '^setuptools==' environment.txt 2>/dev/null)
 
+# Stage 1, `make data`: offline LMPC laps per track, written by notebooks/00_offline_lmpc.ipynb.
+TRACKS := l_shape m_shape goggle ellipse
+N_LMPC_LAPS_full := 15
+N_LMPC_LAPS_smoke := 4
+N_LMPC_LAPS := $(N_LMPC_LAPS_$(PROFILE))
+SEED ?= 0
+DATA_FILES := $(TRACKS:%=data/%/laps.csv)
+
 # Notebooks executed by `make figures`; each writes its figures into figures/.
 FIGURE_NOTEBOOKS := notebooks/01_tracks_and_tracking.ipynb
 EXECUTED_NOTEBOOKS := $(patsubst notebooks/%.ipynb,$(BUILD)/notebooks/%.ipynb,$(FIGURE_NOTEBOOKS))
@@ -27,7 +35,7 @@ PACKAGE_SOURCES := $(shell find src -name '*.py' 2>/dev/null)
 # Holds the PROFILE of the last `make figures`; rewritten only when PROFILE changes.
 PROFILE_FILE := $(BUILD)/.profile
 
-.PHONY: help venv test bench figures strip clean distclean FORCE
+.PHONY: help venv test bench data figures strip clean distclean FORCE
 
 help: ## show this help (default goal)
 	@echo "Usage: make <target> [PROFILE=$(PROFILE)] [PYTEST_ARGS=...]"
@@ -53,11 +61,21 @@ bench: $(STAMP) ## print benchmark medians and write build/bench.json
 	@mkdir -p $(BUILD)
 	$(PY) -m racepaper.bench --profile $(PROFILE) --out $(BUILD)/bench.json
 
-figures: $(EXECUTED_NOTEBOOKS) ## regenerate every figure with papermill (PROFILE=full|...)
+data: $(DATA_FILES) ## offline LMPC laps + minimum-lap-time limit per track into data/
+
+# One papermill run per track; each writes only data/<track>/ (and its executed copy): -j2 safe.
+data/%/laps.csv: notebooks/00_offline_lmpc.ipynb $(STAMP) $(PACKAGE_SOURCES) $(PROFILE_FILE)
+	@if [ -z "$(N_LMPC_LAPS)" ]; then echo "unknown PROFILE=$(PROFILE) (use full or smoke)"; exit 2; fi
+	@mkdir -p $(BUILD)/notebooks data/$*
+	$(VENV)/bin/papermill -k racepaper --cwd notebooks --execution-timeout 1800 \
+		-p track_name $* -p n_lmpc_laps $(N_LMPC_LAPS) -p seed $(SEED) -p profile $(PROFILE) \
+		$< $(BUILD)/notebooks/00_offline_lmpc_$*.ipynb
+
+figures: $(EXECUTED_NOTEBOOKS) ## regenerate every figure with papermill (PROFILE=full|smoke), after `make data`
 
 # One recipe per notebook, each writing only its own executed copy (and its own figures): -j2 safe.
 # A failed run is kept as build/notebooks/X.failed.ipynb for inspection, never as the target.
-$(BUILD)/notebooks/%.ipynb: notebooks/%.ipynb $(STAMP) $(PACKAGE_SOURCES) $(PROFILE_FILE)
+$(BUILD)/notebooks/%.ipynb: notebooks/%.ipynb $(STAMP) $(PACKAGE_SOURCES) $(PROFILE_FILE) $(DATA_FILES)
 	@mkdir -p $(BUILD)/notebooks figures
 	$(VENV)/bin/papermill -k racepaper --cwd notebooks --execution-timeout 1800 \
 		-p profile $(PROFILE) $< $@ \

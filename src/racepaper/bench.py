@@ -53,6 +53,8 @@ REPS: dict[str, dict[str, dict[str, int]]] = {
     # `laps` closed-loop MPC laps on l_shape; the first `warmup` solves are not counted.
     "mpc_tracking_ms": {"full": {"warmup": 10, "laps": 3},
                         "smoke": {"warmup": 5, "laps": 1}},
+    # `laps` LMPC laps after the two tracking laps on l_shape; every LMPC solve is timed.
+    "lmpc_ms": {"full": {"warmup": 5, "laps": 4}, "smoke": {"warmup": 5, "laps": 1}},
 }
 
 _SEED = 0
@@ -155,22 +157,62 @@ def bench_mpc_tracking(profile: str = "full") -> list[float]:
     return times[n["warmup"]:]
 
 
+def bench_lmpc(profile: str = "full") -> list[float]:
+    """Wall time of :meth:`racepaper.controllers.lmpc.LMPC.solve` in closed loop.
+
+    Two tracking laps then LMPC laps on ``l_shape`` with the noise on
+    (:func:`racepaper.offline.collect_laps`); each ``solve(x)`` call is timed from outside: the
+    LTV linearization along the previous plan, the safe-set selection, the matrix updates and
+    the OSQP solve.
+
+    Returns
+    -------
+    list of float
+        Seconds per solve, the first warm-up solves excluded.
+    """
+    from .controllers import lmpc as lmpc_mod
+    from .offline import collect_laps
+    from .track import Track
+
+    n = reps("lmpc_ms", profile)
+    times: list[float] = []
+    clock = time.perf_counter
+    orig = lmpc_mod.LMPC.solve
+
+    def timed_solve(self, x):
+        t0 = clock()
+        res = orig(self, x)
+        times.append(clock() - t0)
+        return res
+
+    lmpc_mod.LMPC.solve = timed_solve
+    try:
+        collect_laps(Track.from_name(_TRACK), n["laps"], np.random.default_rng(_SEED),
+                     progress=False)
+    finally:
+        lmpc_mod.LMPC.solve = orig
+    return times[n["warmup"]:]
+
+
 #: The benchmarks, in the order they run: name -> callable(profile) -> list of seconds.
 BENCHMARKS: dict[str, Callable[[str], list[float]]] = {
     "sim_period_ms": bench_sim_period,
     "mpc_tracking_ms": bench_mpc_tracking,
+    "lmpc_ms": bench_lmpc,
 }
 
 #: Targets of the medians [ms] (reported next to the numbers, not asserted).
 TARGETS_MS: dict[str, float] = {
     "sim_period_ms": 0.2,
     "mpc_tracking_ms": 2.0,
+    "lmpc_ms": 5.0,
 }
 
 #: One line per benchmark for the table and the JSON.
 DESCRIPTIONS: dict[str, str] = {
     "sim_period_ms": "Simulator.step, ego only, noise on (0.1 s = 100 Euler sub-steps)",
     "mpc_tracking_ms": "TrackingMPC.solve(x) over closed-loop MPC laps on l_shape",
+    "lmpc_ms": "LMPC.solve(x) (LTV model, safe set, QP) over closed-loop LMPC laps on l_shape",
 }
 
 

@@ -1,0 +1,131 @@
+"""Learning MPC: safe-set bookkeeping across the finish line, the QP's constraints, lap times."""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from racepaper.controllers.lmpc import LMPC
+from racepaper.offline import collect_laps, lmpc_from_data, load_offline
+from racepaper.params import LMPCParams
+
+
+@pytest.fixture(scope="module")
+def offline(tracks, model):
+    """Two tracking laps + two LMPC laps on l_shape (seeded)."""
+    return collect_laps(tracks["l_shape"], 2, np.random.default_rng(5), model=model,
+                        progress=False)
+
+
+def test_lap_data_and_cost_to_go(offline, tracks):
+    L = tracks["l_shape"].lap_length
+    laps = offline.laps
+    assert list(laps["lap"].unique()) == [0, 1, 2, 3]
+    assert list(offline.lap_times["controller"]) == ["pid", "mpc", "lmpc", "lmpc"]
+    for _, g in laps.groupby("lap"):
+        # cost-to-go counts down to 1 on the last step before the finish line
+        np.testing.assert_array_equal(g["cost_to_go"].to_numpy(), np.arange(len(g), 0, -1))
+        assert g["s"].between(0, L).all()
+    # the step count matches the interpolated lap time within one step
+    steps = laps.groupby("lap").size().to_numpy()
+    np.testing.assert_allclose(steps * 0.1, offline.lap_times["lap_time"], atol=0.1 + 1e-9)
+    # the time-optimal trajectory is the fastest LMPC lap
+    best = offline.lap_times.query("controller == 'lmpc'")["lap_time"].idxmin()
+    assert offline.time_optimal["lap"].iloc[0] == offline.lap_times.loc[best, "lap"]
+
+
+def test_lmpc_beats_the_tracking_laps(offline):
+    lt = offline.lap_times.set_index("controller")["lap_time"]
+    tracking = lt.loc[["pid", "mpc"]].min()
+    # the first LMPC lap already takes less than 60 % of the tracking lap (measured: ~50 %)
+    assert offline.lmpc_lap_times[0] < 0.6 * tracking
+    assert offline.lmpc_lap_times[1] < offline.lmpc_lap_times[0] + 0.1
+
+
+def test_safe_set_extends_past_the_finish(offline, tracks, model):
+    track = tracks["l_shape"]
+    L = track.lap_length
+    lm = lmpc_from_data(track, offline, model=model)
+    assert [lap.lap for lap in lm.laps] == [0, 1, 2, 3]
+    for lap in lm.laps[:-1]:
+        past = lap.q <= 0
+        assert past.any() and np.all(lap.x[past, 4] >= L - 1e-9)
+        assert np.all(lap.x[~past, 4] < L)
+        assert lap.q[0] == lap.lap_steps
+
+
+def _solve_at(lm, offline, track, lap, step):
+    row = offline.laps.query("lap == @lap").iloc[step]
+    x = row[["vx", "vy", "wz", "epsi", "s", "ey"]].to_numpy(float)
+    x[4] += lap * track.lap_length
+    return x, lm.solve(x)
+
+
+@pytest.mark.parametrize("where", ["mid", "finish"])
+def test_qp_constraints_hold(offline, tracks, model, where):
+    track = tracks["l_shape"]
+    L = track.lap_length
+    data = offline
+    lm = lmpc_from_data(track, type(data)(data.track_name, data.laps.query("lap < 3"),
+                                          data.lap_times, data.time_optimal), model=model)
+    lap3 = data.laps.query("lap == 3")
+    step = 20 if where == "mid" else len(lap3) - 3
+    # replay lap 3 up to the query step, as the closed loop would have stored it
+    for _, r in lap3.iloc[:step].iterrows():
+        xr = r[["vx", "vy", "wz", "epsi", "s", "ey"]].to_numpy(float)
+        xr[4] += 3 * L
+        lm.observe(xr, r[["a", "delta"]].to_numpy(float))
+    x, res = _solve_at(lm, data, track, 3, step)
+    assert res.success, res.status
+    lam = res.lam
+    assert lam.min() > -1e-4 and abs(lam.sum() - 1) < 1e-3
+    SS = lm.last_selection["SS"]
+    np.testing.assert_allclose(res.x[-1], SS.T @ lam, atol=2e-2)
+    assert np.all(np.abs(res.u[:, 1]) <= 0.5 + 1e-3) and np.all(np.abs(res.u[:, 0]) <= 1 + 1e-3)
+    if where == "finish":
+        # the plan crosses the line: its end and the selected points lie past L
+        assert res.x[-1, 4] > L and SS[:, 4].max() > L
+    # the LMPC promises to finish no later than the stored laps did from there
+    assert res.cost_to_go <= lm.last_selection["Q"].max()
+
+
+def test_lmpc_needs_data(tracks, model):
+    lm = LMPC(tracks["l_shape"], model=model)
+    with pytest.raises(RuntimeError, match="2 complete laps"):
+        lm.solve(np.zeros(6))
+
+
+def test_failed_solves_fall_back_and_are_counted(offline, tracks, model):
+    track = tracks["l_shape"]
+    lm = lmpc_from_data(track, offline, LMPCParams(max_iter=1), model=model)
+    from racepaper.sim import RaceState
+    x = offline.laps.query("lap == 3").iloc[10][["vx", "vy", "wz", "epsi", "s", "ey"]]
+    x = x.to_numpy(float)
+    x[4] += 3 * track.lap_length
+    act = lm.control(RaceState(t=0.0, x=x, track=track))
+    assert not act.success and lm.n_failures == 1
+    assert sum(lm.fallback.counts.values()) == 1
+    assert act.u[0] <= 0.0 and act.u[1] == 0.0        # no plan stored: brake straight
+
+
+def test_save_load_round_trip(offline, tmp_path):
+    offline.save(tmp_path)
+    back = load_offline(tmp_path, "l_shape")
+    pd.testing.assert_frame_equal(back.laps, offline.laps, check_dtype=False)
+    pd.testing.assert_frame_equal(back.lap_times, offline.lap_times, check_dtype=False)
+    with pytest.raises(FileNotFoundError, match="make data"):
+        load_offline(tmp_path, "goggle")
+
+
+def test_same_seed_same_files(tracks, model, tmp_path):
+    track = tracks["goggle"]
+    outs = []
+    for i in range(2):
+        d = collect_laps(track, 1, np.random.default_rng(9), model=model, progress=False)
+        outs.append(d.save(tmp_path / str(i)))
+    for name in ("laps.csv", "lap_times.csv", "time_optimal.csv"):
+        assert (outs[0] / name).read_bytes() == (outs[1] / name).read_bytes()
+
+
+def test_bad_arguments(tracks):
+    with pytest.raises(ValueError, match="n_lmpc_laps"):
+        collect_laps(tracks["l_shape"], 0, np.random.default_rng(0))
