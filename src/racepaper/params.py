@@ -173,6 +173,9 @@ class LMPCParams:
     """k: number of most recent laps whose data form the safe set."""
     n_points: int = 22
     """Consecutive safe-set points taken from each of those laps (44 in all by default)."""
+    ss_offset: int = 11
+    """The window of ``n_points`` starts this many points before the stored point nearest the
+    previous plan's terminal state (``n_points // 2``: centred)."""
     q_weight: float = 1.0
     """Weight of the interpolated cost-to-go (in steps) relative to the input costs."""
     R: tuple[float, float] = (0.01, 0.01)

@@ -291,7 +291,7 @@ class LMPC:
         xs, qs, which = [], [], []
         for lap in self.laps[-k:]:
             i0 = int(np.argmin(np.abs(lap.x[:, 4] - s_term)))
-            lo = int(np.clip(i0 - npts // 2, 0, max(len(lap.x) - npts, 0)))
+            lo = int(np.clip(i0 - int(self.params.ss_offset), 0, max(len(lap.x) - npts, 0)))
             sel = np.arange(lo, lo + npts).clip(max=len(lap.x) - 1)
             xs.append(lap.x[sel])
             qs.append(lap.q[sel])
