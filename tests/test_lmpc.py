@@ -129,3 +129,21 @@ def test_same_seed_same_files(tracks, model, tmp_path):
 def test_bad_arguments(tracks):
     with pytest.raises(ValueError, match="n_lmpc_laps"):
         collect_laps(tracks["l_shape"], 0, np.random.default_rng(0))
+
+
+def test_inputs_stay_in_the_trust_region(offline, tracks, model):
+    """The first input stays within u_trust of the linearization input (shifted plan)."""
+    track = tracks["l_shape"]
+    lm = lmpc_from_data(track, offline, model=model)
+    from racepaper.sim import RaceState
+    rows = offline.laps.query("lap == 3").iloc[10:14]
+    tr = np.asarray(lm.params.u_trust)
+    for _, r in rows.iterrows():
+        x = r[["vx", "vy", "wz", "epsi", "s", "ey"]].to_numpy(float)
+        x[4] += 3 * track.lap_length
+        ubar = None if lm._u_plan is None else lm._u_plan[1].copy()
+        act = lm.control(RaceState(t=0.0, x=x, track=track))
+        assert act.success
+        if ubar is not None:
+            assert np.all(np.abs(act.u - ubar) <= tr + 2e-3)
+    assert lm.params.u_trust is not None

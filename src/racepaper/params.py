@@ -194,7 +194,17 @@ class LMPCParams:
     data_model: bool = False
     """Identify the (vx, vy, wz) rows from the stored data (the paper's eq. (4); True) or use
     the exact linearization of the one model (False).  Measured on l_shape, 10 LMPC laps, seed 0:
-    the exact rows give steadier laps (8.1-8.8 s against 7.8-11.3 s), hence the default."""
+    the exact rows give steadier laps (8.1-8.8 s against 7.8-11.3 s), hence the default.  Re-measured
+    with the input trust region (u_trust), 15 LMPC laps: 5.4-5.9 s against 5.5-7.2 s and 5
+    track departures."""
+    u_trust: tuple[float, float] | None = (2.0, 0.2)
+    """Trust region ``|u_k - ubar_k| <= u_trust`` on (a, delta) around the inputs the LTV model
+    is linearized at (the shifted previous plan); None: none.  Without it the QP exploits the
+    linearization in delta (the steering drag ``Fyf sin(delta)`` is convex in delta, so flipping
+    the steering looks like thrust): delta chatters +-0.5, the one-step prediction overestimates
+    vx by ~0.4 m/s, and l_shape laps plateau at 8-9.5 s (noise on, seed 0); with (2, 0.2)
+    (a unrestricted) they reach 5.4-5.9 s.  Measured: re-linearizing along the new plan and
+    re-solving once did not help further."""
     eps: float = 1e-3
     """OSQP tolerance."""
     max_iter: int = 4000

@@ -16,7 +16,10 @@ their convex hull, and the cost ``sum_j lambda_j q_j + sum ||u_k||_R^2 + sum ||u
 w ||sigma||^2`` (+ soft track bounds) is minimised under the local LTV model: the kinematic rows
 from the exact linearization of :class:`racepaper.dynamics.VehicleModel`, the (vx, vy, wz) rows
 identified by weighted least squares from the stored data nearest each linearization point (the
-paper's eq. (4)); if too few data are near, the exact rows are used instead.  The QP is built once
+paper's eq. (4)); if too few data are near, the exact rows are used instead.  The inputs are kept
+in a trust region ``|u_k - ubar_k| <= u_trust`` around the linearization inputs (the shifted
+previous plan): the LTV model is only local, and without it the QP exploits its error in the
+steering (see :attr:`racepaper.params.LMPCParams.u_trust`).  The QP is built once
 for its fixed size (OSQP); each step updates the matrix values and vectors.  A failed solve
 applies the previous plan shifted, then braking, and is counted.
 """
@@ -262,13 +265,20 @@ class LMPC:
         self.qp = SparseQP(self._P, q, A0, lo, hi, eps_abs=p.eps, eps_rel=p.eps,
                            max_iter=p.max_iter)
 
-    def _bounds(self, beq, x0):
+    def _bounds(self, beq, x0, ubar=None):
         N, M = self.N, self.n_ss
         lim = self.limits
-        lo = np.concatenate([beq, np.zeros(NX), [1.0], np.zeros(M), np.tile(lim.u_min, N),
+        u_lo, u_hi = np.tile(lim.u_min, N), np.tile(lim.u_max, N)
+        tr = self.params.u_trust
+        if ubar is not None and tr is not None:
+            # trust region around the linearization inputs (the LTV model is only local)
+            ub = np.clip(np.asarray(ubar, float)[:N], lim.u_min, lim.u_max).reshape(-1)
+            r = np.tile(np.asarray(tr, float), N)
+            u_lo, u_hi = np.maximum(u_lo, ub - r), np.minimum(u_hi, ub + r)
+        lo = np.concatenate([beq, np.zeros(NX), [1.0], np.zeros(M), u_lo,
                              np.full(N, lim.vx_min),
                              np.tile([-self.ey_max, -np.inf], N), np.zeros(N)])
-        hi = np.concatenate([beq, np.zeros(NX), [1.0], np.full(M, np.inf), np.tile(lim.u_max, N),
+        hi = np.concatenate([beq, np.zeros(NX), [1.0], np.full(M, np.inf), u_hi,
                              np.full(N, lim.vx_max),
                              np.tile([np.inf, self.ey_max], N), np.full(N, np.inf)])
         return lo, hi
@@ -379,7 +389,7 @@ class LMPC:
             v[self._ss_slices[i]] = -SS[:, i]
         beq = C.reshape(-1).copy()
         beq[:NX] += A[0] @ xr
-        lo, hi = self._bounds(beq, xr)
+        lo, hi = self._bounds(beq, xr, ubar[:N])
         q = np.zeros(self.nz)
         q[self._il:self._il + self.n_ss] = self.params.q_weight * Q
         Rd = np.diag(self.params.R_rate)
