@@ -29,7 +29,7 @@ SEED ?= 0
 DATA_FILES := $(TRACKS:%=data/%/laps.csv)
 
 # Notebooks executed by `make figures`; each writes its figures into figures/.
-FIGURE_NOTEBOOKS := notebooks/01_tracks_and_tracking.ipynb
+FIGURE_NOTEBOOKS := notebooks/01_tracks_and_tracking.ipynb notebooks/02_lmpc.ipynb
 EXECUTED_NOTEBOOKS := $(patsubst notebooks/%.ipynb,$(BUILD)/notebooks/%.ipynb,$(FIGURE_NOTEBOOKS))
 PACKAGE_SOURCES := $(shell find src -name '*.py' 2>/dev/null)
 # Holds the PROFILE of the last `make figures`; rewritten only when PROFILE changes.

@@ -47,3 +47,11 @@ def test_tracking_notebook_writes_its_figures(tmp_path):
     for stem in ("tracks", "tracking_lap"):
         for ext in ("pdf", "png"):
             assert (tmp_path / f"{stem}.{ext}").stat().st_size > 1000
+
+
+def test_lmpc_notebook_writes_its_figures(data_dir, tmp_path):
+    _run("02_lmpc", tmp_path, track_name="l_shape", lap=3, step=20, tracks=["l_shape"],
+         data_dir=str(data_dir), fig_dir=str(tmp_path), profile="smoke")
+    for stem in ("lmpc_illustration", "lmpc_lap_times"):
+        for ext in ("pdf", "png"):
+            assert (tmp_path / f"{stem}.{ext}").stat().st_size > 1000
