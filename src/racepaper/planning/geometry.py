@@ -1,0 +1,378 @@
+"""Geometric part of the overtaking planner (He, Zeng & Sreenath, ICRA 2022, Sec. III).
+
+Three steps, all in Frenet coordinates ``(s, e_y)`` (``e_y`` positive to the left):
+
+1. :func:`in_overtaking_range` -- which opponents the planner must consider, eq. (5) of the
+   paper with the authors' tuning (DESIGN.md section 1): an opponent is in range when it is
+   ahead by at most ``range_ahead_base + range_gamma * |dv_x|`` or behind by at most
+   ``range_behind``; the difference of ``s`` is taken on the lap circle
+   (:meth:`racepaper.track.Track.signed_ds`), so it is right across the finish line.
+2. :func:`homotopy_regions` -- the ``n + 1`` lateral corridors left by ``n`` opponents in range,
+   numbered from the top (``+e_y``, left of everyone) down, as in the paper's Fig. 4.
+3. :func:`region_references` -- one cubic Bezier reference path per region (Fig. 5): start at
+   the ego, end on the time-optimal trajectory at ``s_ego + bezier_dv_gain * max|dv| +
+   bezier_base``, the two inner control points at 1/3 and 2/3 of the way in ``s`` with a common
+   ``e_y`` inside the region.  The control points lie in the region, the curve need not
+   (Fig. 6, the paper's remark): :func:`curve_conflicts` finds the steps where it does not.
+
+With the inner control points at 1/3 and 2/3 of the way the four control points are equally
+spaced in ``s``, so ``s(tau) = s0 + tau (s_end - s0)`` exactly (the cubic in ``tau`` degenerates
+to a linear one): ``s`` is monotone and :func:`bezier_ey_at` inverts it in closed form.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "PlannerParams",
+    "Region",
+    "in_overtaking_range",
+    "homotopy_regions",
+    "bezier_control_points",
+    "bezier_point",
+    "bezier_ey_at",
+    "bezier_reference",
+    "region_references",
+    "curve_conflicts",
+]
+
+
+@dataclass(frozen=True)
+class PlannerParams:
+    """Tuning of the overtaking planner's geometry (authors' code values, DESIGN.md section 1)."""
+
+    range_ahead_base: float = 1.8
+    """epsilon * l [m]: an opponent ahead by at most this (plus the speed term) is in range
+    (4.5 l with l = 0.4 m)."""
+    range_gamma: float = 0.5
+    """gamma [s]: the forward range grows by ``range_gamma * |vx_ego - vx_opp|``."""
+    range_behind: float = 0.4
+    """l [m]: an opponent behind the ego by at most this is in range."""
+    bezier_base: float = 4.0
+    """Fixed part [m] of the Bezier curve's length in ``s``."""
+    bezier_dv_gain: float = 0.5
+    """Speed part [s] of the Bezier length: ``s_end = s_ego + bezier_dv_gain * max|dv| +
+    bezier_base``, ``dv`` the ego's speed minus each opponent's in range."""
+    boundary_fraction: float = 0.8
+    """The top and bottom regions put the inner control points at ``+-boundary_fraction *
+    half_width`` (clipped to ``ey_limit``)."""
+    ey_limit: float = 0.9
+    """Lateral bound [m] of the planner on the ego's centre, ``|e_y| <= ey_limit``."""
+    safety_margin: float = 0.15
+    """Extra clearance [m] added to the footprint in collision checks."""
+    dt: float = 0.1
+    """Step [s] of the planner's horizon."""
+    n_steps: int = 12
+    """N_p: planner horizon, the Bezier path is sampled at steps k = 1..N_p."""
+
+
+@dataclass(frozen=True)
+class Region:
+    """One homotopy region (lateral corridor) between opponents or an opponent and the bound."""
+
+    index: int
+    """0 for the top region (``+e_y`` side, left of every opponent), n for the bottom one."""
+    lo: float
+    """Lower lateral bound [m] of the corridor (``-ey_limit`` or an opponent's left edge)."""
+    hi: float
+    """Upper lateral bound [m] (``+ey_limit`` or an opponent's right edge)."""
+    above: int | None
+    """Index (into the opponents given) of the opponent bounding the region from above,
+    None for the top region."""
+    below: int | None
+    """Index of the opponent bounding the region from below, None for the bottom region."""
+    feasible_width: bool
+    """``hi - lo >= width``: the car fits in the corridor (a narrower one is kept, the
+    trajectory optimization decides)."""
+
+
+def in_overtaking_range(s_ego, vx_ego, s_opp, vx_opp, track, params: PlannerParams | None = None):
+    """Which opponents are in the ego's range of overtaking, eq. (5) of the paper.
+
+    ``-range_behind <= ds <= range_ahead_base + range_gamma * |vx_ego - vx_opp|`` with
+    ``ds = track.signed_ds(s_opp, s_ego)``, the shortest signed difference on the lap circle.
+
+    Parameters
+    ----------
+    s_ego : float
+        Ego arc length [m] (wrapped or cumulative).
+    vx_ego : float
+        Ego longitudinal speed [m/s].
+    s_opp, vx_opp : array_like, shape (n,)
+        Opponents' arc lengths [m] and speeds [m/s].
+    track : racepaper.track.Track
+        The track (its lap length is used).
+    params : PlannerParams, optional
+        Range tuning; defaults to ``PlannerParams()``.
+
+    Returns
+    -------
+    numpy.ndarray of bool, shape (n,)
+        True where the opponent is in range (bounds included).
+    """
+    p = params or PlannerParams()
+    s_opp = np.atleast_1d(np.asarray(s_opp, dtype=float))
+    vx_opp = np.broadcast_to(np.asarray(vx_opp, dtype=float), s_opp.shape)
+    ds = np.asarray(track.signed_ds(s_opp, float(s_ego)), dtype=float)
+    ahead = p.range_ahead_base + p.range_gamma * np.abs(float(vx_ego) - vx_opp)
+    return (ds >= -p.range_behind) & (ds <= ahead)
+
+
+def homotopy_regions(ey_opps, track_half_width: float, ey_limit: float, width: float) -> list[Region]:
+    """The ``n + 1`` lateral corridors left by ``n`` opponents, from the top down.
+
+    The opponents are sorted by ``e_y`` descending (the paper numbers the top one first, stable
+    for ties).  Region 0 runs from the top opponent's left edge ``ey + width / 2`` to
+    ``+bound``, region ``j`` (``0 < j < n``) from opponent ``j``'s left edge to opponent
+    ``j - 1``'s right edge, region ``n`` from ``-bound`` to the bottom opponent's right edge
+    ``ey - width / 2``; ``bound = min(ey_limit, track_half_width)``.  A corridor narrower than the
+    car (even with ``hi < lo``) is kept and flagged by ``feasible_width``.
+
+    Parameters
+    ----------
+    ey_opps : array_like, shape (n,)
+        Lateral offsets [m] of the opponents in range, any order.
+    track_half_width : float
+        Half width of the track [m].
+    ey_limit : float
+        The planner's lateral bound [m] on the ego's centre.
+    width : float
+        Vehicle width d [m] (opponents and ego alike).
+
+    Returns
+    -------
+    list of Region
+        ``n + 1`` regions, ``regions[j].index == j``, top (+e_y) first.
+    """
+    ey = np.atleast_1d(np.asarray(ey_opps, dtype=float)).reshape(-1)
+    bound = min(float(ey_limit), float(track_half_width))
+    half = 0.5 * float(width)
+    order = np.argsort(-ey, kind="stable")
+    his = np.concatenate(([bound], ey[order] - half))  # upper bound of region j
+    los = np.concatenate((ey[order] + half, [-bound]))  # lower bound of region j
+    above = [None, *(int(i) for i in order)]
+    below = [*(int(i) for i in order), None]
+    return [
+        Region(index=j, lo=float(los[j]), hi=float(his[j]), above=above[j], below=below[j],
+               feasible_width=bool(his[j] - los[j] >= width))
+        for j in range(len(order) + 1)
+    ]
+
+
+def bezier_control_points(s0: float, ey0: float, s_end: float, ey_end: float, ey_mid: float) -> np.ndarray:
+    """The four control points of a region's reference path.
+
+    Parameters
+    ----------
+    s0, ey0 : float
+        Start point (the ego) [m].
+    s_end, ey_end : float
+        End point (on the time-optimal trajectory) [m]; ``s_end > s0``.
+    ey_mid : float
+        Common lateral offset [m] of the two inner control points.
+
+    Returns
+    -------
+    numpy.ndarray, shape (4, 2)
+        Rows ``(s, e_y)``: ``P0 = (s0, ey0)``, ``P1 = (s0 + (s_end - s0) / 3, ey_mid)``,
+        ``P2 = (s0 + 2 (s_end - s0) / 3, ey_mid)``, ``P3 = (s_end, ey_end)``.
+
+    Raises
+    ------
+    ValueError
+        If ``s_end <= s0`` (the curve must advance along the track).
+    """
+    if not s_end > s0:
+        raise ValueError(f"s_end = {s_end!r} must exceed s0 = {s0!r}")
+    L = s_end - s0
+    return np.array([[s0, ey0], [s0 + L / 3.0, ey_mid], [s0 + 2.0 * L / 3.0, ey_mid], [s_end, ey_end]],
+                    dtype=float)
+
+
+def bezier_point(tau, ctrl) -> tuple[np.ndarray, np.ndarray]:
+    """Evaluate the cubic Bezier curve of control points ``ctrl`` at parameters ``tau``.
+
+    Parameters
+    ----------
+    tau : array_like
+        Curve parameters in ``[0, 1]``.
+    ctrl : array_like, shape (4, 2)
+        Control points ``(s, e_y)``.
+
+    Returns
+    -------
+    s, ey : numpy.ndarray
+        Points of the curve, shaped like ``tau``.
+    """
+    t = np.asarray(tau, dtype=float)
+    c = np.asarray(ctrl, dtype=float)
+    u = 1.0 - t
+    b = np.stack([u**3, 3.0 * u**2 * t, 3.0 * u * t**2, t**3], axis=-1)  # Bernstein basis
+    pts = b @ c
+    return pts[..., 0], pts[..., 1]
+
+
+def bezier_ey_at(s_query, s0: float, ey0: float, s_end: float, ey_end: float, ey_mid: float) -> np.ndarray:
+    """Lateral offset of the reference curve at given arc lengths.
+
+    With equally spaced control points ``s(tau) = s0 + tau (s_end - s0)``, so
+    ``tau = (s - s0) / (s_end - s0)``; queries beyond ``s_end`` give ``ey_end``, before ``s0``
+    give ``ey0``.
+
+    Parameters
+    ----------
+    s_query : array_like
+        Arc lengths [m], in the same (cumulative) frame as ``s0`` and ``s_end``.
+    s0, ey0, s_end, ey_end, ey_mid : float
+        As in :func:`bezier_control_points`.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``e_y`` [m], shaped like ``s_query``.
+    """
+    ctrl = bezier_control_points(s0, ey0, s_end, ey_end, ey_mid)
+    tau = np.clip((np.asarray(s_query, dtype=float) - s0) / (s_end - s0), 0.0, 1.0)
+    return bezier_point(tau, ctrl)[1]
+
+
+def bezier_reference(s0: float, ey0: float, s_end: float, ey_end: float, ey_mid: float,
+                     n=12) -> tuple[np.ndarray, np.ndarray]:
+    """Sample the reference curve.
+
+    Parameters
+    ----------
+    s0, ey0, s_end, ey_end, ey_mid : float
+        As in :func:`bezier_control_points`.
+    n : int or array_like, optional
+        An int: that many points evenly spaced in ``s`` from ``s0`` to ``s_end`` (both included,
+        ``n >= 2``).  An array: the arc lengths to sample at (see :func:`bezier_ey_at`).
+        Default 12.
+
+    Returns
+    -------
+    s, ey : numpy.ndarray
+        Arc lengths and lateral offsets [m] of the samples.
+    """
+    if np.ndim(n) == 0 and isinstance(n, (int, np.integer)):
+        if n < 2:
+            raise ValueError(f"n = {n!r} samples: need at least 2")
+        ctrl = bezier_control_points(s0, ey0, s_end, ey_end, ey_mid)
+        return bezier_point(np.linspace(0.0, 1.0, int(n)), ctrl)
+    s = np.asarray(n, dtype=float)
+    return s, bezier_ey_at(s, s0, ey0, s_end, ey_end, ey_mid)
+
+
+def region_references(s_ego: float, ey_ego: float, vx_ego: float, opps, time_optimal_ey_at: Callable,
+                      track, params: PlannerParams | None = None, width: float = 0.2) -> list[dict]:
+    """Reference path of every homotopy region for the opponents in range.
+
+    Parameters
+    ----------
+    s_ego, ey_ego, vx_ego : float
+        Ego arc length (cumulative) [m], lateral offset [m] and speed [m/s].
+    opps : array_like, shape (n, 3)
+        ``(s, e_y, vx)`` of the opponents in range (see :func:`in_overtaking_range`; not
+        filtered here).  Their ``s`` is brought next to ``s_ego`` on the lap circle
+        (``s_ego + signed_ds``).
+    time_optimal_ey_at : callable
+        ``f(s) -> e_y`` of the time-optimal (LMPC) trajectory; called once with the wrapped
+        ``s_end`` in ``[0, lap_length)``.
+    track : racepaper.track.Track
+        The track.
+    params : PlannerParams, optional
+        Defaults to ``PlannerParams()``.
+    width : float, optional
+        Vehicle width d [m]. Default 0.2.
+
+    Returns
+    -------
+    list of dict
+        One per region, top first, with keys ``region`` (int), ``lo``, ``hi`` (float),
+        ``above``, ``below`` (bounding opponents' row indices or None), ``feasible_width``
+        (bool), ``control_points`` ((4, 2) array), ``s_end``, ``ey_mid`` (float), ``k``
+        (steps 1..N_p), ``t`` (``k dt`` [s]), ``s`` (constant-speed guess
+        ``s_ego + vx_ego k dt``, the paper's ``s_{c_k}``) and ``ey`` (the curve at ``s``).
+
+    Notes
+    -----
+    ``s_end = s_ego + bezier_dv_gain * max|vx_ego - vx_i| + bezier_base`` (``dv = 0`` with no
+    opponent); ``ey_end`` is the time-optimal ``e_y`` there, clipped to ``+-ey_limit``.  Inner
+    control points: ``+boundary_fraction * half_width`` for the top region,
+    ``-boundary_fraction * half_width`` for the bottom one (clipped to ``ey_limit``), the
+    midpoint of the two bounding opponents' ``e_y`` in between; with no opponent the single
+    region's inner points take ``ey_end``.
+    """
+    p = params or PlannerParams()
+    o = np.asarray(opps, dtype=float).reshape(-1, 3)
+    n = o.shape[0]
+    s_ego = float(s_ego)
+    dv = np.abs(float(vx_ego) - o[:, 2])
+    s_end = s_ego + p.bezier_dv_gain * (float(dv.max()) if n else 0.0) + p.bezier_base
+    ey_end = float(np.clip(time_optimal_ey_at(track.wrap(s_end)), -p.ey_limit, p.ey_limit))
+    ey_bnd = min(p.boundary_fraction * track.half_width, p.ey_limit)
+    k = np.arange(1, p.n_steps + 1)
+    t = k * p.dt
+    s_k = s_ego + float(vx_ego) * t
+    out = []
+    for reg in homotopy_regions(o[:, 1], track.half_width, p.ey_limit, width):
+        if reg.above is None and reg.below is None:
+            ey_mid = ey_end
+        elif reg.above is None:
+            ey_mid = ey_bnd
+        elif reg.below is None:
+            ey_mid = -ey_bnd
+        else:
+            ey_mid = 0.5 * (o[reg.above, 1] + o[reg.below, 1])
+        ctrl = bezier_control_points(s_ego, float(ey_ego), s_end, ey_end, float(ey_mid))
+        out.append({
+            "region": reg.index, "lo": reg.lo, "hi": reg.hi, "above": reg.above, "below": reg.below,
+            "feasible_width": reg.feasible_width, "control_points": ctrl, "s_end": s_end,
+            "ey_mid": float(ey_mid), "k": k, "t": t, "s": s_k,
+            "ey": bezier_ey_at(s_k, s_ego, float(ey_ego), s_end, ey_end, float(ey_mid)),
+        })
+    return out
+
+
+def curve_conflicts(ref: dict, opps, length: float, width: float, margin: float = 0.15,
+                    track=None) -> np.ndarray:
+    """Steps where a sampled reference path enters an opponent's footprint plus margin.
+
+    Opponent ``i`` is at ``s_i + vx_i t_k`` and ``e_y,i`` at step ``k`` (constant speed, the
+    paper's setup).  Step ``k`` conflicts when, for some opponent,
+    ``|s_k - s_i(t_k)| < length + margin`` and ``|e_y,k - e_y,i| < width + margin`` (the two
+    ``length x width`` boxes, each grown by ``margin / 2``, overlap).
+
+    Parameters
+    ----------
+    ref : dict
+        One entry of :func:`region_references` (keys ``k``, ``t``, ``s``, ``ey``).
+    opps : array_like, shape (n, 3)
+        ``(s, e_y, vx)`` of the opponents at the planning time.
+    length, width : float
+        Vehicle length l and width d [m].
+    margin : float, optional
+        Safety margin [m]. Default 0.15 (``PlannerParams.safety_margin``).
+    track : racepaper.track.Track, optional
+        If given, ``s`` differences are taken on the lap circle; otherwise plain differences.
+
+    Returns
+    -------
+    numpy.ndarray of int
+        The conflicting steps ``k`` (values of ``ref["k"]``), ascending; empty if none.
+    """
+    o = np.asarray(opps, dtype=float).reshape(-1, 3)
+    k = np.asarray(ref["k"])
+    if o.shape[0] == 0:
+        return k[:0]
+    t = np.asarray(ref["t"], dtype=float)[:, None]
+    s_opp = o[None, :, 0] + o[None, :, 2] * t  # (N, n)
+    s_ref = np.asarray(ref["s"], dtype=float)[:, None]
+    ds = track.signed_ds(s_opp, s_ref) if track is not None else s_opp - s_ref
+    dey = np.asarray(ref["ey"], dtype=float)[:, None] - o[None, :, 1]
+    hit = (np.abs(ds) < length + margin) & (np.abs(dey) < width + margin)
+    return k[hit.any(axis=1)]

@@ -1,0 +1,199 @@
+"""Geometry of the overtaking planner: range (eq. (5)), homotopy regions, Bezier references."""
+
+import numpy as np
+import pytest
+
+from racepaper.planning.geometry import (
+    PlannerParams,
+    bezier_control_points,
+    bezier_ey_at,
+    bezier_point,
+    bezier_reference,
+    curve_conflicts,
+    homotopy_regions,
+    in_overtaking_range,
+    region_references,
+)
+from racepaper.track import Track
+
+P = PlannerParams()
+L_CAR, W_CAR = 0.4, 0.2  # VehicleParams.length, .width
+
+
+@pytest.fixture(scope="module")
+def track():
+    return Track.from_name("l_shape")
+
+
+# ------------------------------------------------------------------ overtaking range
+def test_range_limits_exact_at_boundaries(track):
+    s_ego, vx_ego, vx_opp = 5.0, 2.0, 1.0
+    ahead = P.range_ahead_base + P.range_gamma * abs(vx_ego - vx_opp)  # 2.3 m
+    eps = 1e-12
+    s_opp = s_ego + np.array([ahead - eps, ahead + eps, -P.range_behind + eps, -P.range_behind - eps])
+    got = in_overtaking_range(s_ego, vx_ego, s_opp, vx_opp, track, P)
+    assert got.dtype == bool and got.shape == (4,)
+    np.testing.assert_array_equal(got, [True, False, True, False])
+
+
+def test_range_grows_with_speed_difference(track):
+    s_ego = 3.0
+    s_opp = s_ego + 2.5  # beyond 1.8 m, within 1.8 + 0.5 |dv| when |dv| >= 1.4 m/s
+    vx_opp = np.array([3.0, 2.0, 1.6, 1.5, 4.5])  # |dv| = 0, 1, 1.4, 1.5, 1.5 (faster opponent too)
+    got = in_overtaking_range(3.0, 3.0, np.full(5, s_opp), vx_opp, track, P)
+    np.testing.assert_array_equal(got, [False, False, True, True, True])
+
+
+def test_range_wraps_across_finish_line(track):
+    L = track.lap_length
+    # ego just before the line, opponent just after it: ds = +1.0, in range
+    assert in_overtaking_range(L - 0.5, 1.0, [0.5], [1.0], track, P).tolist() == [True]
+    # cumulative s of a later lap gives the same answer
+    assert in_overtaking_range(3 * L - 0.5, 1.0, [2 * L + 0.5], [1.0], track, P).tolist() == [True]
+    # opponent just before the line, ego after it: 1.0 m behind, out of range (behind <= 0.4)
+    assert in_overtaking_range(0.5, 1.0, [L - 0.5], [1.0], track, P).tolist() == [False]
+    # half a lap away is never in range
+    assert in_overtaking_range(0.0, 1.0, [0.5 * L], [1.0], track, P).tolist() == [False]
+
+
+# ------------------------------------------------------------------ homotopy regions
+def test_regions_no_opponent():
+    regs = homotopy_regions([], 1.0, 0.9, W_CAR)
+    assert len(regs) == 1
+    r = regs[0]
+    assert (r.index, r.lo, r.hi, r.above, r.below, r.feasible_width) == (0, -0.9, 0.9, None, None, True)
+
+
+def test_regions_two_opponents_top_to_bottom():
+    # given bottom-first, opponent 0 at -0.3 and opponent 1 at +0.5: the top one is opponent 1
+    regs = homotopy_regions([-0.3, 0.5], 1.0, 0.9, W_CAR)
+    assert [r.index for r in regs] == [0, 1, 2]
+    bounds = np.array([(r.lo, r.hi) for r in regs])
+    np.testing.assert_allclose(bounds, [[0.6, 0.9], [-0.2, 0.4], [-0.9, -0.4]], atol=1e-12)
+    assert [(r.above, r.below) for r in regs] == [(None, 1), (1, 0), (0, None)]
+    assert [r.feasible_width for r in regs] == [True, True, True]
+
+
+def test_regions_narrow_corridor_kept_and_flagged():
+    regs = homotopy_regions([0.75, 0.0, -0.15], 1.0, 0.9, W_CAR)
+    assert len(regs) == 4
+    # top: [0.85, 0.9] (0.05 wide); between 0 and -0.15: [0.05, -0.05] (negative width)
+    assert [r.feasible_width for r in regs] == [False, True, False, True]
+    assert regs[2].hi < regs[2].lo
+
+
+# ------------------------------------------------------------------ Bezier curve
+CASE = dict(s0=2.0, ey0=-0.6, s_end=7.3, ey_end=0.25, ey_mid=0.7)
+
+
+def test_bezier_endpoints_exact():
+    s, ey = bezier_reference(**CASE, n=12)
+    assert s.shape == ey.shape == (12,)
+    assert (s[0], ey[0]) == (CASE["s0"], CASE["ey0"])
+    assert (s[-1], ey[-1]) == (CASE["s_end"], CASE["ey_end"])
+    ctrl = bezier_control_points(**CASE)
+    np.testing.assert_allclose(ctrl[:, 0], [2.0, 2.0 + 5.3 / 3, 2.0 + 2 * 5.3 / 3, 7.3], rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(ctrl[:, 1], [-0.6, 0.7, 0.7, 0.25])
+
+
+def test_bezier_ey_at_inverts_parametric_curve():
+    rng = np.random.default_rng(7)
+    tau = rng.uniform(0.0, 1.0, 50)
+    s, ey = bezier_point(tau, bezier_control_points(**CASE))
+    np.testing.assert_allclose(bezier_ey_at(s, **CASE), ey, rtol=0, atol=1e-9)
+    # array queries through bezier_reference, and the clamping beyond the ends
+    s2, ey2 = bezier_reference(**CASE, n=s)
+    np.testing.assert_allclose(ey2, ey, rtol=0, atol=1e-9)
+    assert bezier_ey_at(np.array([CASE["s_end"] + 3.0]), **CASE)[0] == CASE["ey_end"]
+    assert bezier_ey_at(np.array([CASE["s0"] - 1.0]), **CASE)[0] == CASE["ey0"]
+
+
+def test_bezier_convex_hull_and_monotone_s():
+    s, ey = bezier_reference(**CASE, n=2001)
+    ctrl_ey = bezier_control_points(**CASE)[:, 1]
+    assert ey.min() >= ctrl_ey.min() - 1e-12 and ey.max() <= ctrl_ey.max() + 1e-12
+    assert np.all(np.diff(s) > 0)
+    # the curve is not trivially flat: it rises well above both end points towards ey_mid
+    assert ey.max() > max(CASE["ey0"], CASE["ey_end"]) + 0.2
+
+
+def test_bezier_rejects_backward_curve():
+    with pytest.raises(ValueError, match="s_end"):
+        bezier_control_points(1.0, 0.0, 1.0, 0.0, 0.0)
+
+
+# ------------------------------------------------------------------ region references
+def test_region_references_control_points_and_samples(track):
+    s_ego, ey_ego, vx_ego = 10.0, 0.0, 2.5
+    opps = np.array([[11.0, 0.5, 1.0], [11.5, -0.3, 1.5]])
+    refs = region_references(s_ego, ey_ego, vx_ego, opps, lambda s: 0.3, track, P, width=W_CAR)
+    assert [r["region"] for r in refs] == [0, 1, 2]
+    s_end = s_ego + P.bezier_dv_gain * 1.5 + P.bezier_base
+    np.testing.assert_allclose([r["ey_mid"] for r in refs], [0.8, 0.1, -0.8], atol=1e-12)
+    k = np.arange(1, 13)
+    for r in refs:
+        c = r["control_points"]
+        assert c[0, 0] == s_ego and c[0, 1] == ey_ego
+        assert abs(c[3, 0] - s_end) < 1e-12 and c[3, 1] == 0.3
+        np.testing.assert_allclose(r["s"], s_ego + vx_ego * 0.1 * k, atol=1e-12)
+        np.testing.assert_allclose(r["ey"], bezier_ey_at(r["s"], s_ego, ey_ego, s_end, 0.3, r["ey_mid"]),
+                                   atol=1e-12)
+        # inner control points inside the region's corridor here
+        assert r["lo"] <= c[1, 1] <= r["hi"]
+
+
+def test_region_references_end_point_wraps(track):
+    L = track.lap_length
+    seen = []
+
+    def f(s):
+        seen.append(s)
+        return 2.0  # clipped to ey_limit
+
+    refs = region_references(L - 1.0, 0.0, 2.0, np.empty((0, 3)), f, track, P, width=W_CAR)
+    assert len(refs) == 1 and len(seen) == 1
+    assert 0.0 <= seen[0] < L and abs(seen[0] - (P.bezier_base - 1.0)) < 1e-9
+    assert refs[0]["control_points"][3, 1] == P.ey_limit
+
+
+# ------------------------------------------------------------------ corner case (paper Fig. 6)
+def test_corner_case_control_points_clear_but_curve_conflicts(track):
+    s_ego, ey_ego, vx_ego = 5.0, -0.7, 3.0
+    opp = np.array([[5.6, 0.1, 1.0]])  # just ahead, slower, to the ego's left
+    assert in_overtaking_range(s_ego, vx_ego, opp[:, 0], opp[:, 2], track, P).all()
+    refs = region_references(s_ego, ey_ego, vx_ego, opp, lambda s: 0.5, track, P, width=W_CAR)
+    top = refs[0]
+    assert top["region"] == 0 and top["below"] == 0
+    clearance = W_CAR + P.safety_margin
+    # every control point clears the opponent laterally ...
+    assert np.all(np.abs(top["control_points"][:, 1] - opp[0, 1]) >= clearance)
+    # ... but the curve crosses its lane while passing it
+    steps = curve_conflicts(top, opp, L_CAR, W_CAR, P.safety_margin, track=track)
+    assert steps.size > 0
+    # at the step where the ego reaches the opponent's s (k = 3: 5.0 + 0.9 = 5.6 + 0.3) the curve
+    # is closer than one car width to the opponent's centre line: the boxes overlap
+    s_opp_k = opp[0, 0] + opp[0, 2] * top["t"]
+    i = int(np.argmin(np.abs(top["s"] - s_opp_k)))
+    assert top["k"][i] == 3 and top["k"][i] in steps
+    assert abs(top["ey"][i] - opp[0, 1]) < W_CAR
+    # the conflict is only while passing: it has cleared the lane at the end of the horizon
+    assert steps.max() < top["k"][-1]
+
+
+def test_curve_conflicts_none_when_already_on_the_side(track):
+    opp = np.array([[5.6, 0.1, 1.0]])
+    refs = region_references(5.0, 0.7, 3.0, opp, lambda s: 0.5, track, P, width=W_CAR)
+    assert curve_conflicts(refs[0], opp, L_CAR, W_CAR, P.safety_margin, track=track).size == 0
+    # the bottom region from the left side does cross the opponent
+    assert curve_conflicts(refs[1], opp, L_CAR, W_CAR, P.safety_margin, track=track).size > 0
+    assert curve_conflicts(refs[0], np.empty((0, 3)), L_CAR, W_CAR).size == 0
+
+
+def test_curve_conflicts_footprint_limits():
+    # hand-made reference: three steps at the opponent's e_y, the opponent at rest at s = 0
+    ref = {"k": np.array([1, 2, 3]), "t": np.array([0.1, 0.2, 0.3]),
+           "s": np.array([-0.56, 0.54, 0.0]), "ey": np.array([0.0, 0.0, 0.34])}
+    opp = np.array([[0.0, 0.0, 0.0]])
+    # |ds| = 0.56 > l + margin = 0.55 (clear), 0.54 < 0.55 (hit), |dey| = 0.34 < d + margin (hit)
+    np.testing.assert_array_equal(curve_conflicts(ref, opp, L_CAR, W_CAR, 0.15), [2, 3])
+    np.testing.assert_array_equal(curve_conflicts(ref, opp, L_CAR, W_CAR, 0.13), [])
