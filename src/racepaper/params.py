@@ -209,3 +209,32 @@ class LMPCParams:
     """OSQP tolerance."""
     max_iter: int = 4000
     """OSQP iteration cap."""
+
+
+@dataclass(frozen=True)
+class PlannerParams:
+    """Tuning of the overtaking planner's geometry (authors' code values, DESIGN.md section 1)."""
+
+    range_ahead_base: float = 1.8
+    """epsilon * l [m]: an opponent ahead by at most this (plus the speed term) is in range
+    (4.5 l with l = 0.4 m)."""
+    range_gamma: float = 0.5
+    """gamma [s]: the forward range grows by ``range_gamma * |vx_ego - vx_opp|``."""
+    range_behind: float = 0.4
+    """l [m]: an opponent behind the ego by at most this is in range."""
+    bezier_base: float = 4.0
+    """Fixed part [m] of the Bezier curve's length in ``s``."""
+    bezier_dv_gain: float = 0.5
+    """Speed part [s] of the Bezier length: ``s_end = s_ego + bezier_dv_gain * max|dv| +
+    bezier_base``, ``dv`` the ego's speed minus each opponent's in range."""
+    boundary_fraction: float = 0.8
+    """The top and bottom regions put the inner control points at ``+-boundary_fraction *
+    half_width`` (clipped to ``ey_limit``)."""
+    ey_limit: float = 0.9
+    """Lateral bound [m] of the planner on the ego's centre, ``|e_y| <= ey_limit``."""
+    safety_margin: float = 0.15
+    """Extra clearance [m] added to the footprint in collision checks."""
+    dt: float = 0.1
+    """Step [s] of the planner's horizon."""
+    n_steps: int = 12
+    """N_p: planner horizon, the Bezier path is sampled at steps k = 1..N_p."""

@@ -104,16 +104,6 @@ class LMPC:
         if self._since_cross <= self.N + int(self.params.n_points) + 6:
             self._refresh_laps()
 
-    def observe_log(self, ego) -> None:
-        """Store every step of an ego log (a DataFrame with the state and input columns)."""
-        from ..params import INPUT_NAMES, STATE_NAMES
-        rows = ego[~ego["mode"].isin(["done", "timeout"])]
-        for xr, ur in zip(rows[list(STATE_NAMES)].to_numpy(float),
-                          rows[list(INPUT_NAMES)].to_numpy(float)):
-            self._hist_x.append(xr)
-            self._hist_u.append(ur)
-        self._refresh_laps()
-
     def _refresh_laps(self, s_now: float | None = None) -> None:
         """(Re)build the lap views: completed laps and their extensions past the finish.
 
@@ -146,12 +136,6 @@ class LMPC:
     def ready(self) -> bool:
         """True once ``k`` complete laps are stored."""
         return len(self.laps) >= int(self.params.n_laps)
-
-    def lap_table(self):
-        """Lap index and lap time of every stored complete lap (time = steps x dt)."""
-        import pandas as pd
-        return pd.DataFrame({"lap": [l.lap for l in self.laps],
-                             "lap_time": [l.lap_steps * self.dt for l in self.laps]})
 
     # ------------------------------------------------------------------ QP structure
     def _build_qp(self) -> None:
