@@ -147,3 +147,9 @@ def test_inputs_stay_in_the_trust_region(offline, tracks, model):
         if ubar is not None:
             assert np.all(np.abs(act.u - ubar) <= tr + 2e-3)
     assert lm.params.u_trust is not None
+
+
+def test_enough_tracking_laps_for_a_larger_safe_set(tracks, model):
+    d = collect_laps(tracks["l_shape"], 1, np.random.default_rng(2), model=model, progress=False,
+                     lmpc_params=LMPCParams(n_laps=3))
+    assert list(d.lap_times["controller"]) == ["pid", "mpc", "mpc", "lmpc"]

@@ -68,6 +68,9 @@ def collect_laps(track, n_lmpc_laps: int, rng: np.random.Generator, tracking_spe
                  model: VehicleModel | None = None, progress: bool = True) -> OfflineData:
     """Run the tracking laps then ``n_lmpc_laps`` LMPC laps and return every lap's data.
 
+    The tracking laps are one PID lap and as many LTI-MPC laps as make ``k = lmpc_params.n_laps``
+    laps in all (at least one), so the LMPC's safe set is full from its first step.
+
     Parameters
     ----------
     track : racepaper.track.Track
@@ -100,9 +103,11 @@ def collect_laps(track, n_lmpc_laps: int, rng: np.random.Generator, tracking_spe
     lmpc = LMPC(track, lmpc_params, config.limits, model)
     pid = PIDController(PIDParams(v_target=tracking_speed), config.limits)
     mpc = TrackingMPC(track, TrackingMPCParams(v_target=tracking_speed), config.limits, model)
-    sched = LapSchedule(track, [pid, mpc, lmpc], learner=lmpc)
+    # one PID lap, then LTI-MPC laps until the LMPC has its k laps of data (2 by default)
+    n_tracking = max(2, int(lmpc.params.n_laps))
+    sched = LapSchedule(track, [pid] + [mpc] * (n_tracking - 1) + [lmpc], learner=lmpc)
     sim = Simulator(track, config, rng=rng, model=model)
-    n_laps = 2 + int(n_lmpc_laps)
+    n_laps = n_tracking + int(n_lmpc_laps)
     res = run_closed_loop(sim, sched, np.zeros(6), n_laps=n_laps, t_max=120.0 * n_laps,
                           progress=progress)
     if res.status != "ok":
