@@ -153,3 +153,12 @@ def test_enough_tracking_laps_for_a_larger_safe_set(tracks, model):
     d = collect_laps(tracks["l_shape"], 1, np.random.default_rng(2), model=model, progress=False,
                      lmpc_params=LMPCParams(n_laps=3))
     assert list(d.lap_times["controller"]) == ["pid", "mpc", "mpc", "lmpc"]
+
+
+def test_data_identified_rows_solve(offline, tracks, model):
+    # the paper's eq. (4) option: (vx, vy, wz) rows from the stored data nearest each point
+    track = tracks["l_shape"]
+    lm = lmpc_from_data(track, offline, LMPCParams(data_model=True), model=model)
+    x, res = _solve_at(lm, offline, track, 3, 20)
+    assert res.success, res.status
+    assert lm.n_data_fallback < lm.N          # most points found data near them

@@ -66,3 +66,10 @@ def test_one_step_error_on_vehicle_data(tracks, model):
     # noise alone puts a floor of about 0.5 * 0.01 on vx and vy and 0.5 * 0.005 on wz
     assert err_lti[0] < 0.02 and err_lti[5] < 0.01
     assert err_loc[0] <= err_lti[0] * 1.5
+
+
+def test_local_fit_reports_no_data_near_a_far_query(rng):
+    A, B, C, X, U, Xn = _random_system(rng)
+    far = X[0] + 100.0
+    assert identify_local(far, U[0], X, U, Xn, n_neighbors=30, max_distance=3.0) is None
+    assert identify_local(X[0], U[0], X, U, Xn, n_neighbors=30, max_distance=1e3) is not None

@@ -71,7 +71,8 @@ def identify_lti(X, U, Xnext, affine: bool = True, ridge: float = 0.0) -> Linear
 
 
 def identify_local(x_query, u_query, X, U, Xnext, n_neighbors: int = 40, scale=None,
-                   affine: bool = True, ridge: float = 1e-6, exclude=()) -> LinearModel:
+                   affine: bool = True, ridge: float = 1e-6, exclude=(),
+                   max_distance: float | None = None) -> LinearModel | None:
     """Local affine model from the ``n_neighbors`` data points nearest ``(x_query, u_query)``.
 
     Distances are measured in the space of ``[x, u]`` divided by ``scale`` (default: the data's
@@ -80,11 +81,12 @@ def identify_local(x_query, u_query, X, U, Xnext, n_neighbors: int = 40, scale=N
     by an Epanechnikov kernel of bandwidth equal to the largest selected distance.  With fewer
     points than ``n_neighbors`` all the data are used; with fewer than the number of
     parameters the ``ridge`` term keeps the fit defined (it degrades towards ``A = 0``), so
-    the caller should check ``len(X)``.
+    the caller should check ``len(X)``.  With ``max_distance``, returns None when the farthest
+    selected neighbour is farther than that (in scaled units): no data near the query.
 
     Returns
     -------
-    LinearModel
+    LinearModel or None
     """
     X, U, Xn = _check(X, U, Xnext)
     z = np.hstack([X, U])
@@ -97,6 +99,8 @@ def identify_local(x_query, u_query, X, U, Xnext, n_neighbors: int = 40, scale=N
     d = np.linalg.norm(((z - zq) / scale)[:, mask], axis=1)
     k = min(int(n_neighbors), len(d))
     idx = np.argpartition(d, k - 1)[:k] if k < len(d) else np.arange(len(d))
+    if max_distance is not None and d[idx].max() > max_distance:
+        return None
     h = max(d[idx].max(), 1e-9) * 1.0001
     w = np.maximum(1.0 - (d[idx] / h) ** 2, 1e-3)
     return _solve(X[idx], U[idx], Xn[idx], w, affine, ridge)

@@ -305,21 +305,14 @@ class LMPC:
         if len(Xd) < 4 * (3 + NU + 1):
             self.n_data_fallback += 1
             return A, B, C
-        feat = np.hstack([Xd[:, :3], Ud])
-        scale = feat.std(axis=0)
-        scale = np.where(scale > 1e-6, scale, 1.0)
-        fz = feat / scale
+        scale = np.hstack([Xd[:, :3], Ud]).std(axis=0)
         for k in range(self.N):
-            zq = np.concatenate([xbar[k, :3], ubar[k]]) / scale
-            d = np.linalg.norm(fz - zq, axis=1)
-            nn = min(int(self.params.n_neighbors), len(d))
-            idx = np.argpartition(d, nn - 1)[:nn]
-            h = d[idx].max()
-            if h > 3.0:               # no data near this point: keep the exact rows
+            loc = identify_local(xbar[k, :3], ubar[k], Xd[:, :3], Ud, Xn[:, :3],
+                                 n_neighbors=int(self.params.n_neighbors), scale=scale,
+                                 ridge=1e-6, max_distance=3.0)
+            if loc is None:           # no data near this point: keep the exact rows
                 self.n_data_fallback += 1
                 continue
-            loc = identify_local(xbar[k, :3], ubar[k], Xd[idx, :3], Ud[idx], Xn[idx, :3],
-                                 n_neighbors=nn, scale=scale, ridge=1e-6)
             A[k, :3, :] = 0.0
             A[k, :3, :3] = loc.A
             B[k, :3, :] = loc.B
