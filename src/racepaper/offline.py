@@ -155,8 +155,12 @@ def load_offline(data_dir, track_name: str) -> OfflineData:
 
 
 def lmpc_from_data(track, data: OfflineData, params: LMPCParams | None = None,
-                   model: VehicleModel | None = None, limits=None) -> LMPC:
-    """An LMPC whose safe set holds the stored laps (``s`` made cumulative again)."""
+                   model: VehicleModel | None = None, limits=None, learning: bool = True) -> LMPC:
+    """An LMPC whose safe set holds the stored laps (``s`` made cumulative again).
+
+    With ``learning=False`` the safe set stays these laps (racing on the offline data, as in
+    the paper); the steps driven are not stored.
+    """
     lmpc = LMPC(track, params, limits, model)
     laps = data.laps.sort_values(["lap", "step"])
     X = laps[list(STATE_NAMES)].to_numpy(float).copy()
@@ -165,4 +169,5 @@ def lmpc_from_data(track, data: OfflineData, params: LMPCParams | None = None,
     for x, u in zip(X, U):
         lmpc.observe(x, u)
     lmpc._refresh_laps(s_now=(laps["lap"].max() + 1) * track.lap_length)
+    lmpc.learning = bool(learning)
     return lmpc

@@ -230,11 +230,117 @@ class PlannerParams:
     boundary_fraction: float = 0.8
     """The top and bottom regions put the inner control points at ``+-boundary_fraction *
     half_width`` (clipped to ``ey_limit``)."""
-    ey_limit: float = 0.9
-    """Lateral bound [m] of the planner on the ego's centre, ``|e_y| <= ey_limit``."""
+    ey_limit: float = 0.8
+    """Lateral bound [m] of the planner on the ego's centre, ``|e_y| <= ey_limit``.  The
+    authors use 0.9, which leaves the footprint 0 to 0.06 m from the edge at the heading
+    angles of a pass: measured, plans at 0.9 led to track departures, hence 0.8."""
     safety_margin: float = 0.15
     """Extra clearance [m] added to the footprint in collision checks."""
     dt: float = 0.1
     """Step [s] of the planner's horizon."""
     n_steps: int = 12
     """N_p: planner horizon, the Bezier path is sampled at steps k = 1..N_p."""
+
+    # --- trajectory generation, eq. (7) (one QP per homotopy region)
+    K_d: float = 200.0
+    """Terminal progress weight: the QP minimises ``-K_d (s_N - s_0)``, so driving farther
+    lowers the cost (the paper writes ``p = K_d (s_N - s_0)``; the sign is chosen so that the
+    minimiser advances)."""
+    Q_ref: float = 20.0
+    """Q1: weight on ``(e_y,k - e_y,Bezier(s_ck))^2``, the region's reference path."""
+    Q_opt: float = 2.0
+    """Q2: weight on ``(e_y,k - e_y,T(s_ck))^2``, the time-optimal (LMPC) trajectory."""
+    R_state_rate: tuple[float, float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0, 30.0)
+    """R1: weights on the state change ``x_k - x_{k-1}`` (authors: 30 on e_y)."""
+    R_input_rate: tuple[float, float] = (1.0, 10.0)
+    """R2: weights on the input change ``u_k - u_{k-1}`` (the first against the last input)."""
+    R_input: tuple[float, float] = (0.01, 0.01)
+    """Small input weight that makes the QP strictly convex in ``u``."""
+    vx_max: float = 5.0
+    """The planner's speed bound [m/s] (authors' code)."""
+    vx_cap_margin: float = 0.3
+    """Speed cap along the horizon: ``v_x,k <= v_x,T(s_ck) + vx_cap_margin`` [m/s], the
+    time-optimal lap's speed at the guessed position (the LTI model's linear tyres know no
+    grip limit, so without it the plan enters the hairpin at 4+ m/s).  Relaxed where the
+    car cannot brake down to it in time (``v_x,0 + a_min k dt``), so it is always feasible."""
+    separation_margin: float = 0.3
+    """epsilon of eq. (7) [m]: lateral separation ``|e_y,i - e_y| >= d + epsilon`` whenever the
+    constant-speed guess overlaps opponent i longitudinally, ``|ds| < l + epsilon``.  The
+    authors use 0.15; 0.3 makes the planned lateral gap (0.5 m) exceed the radius
+    ``sqrt(l^2 + d^2) = 0.447`` m of the controller's barrier, so the planned pass does not
+    violate the CBF it is tracked under."""
+    separation_slack_weight: float = 1e3
+    """Quadratic (and 10x that linear) penalty on the separation constraint's slack."""
+    track_slack_weight: float = 1e2
+    """Quadratic (and 10x that linear) penalty on the soft lateral bound ``|e_y| <= ey_limit``.
+    (With the separation slack's 1e3 these keep OSQP at ~175 iterations per region; 1e4 / 1e3
+    took ~750.)"""
+    infeasible_tol: float = 0.02
+    """A candidate whose separation slack exceeds this [m] at some step is *infeasible*: it is
+    selected only if no candidate is feasible."""
+    max_opponents: int = 4
+    """The QPs are built for this many opponents in range (the nearest ones are kept)."""
+    eps: float = 1e-3
+    """OSQP tolerance of the region QPs."""
+    max_iter: int = 4000
+    """OSQP iteration cap of the region QPs."""
+    parallel: str = "sequential"
+    """How the n+1 region QPs are solved: ``"sequential"`` or ``"threads"`` (a persistent
+    thread pool).  Measured in ``make bench`` (``planner_ms_n3`` vs ``planner_ms_n3_threads``):
+    sequential is faster for these ~0.1 ms QPs, hence the default."""
+    # --- selection, eq. (6)
+    K_s: float = 10.0
+    """Selection progress weight: ``J_s = -K_s (s_N - s_0) + ...``."""
+    K_h: float = 100.0
+    """Selection penalty per predicted step and opponent with ``h < 0``, i.e. inside the
+    ellipse ``ds^2 + de_y^2 < l^2 + d^2`` (the authors' form of the separation term)."""
+    switch_penalty: float = 100.0
+    """b: added when a candidate's region differs from the region selected at the last step."""
+
+
+@dataclass(frozen=True)
+class MPCCBFParams:
+    """The overtaking controller: MPC with discrete-time CBF, eq. (8) of the paper."""
+
+    N: int = 10
+    """N_c: controller horizon."""
+    Q: tuple[float, float, float, float, float, float] = (10.0, 0.0, 0.0, 5.0, 0.0, 50.0)
+    """Q~1: weights on the deviation from the planned trajectory (authors' code)."""
+    R: tuple[float, float] = (0.1, 0.1)
+    """Q~2: input weights."""
+    gamma: float = 0.6
+    """CBF rate, ``h(x_{k+1}) >= gamma omega_k h(x_k)``, ``0 <= gamma < 1``."""
+    p_omega: float = 100.0
+    """Penalty ``p_omega (1 - omega_k)^2`` on the relaxation ratio ``omega_k >= 0``."""
+    margin: float = 0.0
+    """Extra clearance [m] in the barrier, ``h = ds^2 + de_y^2 - (l + margin)^2 - (d + margin)^2``
+    (0: the paper's ``h``)."""
+    max_opponents: int = 4
+    """The problem is built for this many opponents; absent ones are switched off by a
+    parameter."""
+    ey_margin: float = 0.2
+    """Soft lateral bound ``|e_y| <= half_width - ey_margin`` [m] (the footprint reaches
+    0.10-0.16 m beyond the centre at the headings of a pass)."""
+    track_slack_weight: float = 1e4
+    """Quadratic (and 10x that linear) penalty on the lateral bound's slack."""
+    solver: str = "osqp-sqp"
+    """``"osqp-sqp"``: our SQP, each iteration one OSQP QP built once (the barrier linearized
+    at the iterate; default, the fastest measured); or a CasADi ``nlpsol`` plugin built once,
+    ``"sqpmethod"`` (with ``qpsol``) or ``"ipopt"``."""
+    qpsol: str = "osqp"
+    """QP sub-solver of ``sqpmethod``: ``"osqp"`` or ``"qrqp"``."""
+    max_iter: int = 5
+    """Iteration cap of the SQP (``osqp-sqp``, ``sqpmethod``; 100x for ``ipopt``)."""
+    tol: float = 1e-3
+    """Step tolerance of the SQP (``osqp-sqp``; the NLP tolerance otherwise)."""
+    qp_eps: float = 1e-4
+    """OSQP tolerance of each SQP iteration (``osqp-sqp``)."""
+    barrier_tol: float = 5e-3
+    """A solution whose CBF rows are violated by more than this [m^2] counts as failed (for
+    ``osqp-sqp``: as *relaxed*, see ``barrier_slack_weight``)."""
+    barrier_slack_weight: float = 1e4
+    """``osqp-sqp`` only: the CBF rows get a slack ``nu >= 0`` with penalty
+    ``w nu^2 + 10 w nu``, so the QP is always feasible; when a collision cannot be avoided
+    within the model the controller then minimises the violation (brakes and steers away)
+    instead of failing into a blind fallback.  A step that needed it is counted
+    (:attr:`MPCCBF.n_relaxed`) and reported in the result (``barrier_relaxed``)."""

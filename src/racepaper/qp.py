@@ -46,8 +46,11 @@ class SparseQP:
         self._solver.setup(self.P, np.asarray(q, float), self.A, np.asarray(l, float),
                            np.asarray(u, float), **opts)
 
-    def solve(self, q=None, l=None, u=None, Ax=None):
+    def solve(self, q=None, l=None, u=None, Ax=None, accept_inaccurate: bool = False):
         """Update the given vectors and solve.
+
+        With ``accept_inaccurate``, OSQP's ``solved inaccurate`` also returns its iterate (and
+        ``success`` stays False): an SQP may continue from it.
 
         Returns
         -------
@@ -72,7 +75,9 @@ class SparseQP:
         dt = time.perf_counter() - t0
         status = str(res.info.status)
         ok = status in _OK and res.x is not None and np.all(np.isfinite(res.x))
-        return (res.x.copy() if ok else None), {
+        usable = ok or (accept_inaccurate and status == "solved inaccurate"
+                        and res.x is not None and np.all(np.isfinite(res.x)))
+        return (res.x.copy() if usable else None), {
             "success": bool(ok), "status": status, "solve_time": dt,
             "nit": int(res.info.iter), "cost": float(res.info.obj_val) if ok else np.nan,
         }

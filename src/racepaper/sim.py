@@ -33,7 +33,7 @@ __all__ = [
 
 #: Columns of the closed-loop log, one row per vehicle per control step.
 LOG_COLUMNS = ["case", "t", "vehicle", *STATE_NAMES, "X", "Y", "psi", "a", "delta", "lap",
-               "mode", "region", "solve_ms", "success"]
+               "mode", "region", "solve_ms", "planner_ms", "controller_ms", "success"]
 
 
 class SimulationError(RuntimeError):
@@ -86,7 +86,12 @@ class ControlAction:
     mode: str = "tracking"
     """Which strategy produced it (e.g. ``pid``, ``mpc``, ``lmpc``, ``overtake``)."""
     solve_ms: float = float("nan")
-    """Solver time of this step [ms] (NaN for controllers without a solver)."""
+    """Solver time of this step [ms], all solves together (NaN for controllers without a
+    solver)."""
+    planner_ms: float = float("nan")
+    """The overtaking planner's time this step [ms] (NaN when it did not run)."""
+    controller_ms: float = float("nan")
+    """The tracking controller's (LMPC, MPC-CBF, ...) solve time this step [ms]."""
     success: bool = True
     """False when the solver failed and a fallback input was applied."""
     region: int = -1
@@ -350,13 +355,13 @@ def run_closed_loop(sim: Simulator, controller: Controller, x0, opponents: Seque
         if laps_done >= n_laps:
             rows_x.append(xg.copy())
             rows_u.append(np.zeros(2))
-            rows_meta.append(("done", -1, np.nan, True))
+            rows_meta.append(("done", -1, np.nan, np.nan, np.nan, True))
             status, message = "ok", ""
             break
         if k == n_steps:
             rows_x.append(xg.copy())
             rows_u.append(np.zeros(2))
-            rows_meta.append(("timeout", -1, np.nan, True))
+            rows_meta.append(("timeout", -1, np.nan, np.nan, np.nan, True))
             break
         # --- control and plant
         state = RaceState(t=t, x=xg[:NX].copy(), track=track, opponents=opp, dt=dt)
@@ -368,7 +373,9 @@ def run_closed_loop(sim: Simulator, controller: Controller, x0, opponents: Seque
             break
         rows_x.append(xg.copy())
         rows_u.append(u)
-        rows_meta.append((act.mode, act.region, act.solve_ms, act.success))
+        ctrl_ms = act.solve_ms if np.isnan(act.controller_ms) else act.controller_ms
+        rows_meta.append((act.mode, act.region, act.solve_ms, act.planner_ms, ctrl_ms,
+                          act.success))
         try:
             xg = sim.step(xg, u)
         except SimulationError as err:
@@ -391,14 +398,15 @@ def _build_log(case, dt, rows_x, rows_u, rows_meta, opp, track, L) -> pd.DataFra
     X = np.array(rows_x).reshape(n, NXG)
     U = np.array(rows_u).reshape(n, 2)
     t = np.arange(n) * dt
-    meta = list(zip(*rows_meta)) if n else [[], [], [], []]
+    meta = list(zip(*rows_meta)) if n else [[], [], [], [], [], []]
     ego = pd.DataFrame({
         "case": case, "t": t, "vehicle": "ego",
         **{name: X[:, i] for i, name in enumerate(STATE_NAMES)},
         "X": X[:, 6], "Y": X[:, 7], "psi": X[:, 8], "a": U[:, 0], "delta": U[:, 1],
         "lap": np.floor(X[:, 4] / L + 1e-12).astype(int),
         "mode": list(meta[0]), "region": np.array(meta[1], dtype=int),
-        "solve_ms": np.array(meta[2], dtype=float), "success": np.array(meta[3], dtype=bool),
+        "solve_ms": np.array(meta[2], dtype=float), "planner_ms": np.array(meta[3], dtype=float),
+        "controller_ms": np.array(meta[4], dtype=float), "success": np.array(meta[5], dtype=bool),
     })
     frames = [ego]
     for j, o in enumerate(opp):
@@ -410,6 +418,7 @@ def _build_log(case, dt, rows_x, rows_u, rows_meta, opp, track, L) -> pd.DataFra
             "wz": o.vx * kap, "epsi": 0.0, "s": s, "ey": o.ey,
             "X": Xo, "Y": Yo, "psi": psio, "a": 0.0, "delta": 0.0,
             "lap": np.floor(s / L + 1e-12).astype(int), "mode": "opponent",
-            "region": -1, "solve_ms": np.nan, "success": True,
+            "region": -1, "solve_ms": np.nan, "planner_ms": np.nan, "controller_ms": np.nan,
+            "success": True,
         }))
     return pd.concat(frames, ignore_index=True)[LOG_COLUMNS]

@@ -5,6 +5,9 @@
 * :func:`identify_local` -- a local affine model from the data points nearest a query
   ``(x, u)``, weighted by an Epanechnikov kernel (the local LTV model of the paper's eq. (4), as
   in Rosolia & Borrelli's LMPC);
+* :func:`identify_curvature_lti` -- the overtaking planner's model: time-invariant ``A, B``
+  with a curvature feed-forward ``x+ = A x + B u + C + E kappa`` (kappa at the step's ``s``),
+  fitted on data at racing speed;
 * :func:`transitions` -- ``(X, U, X+)`` triples from a closed-loop log.
 """
 
@@ -13,10 +16,12 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from dataclasses import dataclass
+
 from .dynamics import LinearModel
 from .params import INPUT_NAMES, STATE_NAMES
 
-__all__ = ["identify_lti", "identify_local", "transitions", "one_step_error"]
+__all__ = ["identify_lti", "identify_local", "identify_curvature_lti", "CurvatureLTI", "transitions", "one_step_error"]
 
 
 def _check(X, U, Xn):
@@ -68,6 +73,62 @@ def identify_lti(X, U, Xnext, affine: bool = True, ridge: float = 0.0) -> Linear
     if X.shape[0] < npar and ridge == 0:
         raise ValueError(f"need at least {npar} transitions to identify the model, got {X.shape[0]}")
     return _solve(X, U, Xn, np.ones(X.shape[0]), affine, ridge)
+
+
+@dataclass(frozen=True)
+class CurvatureLTI:
+    """Affine LTI model with a curvature feed-forward: ``x+ = A x + B u + C + E kappa``."""
+
+    A: np.ndarray
+    """State matrix (6, 6); its ``s`` column is ``e_s`` (progress does not depend on ``s``)."""
+    B: np.ndarray
+    """Input matrix (6, 2)."""
+    C: np.ndarray
+    """Constant term (6,)."""
+    E: np.ndarray
+    """Curvature column (6,): the effect of the track's curvature at the step's ``s``."""
+
+    def predict(self, X, U, kappa) -> np.ndarray:
+        """One-step predictions for rows of ``X`` (n, 6), ``U`` (n, 2), ``kappa`` (n,)."""
+        X, U = np.atleast_2d(X), np.atleast_2d(U)
+        return X @ self.A.T + U @ self.B.T + self.C + np.outer(np.ravel(kappa), self.E)
+
+
+def identify_curvature_lti(X, U, kappa, Xnext, s_index: int = 4,
+                           ridge: float = 1e-8) -> CurvatureLTI:
+    """Least-squares fit of the planner's model ``x+ = A x + B u + C + E kappa``.
+
+    ``kappa`` is the track curvature at each sample's ``s``; it enters as a third input, so
+    ``A`` and ``B`` stay time-invariant and the curvature is a known feed-forward along the
+    horizon.  The ``s`` coordinate is not a regressor (the dynamics do not depend on where on
+    the lap the car is): the fit uses ``s = 0`` for every sample and ``s+ - s`` as the target,
+    and ``A[s, s] = 1``.
+
+    Parameters
+    ----------
+    X, U, Xnext : array_like, shapes (n, 6), (n, 2), (n, 6)
+        States, inputs and successor states (e.g. the LMPC laps: racing speed).
+    kappa : array_like, shape (n,)
+        Curvature at each sample's ``s``.
+    s_index : int
+        Column of ``s`` in the state.
+    ridge : float
+        Tikhonov regularisation (keeps the zero ``s`` column harmless).
+    """
+    X, U, Xn = _check(X, U, Xnext)
+    kappa = np.asarray(kappa, dtype=float).reshape(-1)
+    if kappa.shape[0] != X.shape[0] or not np.all(np.isfinite(kappa)):
+        raise ValueError(f"kappa must hold one finite value per sample ({X.shape[0]}), "
+                         f"got shape {kappa.shape}")
+    Xr, Xnr = X.copy(), Xn.copy()
+    Xnr[:, s_index] -= Xr[:, s_index]
+    Xr[:, s_index] = 0.0
+    lm = identify_lti(Xr, np.column_stack([U, kappa]), Xnr, affine=True, ridge=ridge)
+    A = lm.A.copy()
+    A[:, s_index] = 0.0
+    A[s_index, s_index] = 1.0
+    nu = U.shape[1]
+    return CurvatureLTI(A, lm.B[:, :nu].copy(), lm.C.copy(), lm.B[:, nu].copy())
 
 
 def identify_local(x_query, u_query, X, U, Xnext, n_neighbors: int = 40, scale=None,

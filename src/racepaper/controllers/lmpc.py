@@ -88,6 +88,10 @@ class LMPC:
         self._hist_u: list[np.ndarray] = []
         self.laps: list[LapData] = []
         self._last_lap, self._since_cross = None, 0
+        self.learning = True
+        """Store every step driven and let finished laps join the safe set (offline data
+        collection).  False: the safe set stays the laps stored so far (racing with the
+        offline data, as in the paper)."""
         self.reset()
 
     # ------------------------------------------------------------------ data
@@ -279,6 +283,12 @@ class LMPC:
         self.n_data_fallback = 0
         self.last_selection = None
 
+    def forget_plan(self) -> None:
+        """Drop the previous plan (after another controller drove): the next solve starts
+        from the stored lap nearest the state."""
+        self._x_plan = self._u_plan = self._plan_lap = None
+        self.fallback.store(np.zeros((0, NU)))
+
     def _ss_points(self, s_term: float):
         """Selected safe-set points (M, 6), their cost-to-go (M,), and (lap, index) pairs."""
         k, npts = int(self.params.n_laps), int(self.params.n_points)
@@ -321,7 +331,7 @@ class LMPC:
 
     def solve(self, x) -> SolveResult:
         """Solve the LMPC QP from ``x`` (``s`` cumulative); requires :attr:`ready`."""
-        if not self.ready and self._hist_x:
+        if self.learning and not self.ready and self._hist_x:
             self._refresh_laps(s_now=float(np.asarray(x)[4]))
         if not self.ready:
             raise RuntimeError(f"LMPC needs {self.params.n_laps} complete laps of data, "
@@ -329,7 +339,7 @@ class LMPC:
         N = self.N
         x = np.asarray(x, dtype=float)
         lap_now = int(np.floor(x[4] / self.L + 1e-12))
-        if self._last_lap is not None and lap_now != self._last_lap:
+        if self.learning and self._last_lap is not None and lap_now != self._last_lap:
             self._refresh_laps(s_now=x[4])    # the lap just finished joins the safe set
         xr = x.copy()
         xr[4] -= lap_now * self.L
@@ -398,7 +408,8 @@ class LMPC:
                 self._x_plan = np.vstack([self._x_plan[1:], self._x_plan[-1:]])
                 self._u_plan = np.vstack([self._u_plan[1:], self._u_plan[-1:]])
         self._u_last = u
-        self.observe(state.x, u)
+        if self.learning:
+            self.observe(state.x, u)
         return ControlAction(u=u, mode="lmpc", solve_ms=1e3 * res.solve_time,
                              success=res.success, info={"result": res})
 

@@ -1,0 +1,458 @@
+"""Trajectory generation and selection of the overtaking planner (the paper's eqs. (6), (7)).
+
+For each of the ``n + 1`` homotopy regions (:func:`racepaper.planning.geometry.region_references`)
+one QP, eq. (7), over the planner horizon ``N_p``:
+
+* model: the time-invariant model identified from racing-speed data
+  (:func:`racepaper.sysid.identify_curvature_lti`), ``x+ = A x + B u + C + E kappa_k`` with the
+  curvature ``kappa_k`` at the constant-speed guess ``s_ck = s_t + v_x,t k dt`` (a known
+  feed-forward: ``A`` and ``B`` do not change);
+* cost: ``-K_d (s_N - s_0)`` (so progress *lowers* the cost; the paper writes ``+K_d`` with the
+  opposite sign convention for ``K_d``) ``+ sum_k Q1 (e_y,k - e_y,R(s_ck))^2 + Q2 (e_y,k -
+  e_y,T(s_ck))^2`` (the region's Bezier path and the time-optimal LMPC lap) ``+ sum_k ||x_k -
+  x_{k-1}||_R1^2 + ||u_k - u_{k-1}||_R2^2``;
+* constraints: the model, ``x_0`` = the measured state (never bounded), input bounds,
+  ``0 <= v_x <= min(vx_max, v_x,T(s_ck) + vx_cap_margin)`` (the time-optimal lap's speed:
+  the LTI model knows no grip limit), soft ``|e_y| <= ey_limit`` and the linear separation of eq. (7):
+  whenever the guess overlaps opponent ``i`` longitudinally at step ``k``
+  (``|s_ck - s_i(t + k dt)| < l + epsilon``, ``s`` differences on the lap circle), the ego
+  stays on *the region's side* of that opponent, ``e_y,k >= e_y,i + d + epsilon`` for the
+  opponents below the region and ``e_y,k <= e_y,i - d - epsilon`` for those above (soft,
+  with a heavy slack penalty; a candidate that needs slack is flagged infeasible).
+
+All regions share one sparsity pattern and the same matrices; each region has its own OSQP
+instance (built once for ``max_opponents``, warm-started from its last solution), and a step
+only updates the vectors ``q, l, u``.
+
+Selection, eq. (6): among the candidates whose solve succeeded (a failed one is never
+chosen) and that are feasible (if none is, among all successful ones), the minimum of
+``J_s = -K_s (s_N - s_0) + K_h * #{(k, i): h_ik < 0} + b [region != last region]`` with
+``h_ik = ds_ik^2 + de_y,ik^2 - l^2 - d^2``.  The paper writes the separation term as
+``- sum h``, a reward for distance that is unbounded; we use the authors' code's penalty on
+the steps inside the ellipse, which keeps the meaning (safety) without rewarding detours.
+A region is identified across steps by the opponents bounding it, so ``b`` is charged when
+the ego changes the side it passes on, not when the numbering changes.
+"""
+
+from __future__ import annotations
+
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..params import NU, NX, Limits, PlannerParams, VehicleParams
+from ..qp import SparseQP
+from ..results import SolveResult
+from ..sysid import CurvatureLTI, identify_curvature_lti
+from .geometry import in_overtaking_range, region_references
+
+__all__ = ["TimeOptimalTrajectory", "TrajectoryPlanner", "PlannerResult", "planner_model_from_laps"]
+
+
+class TimeOptimalTrajectory:
+    """The stored fastest LMPC lap as a periodic function of ``s`` (the paper's ``x_T``).
+
+    Parameters
+    ----------
+    s : array_like, shape (n,)
+        Arc length of each sample within the lap, ``[0, L)``.
+    states : array_like, shape (n, 6)
+        The lap's states at those samples.
+    lap_length : float
+        L [m].
+    """
+
+    def __init__(self, s, states, lap_length: float):
+        s = np.asarray(s, dtype=float)
+        X = np.asarray(states, dtype=float)
+        if s.ndim != 1 or X.shape != (s.size, NX) or s.size < 2:
+            raise ValueError("time-optimal trajectory needs n >= 2 samples of s and (n, 6) states")
+        order = np.argsort(s)
+        s, X = s[order], X[order]
+        self.L = float(lap_length)
+        # periodic extension so interpolation is right across the finish line
+        self._s = np.concatenate([s - self.L, s, s + self.L])
+        self._X = np.vstack([X, X, X])
+
+    @classmethod
+    def from_frame(cls, df, lap_length: float) -> "TimeOptimalTrajectory":
+        """From the ``time_optimal`` table of :class:`racepaper.offline.OfflineData`."""
+        from ..params import STATE_NAMES
+        return cls(df["s"].to_numpy(float), df[list(STATE_NAMES)].to_numpy(float), lap_length)
+
+    def state_at(self, s) -> np.ndarray:
+        """Interpolated states at arc lengths ``s`` (any lap), shape ``s.shape + (6,)``."""
+        sw = np.mod(np.asarray(s, dtype=float), self.L)
+        out = np.stack([np.interp(sw, self._s, self._X[:, j]) for j in range(NX)], axis=-1)
+        out[..., 4] = s
+        return out
+
+    def ey_at(self, s):
+        """Lateral offset of the trajectory at ``s``."""
+        sw = np.mod(np.asarray(s, dtype=float), self.L)
+        return np.interp(sw, self._s, self._X[:, 5])
+
+    def vx_at(self, s):
+        """Speed of the trajectory at ``s``."""
+        sw = np.mod(np.asarray(s, dtype=float), self.L)
+        return np.interp(sw, self._s, self._X[:, 0])
+
+
+def planner_model_from_laps(track, laps, time_optimal: "TimeOptimalTrajectory | None" = None,
+                            model=None, method: str = "linearized") -> CurvatureLTI:
+    """The planner's LTI model ``x+ = A x + B u + C + E kappa`` at racing speed.
+
+    Parameters
+    ----------
+    track : racepaper.track.Track
+        The track (its curvature is the feed-forward).
+    laps : pandas.DataFrame
+        The ``laps`` table of :class:`racepaper.offline.OfflineData`; the rows with
+        ``controller == "lmpc"`` are the racing-speed data.
+    time_optimal : TimeOptimalTrajectory, optional
+        Unused by ``"identified"``; for ``"linearized"`` the operating speed is the median
+        speed of the LMPC laps either way.
+    model : racepaper.dynamics.VehicleModel, optional
+        The one vehicle model (``"linearized"``).
+    method : {"linearized", "identified"}
+        ``"linearized"`` (default): the exact linearization of one control period of the one
+        model at straight driving at the LMPC laps' median speed, with the curvature
+        feed-forward ``E`` the model's sensitivity to ``kappa`` there.  ``"identified"``:
+        least squares on the LMPC laps (:func:`racepaper.sysid.identify_curvature_lti`).
+        Measured on ``l_shape``: the identified fit cannot separate the acceleration input
+        from the constant term -- the LMPC laps run at ``a = +1`` almost throughout -- and
+        its plans brake while predicting a faster car; the linearization does not, hence
+        the default.
+    """
+    from ..dynamics import VehicleModel
+    from ..params import INPUT_NAMES, STATE_NAMES
+    d = laps[laps["controller"] == "lmpc"].sort_values(["lap", "step"])
+    X = d[list(STATE_NAMES)].to_numpy(float)
+    U = d[list(INPUT_NAMES)].to_numpy(float)
+    if method == "identified":
+        lap = d["lap"].to_numpy()
+        same = lap[1:] == lap[:-1]
+        Xa, Ua, Xn = X[:-1][same], U[:-1][same], X[1:][same]
+        if len(Xa) < 50:
+            raise ValueError(f"need LMPC laps to identify the planner model, got {len(Xa)} "
+                             "transitions")
+        return identify_curvature_lti(Xa, Ua, track.curvature(Xa[:, 4]), Xn)
+    if method != "linearized":
+        raise ValueError(f"method must be 'linearized' or 'identified', got {method!r}")
+    if len(X) == 0:
+        raise ValueError("the laps table has no LMPC rows: run `make data`")
+    model = model or VehicleModel()
+    xbar = np.array([float(np.median(X[:, 0])), 0.0, 0.0, 0.0, 0.0, 0.0])
+    ubar = np.zeros(NU)
+    lin0 = model.linearize(xbar, ubar, 0.0)
+    h = 1e-3
+    c_p = model.discrete(xbar, ubar, h)
+    c_m = model.discrete(xbar, ubar, -h)
+    E = (c_p - c_m) / (2 * h)
+    A = lin0.A.copy()
+    A[:, 4] = 0.0
+    A[4, 4] = 1.0
+    return CurvatureLTI(A, lin0.B.copy(), lin0.C.copy(), E)
+
+
+class PlannerResult(SolveResult):
+    """One planner step: every candidate and the selected one.
+
+    Attributes (besides those of :class:`racepaper.results.SolveResult`)
+    ----------
+    candidates : list of dict
+        One per region, top first: the region description of
+        :func:`racepaper.planning.geometry.region_references` plus ``key`` (the bounding
+        opponents' ids), ``success``, ``status``, ``feasible``, ``max_slack`` [m], ``x``
+        ((N+1, 6), cumulative ``s``), ``u`` ((N, 2)), ``qp_ms``, ``n_inside`` (steps with
+        ``h < 0``) and ``J_s``.
+    selected : int
+        Index into ``candidates`` of the chosen one (-1: none usable).
+    region : int
+        Its region number (-1: none).
+    x, u : numpy.ndarray
+        The selected trajectory (cumulative ``s``) and inputs.
+    qp_ms : float
+        Sum of the region QPs' solve times [ms].
+    wall_ms : float
+        Wall time of the whole step (regions, Beziers, QPs, selection) [ms].
+    n_failed : int
+        Region solves that did not succeed.
+    """
+
+
+@dataclass
+class _Region:
+    """Per-region solver state: its OSQP instance (built once)."""
+
+    qp: SparseQP
+
+
+class TrajectoryPlanner:
+    """The overtaking planner: n+1 homotopic references, n+1 QPs (eq. (7)), selection (eq. (6)).
+
+    Parameters
+    ----------
+    track : racepaper.track.Track
+        The track.
+    model : CurvatureLTI
+        The planner's model (:func:`planner_model_from_laps`).
+    time_optimal : TimeOptimalTrajectory
+        The stored fastest LMPC lap.
+    params : PlannerParams, optional
+        Tuning.
+    limits : Limits, optional
+        Input bounds.
+    vehicle : VehicleParams, optional
+        Length and width of the cars.
+    """
+
+    def __init__(self, track, model: CurvatureLTI, time_optimal: TimeOptimalTrajectory,
+                 params: PlannerParams | None = None, limits: Limits | None = None,
+                 vehicle: VehicleParams | None = None):
+        self.track = track
+        self.model = model
+        self.time_optimal = time_optimal
+        self.params = p = params or PlannerParams()
+        self.limits = limits or Limits()
+        self.vehicle = vehicle or VehicleParams()
+        if p.parallel not in ("sequential", "threads"):
+            raise ValueError(f"PlannerParams.parallel must be 'sequential' or 'threads', "
+                             f"got {p.parallel!r}")
+        self.N = int(p.n_steps)
+        self.M = int(p.max_opponents)
+        self.dt = float(p.dt)
+        self._build()
+        self._regions = [self._new_region() for _ in range(self.M + 1)]
+        self._pool = ThreadPoolExecutor(max_workers=2) if p.parallel == "threads" else None
+        self.reset()
+
+    # ------------------------------------------------------------------ structure
+    def _build(self) -> None:
+        p, N, M = self.params, self.N, self.M
+        A, B = self.model.A, self.model.B
+        nxv, nuv = NX * N, NU * N
+        self._iu = nxv
+        self._isg = nxv + nuv
+        self._ie = self._isg + N * M
+        nz = self._ie + N
+        self.nz = nz
+        # cost: quadratic part (constant)
+        W_ey = p.Q_ref + p.Q_opt
+        R1 = np.diag(p.R_state_rate)
+        R2 = np.diag(p.R_input_rate)
+        Ru = np.diag(p.R_input)
+        # state rate: sum_{k=1..N} ||x_k - x_{k-1}||_R1, x_0 fixed -> D x with D = I - shift
+        D = sp.eye(N) - sp.eye(N, k=-1)
+        H_x = sp.kron(D.T @ D, R1) + sp.kron(sp.eye(N), np.diag([0, 0, 0, 0, 0, W_ey]))
+        H_u = sp.kron(D.T @ D, R2) + sp.kron(sp.eye(N), Ru)   # includes u_0 - u_prev
+        H = sp.block_diag([H_x, H_u, p.separation_slack_weight * sp.eye(N * M),
+                           p.track_slack_weight * sp.eye(N)], format="csc")
+        self._P = 2.0 * H + 1e-6 * sp.eye(nz, format="csc")
+        # constraints
+        Ax_ = sp.eye(nxv) - sp.kron(sp.eye(N, k=-1), A)
+        Bu_ = -sp.kron(sp.eye(N), B)
+        dyn = sp.hstack([Ax_, Bu_, sp.csc_matrix((nxv, N * M + N))])
+        ubnd = sp.hstack([sp.csc_matrix((nuv, nxv)), sp.eye(nuv), sp.csc_matrix((nuv, N * M + N))])
+        sel_vx = sp.kron(sp.eye(N), sp.csr_matrix(([1.0], ([0], [0])), shape=(1, NX)))
+        sel_ey = sp.kron(sp.eye(N), sp.csr_matrix(([1.0], ([0], [5])), shape=(1, NX)))
+        vxb = sp.hstack([sel_vx, sp.csc_matrix((N, nuv + N * M + N))])
+        Z_NM = sp.csc_matrix((N, N * M))
+        # soft track bounds: ey + e >= -lim ; ey - e <= lim
+        tr_lo = sp.hstack([sel_ey, sp.csc_matrix((N, nuv)), Z_NM, sp.eye(N)])
+        tr_hi = sp.hstack([sel_ey, sp.csc_matrix((N, nuv)), Z_NM, -sp.eye(N)])
+        # separation rows, slot-major within each step: row (k, i) -> k * M + i
+        sel_ey_rep = sp.kron(sel_ey, np.ones((M, 1)))          # (N M, nxv)
+        S = sp.eye(N * M)
+        sep_lo = sp.hstack([sel_ey_rep, sp.csc_matrix((N * M, nuv)), S, sp.csc_matrix((N * M, N))])
+        sep_hi = sp.hstack([sel_ey_rep, sp.csc_matrix((N * M, nuv)), -S, sp.csc_matrix((N * M, N))])
+        pos = sp.hstack([sp.csc_matrix((N * M + N, nxv + nuv)), sp.eye(N * M + N)])
+        self._A = sp.vstack([dyn, ubnd, vxb, tr_lo, tr_hi, sep_lo, sep_hi, pos], format="csc")
+        self._rows = {"dyn": 0, "u": nxv, "vx": nxv + nuv, "tr_lo": nxv + nuv + N,
+                      "tr_hi": nxv + nuv + 2 * N, "sep_lo": nxv + nuv + 3 * N,
+                      "sep_hi": nxv + nuv + 3 * N + N * M, "pos": nxv + nuv + 3 * N + 2 * N * M}
+        self.m = self._A.shape[0]
+        lim = self.limits
+        self._u_lo = np.tile(lim.u_min, N)
+        self._u_hi = np.tile(lim.u_max, N)
+        self._q_slack = np.concatenate([np.full(N * M, 10.0 * p.separation_slack_weight),
+                                        np.full(N, 10.0 * p.track_slack_weight)])
+
+    def _new_region(self) -> _Region:
+        l0 = np.full(self.m, -np.inf)
+        u0 = np.full(self.m, np.inf)
+        l0[:NX * self.N] = u0[:NX * self.N] = 0.0
+        qp = SparseQP(self._P, np.zeros(self.nz), self._A, l0, u0, eps_abs=self.params.eps,
+                      eps_rel=self.params.eps, max_iter=self.params.max_iter)
+        return _Region(qp)
+
+    def reset(self) -> None:
+        """Forget the last selection (the region QPs keep their structure)."""
+        self.last_key = None
+        self.n_steps = 0
+        self.n_failed_solves = 0
+        self.n_no_candidate = 0
+
+    def close(self) -> None:
+        """Shut the thread pool down (if any)."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
+
+    # ------------------------------------------------------------------ one step
+    def _opponents(self, x, opps, ids):
+        """The (at most M) opponents in range nearest the ego, brought next to its ``s``."""
+        o = np.asarray(opps, dtype=float).reshape(-1, 3)
+        ids = np.arange(len(o)) if ids is None else np.asarray(ids)
+        if len(o) > self.M:
+            keep = np.argsort(np.abs(self.track.signed_ds(o[:, 0], x[4])))[:self.M]
+            o, ids = o[keep], ids[keep]
+        o = o.copy()
+        o[:, 0] = x[4] + self.track.signed_ds(o[:, 0], x[4])
+        return o, ids
+
+    def plan(self, x, opps, ids=None, u_prev=None) -> PlannerResult:
+        """Plan from ego state ``x`` around the opponents ``opps`` (rows ``s, e_y, v_x``).
+
+        Parameters
+        ----------
+        x : array_like, shape (6,)
+            Ego state (``s`` cumulative).
+        opps : array_like, shape (n, 3)
+            The opponents in range at the current time (``s`` cumulative or wrapped).
+        ids : array_like of int, optional
+            Stable identities of those opponents (for the switching penalty); default
+            ``0..n-1``.
+        u_prev : array_like, shape (2,), optional
+            The input applied at the last step (for the input-rate cost).
+
+        Returns
+        -------
+        PlannerResult
+        """
+        t_wall = time.perf_counter()
+        p, N, M = self.params, self.N, self.M
+        veh = self.vehicle
+        x = np.asarray(x, dtype=float)
+        o, ids = self._opponents(x, opps, ids)
+        n = len(o)
+        s0 = float(x[4])
+        refs = region_references(s0, float(x[5]), float(x[0]), o, self.time_optimal.ey_at,
+                                 self.track, p, width=veh.width)
+        k = np.arange(1, N + 1)
+        s_guess = s0 + float(x[0]) * k * self.dt             # s_ck, cumulative
+        ey_T = self.time_optimal.ey_at(s_guess)
+        # opponents' predictions and longitudinal overlap of the guess, (N, n)
+        s_opp = o[None, :, 0] + o[None, :, 2] * (k * self.dt)[:, None]
+        overlap = np.abs(s_guess[:, None] - s_opp) < veh.length + p.separation_margin
+        sep = veh.width + p.separation_margin
+        # vectors shared by every region
+        xr = x.copy()
+        xr[4] = 0.0
+        kap = np.asarray(self.track.curvature(s_guess - float(x[0]) * self.dt), dtype=float)
+        c = self.model.C[None, :] + kap[:, None] * self.model.E[None, :]   # (N, 6)
+        beq = c.reshape(-1).copy()
+        beq[:NX] += self.model.A @ xr
+        R1 = np.asarray(p.R_state_rate)
+        R2 = np.asarray(p.R_input_rate)
+        up = np.zeros(NU) if u_prev is None else np.asarray(u_prev, dtype=float)
+        q_base = np.zeros(self.nz)
+        q_base[:NX] -= 2.0 * R1 * xr                       # ||x_1 - x_0||_R1
+        q_base[NX * (N - 1) + 4] -= p.K_d                  # -K_d (s_N - s_0)
+        q_base[self._iu:self._iu + NU] -= 2.0 * R2 * up    # ||u_0 - u_prev||_R2
+        q_base[self._isg:] = self._q_slack
+        ey_idx = NX * np.arange(N) + 5
+        lo_base = np.full(self.m, -np.inf)
+        hi_base = np.full(self.m, np.inf)
+        r = self._rows
+        lo_base[:NX * N] = hi_base[:NX * N] = beq
+        lo_base[r["u"]:r["u"] + NU * N] = self._u_lo
+        hi_base[r["u"]:r["u"] + NU * N] = self._u_hi
+        lo_base[r["vx"]:r["vx"] + N] = self.limits.vx_min
+        cap = self.time_optimal.vx_at(s_guess) + p.vx_cap_margin
+        reach = float(x[0]) + self.limits.a_min * k * self.dt + 1e-3  # slowest reachable
+        hi_base[r["vx"]:r["vx"] + N] = np.minimum(np.maximum(cap, reach),
+                                                  min(p.vx_max, self.limits.vx_max))
+        lo_base[r["tr_lo"]:r["tr_lo"] + N] = -p.ey_limit
+        hi_base[r["tr_hi"]:r["tr_hi"] + N] = p.ey_limit
+        lo_base[r["pos"]:] = 0.0
+        jobs = []
+        for j, ref in enumerate(refs):
+            q = q_base.copy()
+            q[ey_idx] -= 2.0 * (p.Q_ref * ref["ey"] + p.Q_opt * ey_T)
+            lo, hi = lo_base.copy(), hi_base.copy()
+            # region j lies below the opponents sorted before it, above the others
+            order = np.argsort(-o[:, 1], kind="stable")
+            above_set = set(order[:j].tolist())
+            for i in range(n):
+                act = np.flatnonzero(overlap[:, i])
+                rows = act * M + i
+                if i in above_set:
+                    hi[r["sep_hi"] + rows] = o[i, 1] - sep
+                else:
+                    lo[r["sep_lo"] + rows] = o[i, 1] + sep
+            jobs.append((j, q, lo, hi))
+        if self._pool is not None and len(jobs) > 1:
+            sols = list(self._pool.map(lambda jb: self._regions[jb[0]].qp.solve(q=jb[1], l=jb[2],
+                                                                             u=jb[3]), jobs))
+        else:
+            sols = [self._regions[j].qp.solve(q=q, l=lo, u=hi) for j, q, lo, hi in jobs]
+        cands = []
+        r2 = veh.length ** 2 + veh.width ** 2
+        for ref, (z, info) in zip(refs, sols):
+            cand = dict(ref)
+            key = (None if ref["above"] is None else int(ids[ref["above"]]),
+                   None if ref["below"] is None else int(ids[ref["below"]]))
+            cand.update(key=key, success=info["success"], status=info["status"],
+                        qp_ms=1e3 * info["solve_time"], nit=info["nit"])
+            if z is not None:
+                X = np.vstack([xr, z[:NX * N].reshape(N, NX)])
+                X[:, 4] += s0
+                U = z[self._iu:self._iu + NU * N].reshape(N, NU)
+                slack = float(np.max(z[self._isg:self._ie], initial=0.0))
+                ds = s_opp - X[1:, 4:5]
+                dey = o[None, :, 1] - X[1:, 5:6]
+                n_inside = int(np.sum(ds ** 2 + dey ** 2 - r2 < 0.0))
+                J = (-p.K_s * (X[-1, 4] - s0) + p.K_h * n_inside
+                     + (p.switch_penalty if (self.last_key is not None and key != self.last_key)
+                        else 0.0))
+                cand.update(x=X, u=U, max_slack=slack, feasible=slack <= p.infeasible_tol,
+                            n_inside=n_inside, J_s=float(J))
+            else:
+                cand.update(x=None, u=None, max_slack=np.inf, feasible=False, n_inside=-1,
+                            J_s=np.inf)
+            cands.append(cand)
+        ok = [i for i, c_ in enumerate(cands) if c_["success"]]
+        feas = [i for i in ok if cands[i]["feasible"]]
+        pool_ = feas or ok
+        n_failed = len(cands) - len(ok)
+        self.n_failed_solves += n_failed
+        self.n_steps += 1
+        qp_ms = float(sum(c_["qp_ms"] for c_ in cands))
+        if pool_:
+            best = min(pool_, key=lambda i: cands[i]["J_s"])
+            chosen = cands[best]
+            self.last_key = chosen["key"]
+            res = PlannerResult(success=True, status="solved" if feas else "no feasible region",
+                                solve_time=1e-3 * qp_ms, nit=int(chosen["nit"]),
+                                cost=chosen["J_s"], fallback="", candidates=cands,
+                                selected=best, region=int(chosen["region"]), x=chosen["x"],
+                                u=chosen["u"], qp_ms=qp_ms, n_failed=n_failed,
+                                feasible=bool(feas), opponents=o, ids=ids)
+        else:
+            self.n_no_candidate += 1
+            res = PlannerResult(success=False, status="every region failed",
+                                solve_time=1e-3 * qp_ms, nit=0, cost=np.nan, fallback="",
+                                candidates=cands, selected=-1, region=-1, x=None, u=None,
+                                qp_ms=qp_ms, n_failed=n_failed, feasible=False, opponents=o,
+                                ids=ids)
+        res.wall_ms = 1e3 * (time.perf_counter() - t_wall)
+        return res
+
+    def in_range(self, x, opps) -> np.ndarray:
+        """Eq. (5) for the ego state ``x`` and opponents' rows ``(s, e_y, v_x)``."""
+        o = np.asarray(opps, dtype=float).reshape(-1, 3)
+        return in_overtaking_range(x[4], x[0], o[:, 0], o[:, 2], self.track, self.params)

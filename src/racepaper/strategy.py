@@ -1,0 +1,157 @@
+"""The racing strategy of the paper (Sec. III-A, Fig. 2): LMPC alone, planner + MPC-CBF near others.
+
+At every control step the opponents in the overtaking range (eq. (5)) are found.  With none,
+the Learning MPC drives on the offline data (mode ``"lmpc"``).  With at least one, the
+overtaking planner (n+1 region QPs and the selection, :class:`racepaper.planning.trajectory.
+TrajectoryPlanner`) plans around them and the MPC-DCBF (:class:`racepaper.controllers.mpc_cbf.
+MPCCBF`) tracks the selected trajectory with a barrier for each (mode ``"overtake"``); after
+the last one has left the range the LMPC takes over again from the stored lap nearest the car.
+
+Failures are handled, never hidden: if every region's solve fails, the controller tracks the
+last selected plan shifted by one step (or, with none, a constant-speed straight-ahead
+reference) under its barriers (counted in :attr:`RacingStrategy.n_planner_failures`); if the
+MPC-CBF fails, its own fallback (previous solution shifted, then braking) is applied and
+counted.  Every step's planner and controller times go to the log (``planner_ms``,
+``controller_ms``) with the mode and the chosen region.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .controllers.lmpc import LMPC
+from .controllers.mpc_cbf import MPCCBF
+from .params import NU
+from .planning.trajectory import TrajectoryPlanner
+from .sim import ControlAction, RaceState
+
+__all__ = ["RacingStrategy", "make_racer"]
+
+
+class RacingStrategy:
+    """LMPC when alone, overtaking planner + MPC-DCBF when opponents are in range.
+
+    Parameters
+    ----------
+    track : racepaper.track.Track
+        The track.
+    lmpc : LMPC
+        The Learning MPC with the offline laps (``learning=False`` for racing).
+    planner : TrajectoryPlanner
+        The overtaking planner.
+    controller : MPCCBF
+        The overtaking controller.
+    """
+
+    def __init__(self, track, lmpc: LMPC, planner: TrajectoryPlanner, controller: MPCCBF):
+        self.track = track
+        self.lmpc = lmpc
+        self.planner = planner
+        self.controller = controller
+        self.record = False
+        """When True, every overtaking step appends a dict ``t, x, opponents, planner,
+        controller`` (the :class:`PlannerResult` with every candidate, and the MPC-CBF's
+        :class:`SolveResult`) to :attr:`records`, for figures."""
+        self.records: list[dict] = []
+        self.reset()
+
+    def reset(self) -> None:
+        """Reset every part (the LMPC keeps its data) and the counters."""
+        self.lmpc.reset()
+        self.lmpc.forget_plan()
+        self.planner.reset()
+        self.controller.reset()
+        self.mode = "lmpc"
+        self._u_last = np.zeros(NU)
+        self._plan = None            # last selected (x, u), cumulative s
+        self.n_planner_failures = 0
+        self.n_mode_switches = 0
+        self.records = []
+
+    def _fallback_reference(self, x):
+        """Reference when the planner has nothing: the last plan shifted, else straight on."""
+        N = self.controller.N
+        if self._plan is not None and len(self._plan[0]) > 2:
+            xp, up = self._plan
+            xp = np.vstack([x, xp[2:], xp[-1:]])
+            up = np.vstack([up[1:], up[-1:]])
+            self._plan = (xp, up)
+            return xp, up
+        k = np.arange(N + 1)
+        xr = np.repeat(x[None, :], N + 1, axis=0)
+        xr[:, 4] = x[4] + x[0] * self.controller.dt * k
+        xr[:, [1, 2, 3]] = 0.0
+        return xr, np.zeros((N, NU))
+
+    def control(self, state: RaceState) -> ControlAction:
+        """One step of the strategy."""
+        x = np.asarray(state.x, dtype=float)
+        opps = state.opponents_at(0)
+        in_range = self.planner.in_range(x, opps) if len(opps) else np.zeros(0, dtype=bool)
+        if not in_range.any():
+            if self.mode != "lmpc":
+                self.lmpc.forget_plan()
+                self.n_mode_switches += 1
+                self.mode = "lmpc"
+            act = self.lmpc.control(state)
+            self._u_last = np.asarray(act.u, dtype=float)
+            act.controller_ms = act.solve_ms
+            return act
+        if self.mode != "overtake":
+            self.n_mode_switches += 1
+            self.mode = "overtake"
+            self.controller.reset_warm_start()
+            self._plan = None
+        ids = np.flatnonzero(in_range)
+        near = opps[in_range]
+        pr = self.planner.plan(x, near, ids=ids, u_prev=self._u_last)
+        if pr.success:
+            self._plan = (pr.x, pr.u)
+            xr, ur = pr.x, pr.u
+        else:
+            self.n_planner_failures += 1
+            xr, ur = self._fallback_reference(x)
+        res = self.controller.solve(x, xr, ur, near)
+        u, kind = self.controller.action(res, float(x[0]))
+        self._u_last = u
+        if self.record:
+            self.records.append({"t": state.t, "x": x.copy(), "opponents": opps.copy(),
+                                 "in_range": ids, "planner": pr, "controller": res})
+        ok = bool(res.success and pr.success)
+        return ControlAction(
+            u=u, mode="overtake", solve_ms=pr.wall_ms + 1e3 * res.solve_time,
+            planner_ms=pr.wall_ms, controller_ms=1e3 * res.solve_time, success=ok,
+            region=int(pr.region),
+            info={"planner": pr, "controller": res, "fallback": kind, "in_range": ids})
+
+
+def make_racer(track, data, config=None, planner_params=None, cbf_params=None,
+               lmpc_params=None, model=None) -> RacingStrategy:
+    """The whole racing stack for ``track`` from its offline data, built once.
+
+    Parameters
+    ----------
+    track : racepaper.track.Track
+        The track.
+    data : racepaper.offline.OfflineData
+        The stored LMPC laps (:func:`racepaper.offline.load_offline`).
+    config : racepaper.params.Config, optional
+        Vehicle and limits.
+    planner_params, cbf_params, lmpc_params : optional
+        Tuning of the planner, the MPC-CBF and the LMPC.
+    model : racepaper.dynamics.VehicleModel, optional
+        The one vehicle model to share.
+    """
+    from .dynamics import VehicleModel
+    from .offline import lmpc_from_data
+    from .params import Config
+    from .planning.trajectory import TimeOptimalTrajectory, planner_model_from_laps
+    config = config or Config()
+    model = model or VehicleModel(config.vehicle, config.sim)
+    lmpc = lmpc_from_data(track, data, lmpc_params, model, config.limits, learning=False)
+    to = TimeOptimalTrajectory.from_frame(data.time_optimal, track.lap_length)
+    lti = planner_model_from_laps(track, data.laps, model=model)
+    planner = TrajectoryPlanner(track, lti, to, planner_params, config.limits, config.vehicle)
+    ctrl = MPCCBF(track, cbf_params, config.limits, model, config.vehicle)
+    return RacingStrategy(track, lmpc, planner, ctrl)
+

@@ -1,0 +1,191 @@
+"""The overtaking stack: planner QPs (eq. 7), selection (eq. 6), MPC-DCBF (eq. 8), strategy."""
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from racepaper.controllers.mpc_cbf import MPCCBF
+from racepaper.experiments import run_scenario, safety_scenarios, sample_scenario
+from racepaper.offline import load_offline
+from racepaper.params import MPCCBFParams, PlannerParams
+from racepaper.planning.trajectory import (TimeOptimalTrajectory, TrajectoryPlanner,
+                                           planner_model_from_laps)
+from racepaper.strategy import make_racer
+from racepaper.sysid import identify_curvature_lti
+from racepaper.track import Track
+
+DATA = Path(__file__).resolve().parent.parent / "data"
+
+
+@pytest.fixture(scope="module")
+def track():
+    return Track.from_name("l_shape")
+
+
+@pytest.fixture(scope="module")
+def data(track):
+    if not (DATA / "l_shape" / "laps.csv").is_file():
+        pytest.skip("no LMPC data: run `make data`")
+    return load_offline(DATA, "l_shape")
+
+
+@pytest.fixture(scope="module")
+def planner(track, data):
+    to = TimeOptimalTrajectory.from_frame(data.time_optimal, track.lap_length)
+    return TrajectoryPlanner(track, planner_model_from_laps(track, data.laps), to)
+
+
+def test_curvature_lti_recovers_a_known_model():
+    rng = np.random.default_rng(0)
+    A = np.eye(6) + 0.05 * rng.standard_normal((6, 6))
+    A[:, 4] = 0.0
+    A[4, 4] = 1.0
+    B, C, E = rng.standard_normal((6, 2)), rng.standard_normal(6), rng.standard_normal(6)
+    X, U, k = rng.standard_normal((200, 6)), rng.standard_normal((200, 2)), rng.standard_normal(200)
+    Xn = X @ A.T + U @ B.T + C + np.outer(k, E)
+    m = identify_curvature_lti(X, U, k, Xn)
+    for got, want in ((m.A, A), (m.B, B), (m.C, C), (m.E, E)):
+        np.testing.assert_allclose(got, want, atol=1e-6)
+    with pytest.raises(ValueError, match="kappa"):
+        identify_curvature_lti(X, U, k[:-1], Xn)
+
+
+def test_planner_returns_n_plus_one_candidates_on_their_sides(planner):
+    x = planner.time_optimal.state_at(3.0)
+    opps = np.array([[4.2, 0.3, 0.5], [5.5, -0.5, 0.6]])
+    res = planner.plan(x, opps)
+    assert len(res.candidates) == 3 and res.success
+    sep = planner.vehicle.width + planner.params.separation_margin
+    for c in res.candidates:
+        assert c["success"]
+        X = c["x"]
+        k = np.arange(1, planner.N + 1)
+        s_guess = x[4] + x[0] * k * planner.dt
+        for i, o in enumerate(opps):
+            ov = np.abs(s_guess - (o[0] + o[2] * k * planner.dt)) < planner.vehicle.length + \
+                planner.params.separation_margin
+            if not ov.any() or c["max_slack"] > 1e-3:
+                continue
+            above = c["region"] <= int(np.sum(opps[:, 1] > o[1]))   # region index vs sorted
+            ey = X[1:, 5][ov]
+            if above:
+                assert np.all(ey >= o[1] + sep - 2e-3)
+            else:
+                assert np.all(ey <= o[1] - sep + 2e-3)
+    ok = [c["J_s"] for c in res.candidates if c["success"]]
+    assert res.candidates[res.selected]["J_s"] == min(
+        [c["J_s"] for c in res.candidates if c["feasible"]] or ok)
+    one = planner.plan(x, np.array([[4.5, 0.0, 0.5]]))
+    assert one.feasible and one.candidates[0]["max_slack"] < 1e-3      # room above it
+    assert one.candidates[one.selected]["J_s"] == min(c["J_s"] for c in one.candidates
+                                                      if c["feasible"])
+
+
+def test_progress_weight_drives_farther(track, data, planner):
+    x = planner.time_optimal.state_at(12.0)   # straight, no opponent in the way
+    opps = np.array([[15.5, 0.6, 0.5]])
+    far = planner.plan(x, opps).x[-1, 4]
+    lazy = TrajectoryPlanner(track, planner.model, planner.time_optimal,
+                             replace(PlannerParams(), K_d=0.0))
+    near = lazy.plan(x, opps).x[-1, 4]
+    assert far > near + 0.05      # a positive K_d must lower the cost of driving farther
+
+
+def test_failed_candidate_is_never_selected(planner, monkeypatch):
+    x = planner.time_optimal.state_at(3.0)
+    opps = np.array([[4.2, 0.45, 0.5]])
+    best = planner.plan(x, opps).selected
+    reg = planner._regions[best].qp
+    monkeypatch.setattr(reg, "solve", lambda **kw: (None, {"success": False, "status": "x",
+                                                           "solve_time": 0.0, "nit": 0,
+                                                           "cost": np.nan}))
+    res = planner.plan(x, opps)
+    assert res.selected != best and res.candidates[best]["success"] is False
+    assert res.n_failed == 1
+
+
+def test_switching_penalty_is_charged_on_a_region_change(planner):
+    planner.reset()
+    x = planner.time_optimal.state_at(3.0)
+    opps = np.array([[4.2, 0.0, 0.5]])
+    first = planner.plan(x, opps)
+    J0 = {c["region"]: c["J_s"] for c in first.candidates}
+    second = planner.plan(x, opps)
+    for c in second.candidates:
+        extra = planner.params.switch_penalty if c["key"] != first.candidates[first.selected]["key"] else 0.0
+        assert c["J_s"] == pytest.approx(J0[c["region"]] + extra, abs=1.0)
+
+
+@pytest.fixture(scope="module")
+def cbf(track):
+    return MPCCBF(track)
+
+
+def _reference(track, to, s0, N=12):
+    xs = to.state_at(s0 + np.arange(N + 1) * 0.1 * to.vx_at(s0))
+    return xs
+
+
+def test_mpc_cbf_agrees_with_ipopt_and_keeps_the_barrier(track, data, planner, cbf):
+    x = planner.time_optimal.state_at(4.0)
+    opps = np.array([[5.4, 0.2, 0.6]])
+    pr = planner.plan(x, opps)
+    ours = cbf.solve(x, pr.x, pr.u, opps)
+    ref = MPCCBF(track, MPCCBFParams(solver="ipopt")).solve(x, pr.x, pr.u, opps)
+    assert ours.success and ref.success
+    np.testing.assert_allclose(ours.u[0], ref.u[0], atol=2e-2)
+    assert ours.h.min() >= -5e-3                 # h >= 0 along the whole prediction
+    gamma = cbf.params.gamma
+    cbf_rows = ours.h[1:, 0] - gamma * ours.omega[:, 0] * ours.h[:-1, 0]
+    assert cbf_rows.min() >= -5e-3
+
+
+def test_absent_opponents_are_switched_off(track, planner, cbf):
+    x = planner.time_optimal.state_at(4.0)
+    pr = planner.plan(x, np.array([[9.0, 0.0, 0.5]]))
+    a = cbf.solve(x, pr.x, pr.u, None)
+    b = cbf.solve(x, pr.x, pr.u, np.array([[x[4] + 9.0, 0.0, 0.5]]))   # far: h >> 0
+    np.testing.assert_allclose(a.u, b.u, atol=1e-3)
+
+
+def test_barrier_sees_across_the_finish_line(track, planner, cbf):
+    L = track.lap_length
+    x = planner.time_optimal.state_at(L - 0.9)
+    x[4] = 2 * L - 0.9                          # cumulative, second lap
+    xr = _reference(track, planner.time_optimal, x[4])
+    xr[:, 5] = x[5]
+    opp = np.array([[0.1, x[5], 0.3]])           # wrapped s, just past the line, same e_y
+    res = cbf.solve(x, xr, None, opp)
+    free = cbf.solve(x, xr, None, None)
+    assert res.h[0, 0] < 1.0                      # near on the circle, not a lap away
+    assert res.x[-1, 4] < free.x[-1, 4] - 0.1 or np.abs(res.x[-1, 5] - x[5]).max() > 0.2
+
+
+def test_scenarios_are_seeded_and_valid():
+    a, b = safety_scenarios(2), safety_scenarios(2)
+    assert a == b and len(a) == 6
+    for sc in a:
+        for o in sc.opponents:
+            assert 5 <= o.s0 <= 15 and 0.2 <= o.vx <= 1.4 and abs(o.ey) <= 0.7
+    with pytest.raises(ValueError, match="inverted"):
+        sample_scenario(np.random.default_rng(0), 1, speed=(1.0, 0.5))
+    with pytest.raises(ValueError, match=">= 0"):
+        sample_scenario(np.random.default_rng(0), -1)
+
+
+def test_reduced_safety_set_is_safe(track, data):
+    """6 of the safety scenarios (1, 2, 3 opponents): complete, 0 collisions, on track.
+
+    The full 30-scenario set runs in ``make bench`` (``safety_set``)."""
+    racer = make_racer(track, data)
+    for j, sc in enumerate(safety_scenarios(2)):
+        res, m = run_scenario(racer, sc, data, case=j)
+        assert m["complete"], (sc, res.message)
+        assert m["collisions"] == 0, sc
+        assert m["departures"] == 0, sc
+        ego = res.ego
+        assert set(ego["mode"]) <= {"lmpc", "overtake", "done"}
+        ot = ego[ego["mode"] == "overtake"]
+        assert len(ot) > 0 and ot["planner_ms"].notna().all() and (ot["region"] >= 0).all()
