@@ -29,7 +29,8 @@ SEED ?= 0
 DATA_FILES := $(TRACKS:%=data/%/laps.csv)
 
 # Notebooks executed by `make figures`; each writes its figures into figures/.
-FIGURE_NOTEBOOKS := notebooks/01_tracks_and_tracking.ipynb notebooks/02_lmpc.ipynb
+FIGURE_NOTEBOOKS := notebooks/01_tracks_and_tracking.ipynb notebooks/02_lmpc.ipynb \
+                    notebooks/03_overtaking.ipynb
 EXECUTED_NOTEBOOKS := $(patsubst notebooks/%.ipynb,$(BUILD)/notebooks/%.ipynb,$(FIGURE_NOTEBOOKS))
 PACKAGE_SOURCES := $(shell find src -name '*.py' 2>/dev/null)
 # Holds the PROFILE of the last `make figures`; rewritten only when PROFILE changes.
@@ -54,10 +55,11 @@ $(STAMP): environment.txt pyproject.toml
 	$(PY) -m ipykernel install --sys-prefix --name racepaper --display-name "racepaper (.venv)"
 	touch $@
 
-test: $(STAMP) ## run the test suite (extra pytest flags: PYTEST_ARGS=...)
+# The overtaking tests race on the stored l_shape laps, so the suite needs them first.
+test: $(STAMP) data/l_shape/laps.csv ## run the test suite (extra pytest flags: PYTEST_ARGS=...)
 	$(VENV)/bin/pytest -q $(PYTEST_ARGS)
 
-bench: $(STAMP) ## print benchmark medians and write build/bench.json
+bench: $(STAMP) data/l_shape/laps.csv ## print benchmark medians (+ the safety set) into build/bench.json
 	@mkdir -p $(BUILD)
 	$(PY) -m racepaper.bench --profile $(PROFILE) --out $(BUILD)/bench.json
 

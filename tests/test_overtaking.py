@@ -135,7 +135,10 @@ def test_mpc_cbf_agrees_with_ipopt_and_keeps_the_barrier(track, data, planner, c
     ours = cbf.solve(x, pr.x, pr.u, opps)
     ref = MPCCBF(track, MPCCBFParams(solver="ipopt")).solve(x, pr.x, pr.u, opps)
     assert ours.success and ref.success
-    np.testing.assert_allclose(ours.u[0], ref.u[0], atol=2e-2)
+    # steering to 2e-3 rad; the acceleration is weakly determined (flat cost) and OSQP's
+    # 1e-4 tolerance leaves up to ~0.04 m/s^2 of it (1e-6 reaches IPOPT, 10x slower)
+    assert abs(ours.u[0, 1] - ref.u[0, 1]) < 2e-3
+    assert abs(ours.u[0, 0] - ref.u[0, 0]) < 5e-2
     assert ours.h.min() >= -5e-3                 # h >= 0 along the whole prediction
     gamma = cbf.params.gamma
     cbf_rows = ours.h[1:, 0] - gamma * ours.omega[:, 0] * ours.h[:-1, 0]
@@ -186,6 +189,17 @@ def test_reduced_safety_set_is_safe(track, data):
         assert m["collisions"] == 0, sc
         assert m["departures"] == 0, sc
         ego = res.ego
-        assert set(ego["mode"]) <= {"lmpc", "overtake", "done"}
-        ot = ego[ego["mode"] == "overtake"]
+        assert set(ego["mode"]) <= {"lmpc", "overtake", "follow", "done"}
+        ot = ego[ego["mode"].isin(["overtake", "follow"])]
         assert len(ot) > 0 and ot["planner_ms"].notna().all() and (ot["region"] >= 0).all()
+
+
+def test_a_case_does_not_depend_on_what_ran_before(track, data):
+    """Resetting the racer cold-starts every solver: same case -> same log, in any order."""
+    sc = safety_scenarios(2)
+    racer = make_racer(track, data)
+    alone, _ = run_scenario(racer, sc[3], data)
+    run_scenario(racer, sc[4], data)
+    after, _ = run_scenario(racer, sc[3], data)
+    cols = ["t", "vx", "vy", "wz", "epsi", "s", "ey", "a", "delta", "mode", "region"]
+    assert alone.ego[cols].equals(after.ego[cols])

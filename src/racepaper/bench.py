@@ -40,7 +40,9 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["BENCHMARKS", "TARGETS_MS", "DESCRIPTIONS", "PROFILES", "REPS", "reps",
-           "bench_sim_period", "bench_mpc_tracking", "summarize", "machine_info", "run", "main"]
+           "bench_sim_period", "bench_mpc_tracking", "bench_lmpc", "bench_safety_set",
+           "bench_planner_n1", "bench_planner_n2", "bench_planner_n3", "bench_mpc_cbf_n3",
+           "bench_planner_n3_rebuild_ipopt", "EXTRAS", "summarize", "machine_info", "run", "main"]
 
 #: Accepted values of ``--profile``.
 PROFILES: tuple[str, ...] = ("full", "smoke")
@@ -55,7 +57,16 @@ REPS: dict[str, dict[str, dict[str, int]]] = {
                         "smoke": {"warmup": 5, "laps": 1}},
     # `laps` LMPC laps after the two tracking laps on l_shape; every LMPC solve is timed.
     "lmpc_ms": {"full": {"warmup": 5, "laps": 4}, "smoke": {"warmup": 5, "laps": 1}},
+    # the safety set: `per_count` seeded scenarios for each of 1, 2, 3 opponents on l_shape;
+    # its overtaking steps are replayed by the planner benchmarks
+    "safety_set": {"full": {"per_count": 10}, "smoke": {"per_count": 2}},
+    # planner steps with each problem rebuilt and solved by IPOPT: the first `steps` of
+    # the recorded 3-opponent steps (every one is also timed the built-once way)
+    "planner_ms_n3_rebuild_ipopt": {"full": {"steps": 30}, "smoke": {"steps": 3}},
 }
+
+#: Results of the benchmarks that are not timings (the safety set's outcome), by name.
+EXTRAS: dict[str, dict] = {}
 
 _SEED = 0
 _TRACK = "l_shape"
@@ -194,11 +205,156 @@ def bench_lmpc(profile: str = "full") -> list[float]:
     return times[n["warmup"]:]
 
 
+_RACES: dict[str, list] = {}
+
+
+def _safety_races(profile: str) -> list:
+    """Run the safety set once per profile (recorded): list of (scenario, metrics, records)."""
+    if profile in _RACES:
+        return _RACES[profile]
+    from .experiments import run_scenario, safety_scenarios
+    from .offline import load_offline
+    from .strategy import make_racer
+    from .track import Track
+
+    track = Track.from_name(_TRACK)
+    data = load_offline(Path(__file__).resolve().parents[2] / "data", _TRACK)
+    racer = make_racer(track, data)
+    racer.record = True
+    out = []
+    for j, sc in enumerate(safety_scenarios(reps("safety_set", profile)["per_count"])):
+        t0 = time.perf_counter()
+        res, m = run_scenario(racer, sc, data, case=j)
+        m["wall_s"] = time.perf_counter() - t0
+        m["fallbacks"] = int(racer.controller.n_failures)
+        m["relaxed"] = int(racer.controller.n_relaxed)
+        m["planner_failures"] = int(racer.n_planner_failures)
+        m["follow_steps"] = int(racer.n_follow)
+        out.append((sc, m, list(racer.records)))
+    _RACES[profile] = out
+    _RACES[profile + "_racer"] = racer
+    return out
+
+
+def bench_safety_set(profile: str = "full") -> list[float]:
+    """Wall time [s] per race of the safety set; its outcome goes to ``EXTRAS["safety_set"]``.
+
+    The set: :func:`racepaper.experiments.safety_scenarios` (1, 2 and 3 opponents, speeds
+    0.2-1.4 m/s, starts 5-15 m ahead) on ``l_shape``, one lap each from the origin with the
+    stored LMPC data (``make data``).
+    """
+    races = _safety_races(profile)
+    ms = [m for _, m, _ in races]
+    EXTRAS["safety_set"] = {
+        "races": len(ms),
+        "complete": sum(m["complete"] for m in ms),
+        "collision_steps": sum(m["collisions"] for m in ms),
+        "races_with_collision": sum(m["collisions"] > 0 for m in ms),
+        "departure_steps": sum(m["departures"] for m in ms),
+        "races_with_departure": sum(m["departures"] > 0 for m in ms),
+        "opponents": sum(m["n_opponents"] for m in ms),
+        "overtaken": sum(m["overtaken"] for m in ms),
+        "all_overtaken": sum(m["all_overtaken"] for m in ms),
+        "controller_fallbacks": sum(m["fallbacks"] for m in ms),
+        "barrier_relaxed_steps": sum(m["relaxed"] for m in ms),
+        "planner_failures": sum(m["planner_failures"] for m in ms),
+        "follow_steps": sum(m["follow_steps"] for m in ms),
+    }
+    return [m["wall_s"] for m in ms]
+
+
+def _planner_steps(profile: str, n: int) -> list[dict]:
+    return [r for _, _, recs in _safety_races(profile) for r in recs if len(r["in_range"]) == n]
+
+
+def _replay_planner(profile: str, n: int, parallel: str = "sequential") -> list[float]:
+    """Re-time the recorded planner steps with ``n`` opponents in range on a fresh planner."""
+    from dataclasses import replace
+
+    from .planning.trajectory import TrajectoryPlanner
+    _safety_races(profile)
+    base = _RACES[profile + "_racer"].planner
+    pl = TrajectoryPlanner(base.track, base.model, base.time_optimal,
+                           replace(base.params, parallel=parallel), base.limits, base.vehicle)
+    times = []
+    for r in _planner_steps(profile, n):
+        near = r["opponents"][r["in_range"]]
+        t0 = time.perf_counter()
+        pl.plan(r["x"], near, ids=r["in_range"], u_prev=r["u_prev"])
+        times.append(time.perf_counter() - t0)
+    pl.close()
+    if not times:
+        raise RuntimeError(f"the safety set recorded no planner step with {n} opponents in range")
+    return times
+
+
+def bench_planner_n1(profile: str = "full") -> list[float]:
+    """One planner step (regions, Beziers, n+1 QPs, selection) with 1 opponent in range."""
+    return _replay_planner(profile, 1)
+
+
+def bench_planner_n2(profile: str = "full") -> list[float]:
+    """One planner step with 2 opponents in range (recorded safety-set steps, replayed)."""
+    return _replay_planner(profile, 2)
+
+
+def bench_planner_n3(profile: str = "full") -> list[float]:
+    """One planner step with 3 opponents in range (recorded safety-set steps, replayed)."""
+    return _replay_planner(profile, 3)
+
+
+def bench_planner_n3_threads(profile: str = "full") -> list[float]:
+    """As ``planner_ms_n3`` with the 4 region QPs on a persistent 2-thread pool."""
+    return _replay_planner(profile, 3, parallel="threads")
+
+
+def bench_mpc_cbf_n3(profile: str = "full") -> list[float]:
+    """MPC-DCBF solve times in closed loop at the steps with 3 opponents in range."""
+    t = [r["controller"].solve_time for r in _planner_steps(profile, 3)]
+    if not t:
+        raise RuntimeError("the safety set recorded no controller step with 3 opponents in range")
+    return t
+
+
+def bench_planner_n3_rebuild_ipopt(profile: str = "full") -> list[float]:
+    """The recorded 3-opponent planner steps, every region problem rebuilt and solved by IPOPT.
+
+    The built-once planner is timed on the same steps in the same run; the ratio of the
+    medians goes to ``EXTRAS["planner_ms_n3_rebuild_ipopt"]``.
+    """
+    from .planning.trajectory import plan_rebuilt_ipopt
+    steps = _planner_steps(profile, 3)[: reps("planner_ms_n3_rebuild_ipopt", profile)["steps"]]
+    if not steps:
+        raise RuntimeError("the safety set recorded no planner step with 3 opponents in range")
+    racer = _RACES[profile + "_racer"]
+    rebuilt, once = [], []
+    for r in steps:
+        near = r["opponents"][r["in_range"]]
+        t0 = time.perf_counter()
+        plan_rebuilt_ipopt(racer.planner, r["x"], near, r["in_range"], r["u_prev"])
+        rebuilt.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        racer.planner.plan(r["x"], near, ids=r["in_range"], u_prev=r["u_prev"])
+        once.append(time.perf_counter() - t0)
+    EXTRAS["planner_ms_n3_rebuild_ipopt"] = {
+        "steps": len(steps), "rebuild_ipopt_median_ms": 1e3 * float(np.median(rebuilt)),
+        "built_once_median_ms": 1e3 * float(np.median(once)),
+        "ratio": float(np.median(rebuilt) / np.median(once))}
+    return rebuilt
+
+
 #: The benchmarks, in the order they run: name -> callable(profile) -> list of seconds.
 BENCHMARKS: dict[str, Callable[[str], list[float]]] = {
     "sim_period_ms": bench_sim_period,
     "mpc_tracking_ms": bench_mpc_tracking,
     "lmpc_ms": bench_lmpc,
+    "safety_set": bench_safety_set,
+    "planner_ms_n1": bench_planner_n1,
+    "planner_ms_n2": bench_planner_n2,
+    "planner_ms_n3": bench_planner_n3,
+    "planner_ms_n3_threads": bench_planner_n3_threads,
+    "mpc_cbf_ms_n3": bench_mpc_cbf_n3,
+    "planner_ms_n3_rebuild_ipopt": bench_planner_n3_rebuild_ipopt,
 }
 
 #: Targets of the medians [ms] (reported next to the numbers, not asserted).
@@ -206,6 +362,10 @@ TARGETS_MS: dict[str, float] = {
     "sim_period_ms": 0.2,
     "mpc_tracking_ms": 2.0,
     "lmpc_ms": 5.0,
+    "planner_ms_n1": 2.5,
+    "planner_ms_n2": 2.5,
+    "planner_ms_n3": 2.5,
+    "mpc_cbf_ms_n3": 4.0,
 }
 
 #: One line per benchmark for the table and the JSON.
@@ -213,6 +373,13 @@ DESCRIPTIONS: dict[str, str] = {
     "sim_period_ms": "Simulator.step, ego only, noise on (0.1 s = 100 Euler sub-steps)",
     "mpc_tracking_ms": "TrackingMPC.solve(x) over closed-loop MPC laps on l_shape",
     "lmpc_ms": "LMPC.solve(x) (LTV model, safe set, QP) over closed-loop LMPC laps on l_shape",
+    "safety_set": "one lap of a safety-set race (1-3 opponents), whole closed loop [per race]",
+    "planner_ms_n1": "TrajectoryPlanner.plan, 1 opponent in range (2 region QPs), replayed",
+    "planner_ms_n2": "TrajectoryPlanner.plan, 2 opponents in range (3 region QPs), replayed",
+    "planner_ms_n3": "TrajectoryPlanner.plan, 3 opponents in range (4 region QPs), replayed",
+    "planner_ms_n3_threads": "as planner_ms_n3, region QPs on a persistent 2-thread pool",
+    "mpc_cbf_ms_n3": "MPCCBF.solve (SQP on OSQP), 3 opponents in range, closed loop",
+    "planner_ms_n3_rebuild_ipopt": "planner step, each region problem rebuilt (Opti) + IPOPT",
 }
 
 
@@ -355,6 +522,8 @@ def run(names=None, profile: str = "full", echo: Callable[[str], None] | None = 
                 gc.enable()
         results[name] = {**summarize(seconds, TARGETS_MS.get(name)),
                          "description": DESCRIPTIONS.get(name, "")}
+        if name in EXTRAS:
+            results[name]["extra"] = EXTRAS[name]
     report: dict = {name: r["median_ms"] for name, r in results.items()}
     report.update({
         "benchmarks": results,
@@ -381,6 +550,10 @@ def main(argv=None) -> int:
     print(f"\nprofile {report['profile']}, {m['cpu_model']} ({m['cpu_count']} cpus), "
           f"python {m['python']}, casadi {m['casadi']}, osqp {m['osqp']}")
     print(format_table(report["benchmarks"]))
+    for name, r in report["benchmarks"].items():
+        if "extra" in r:
+            print(f"{name}: " + ", ".join(f"{k} {_fmt(v) if isinstance(v, float) else v}"
+                                        for k, v in r["extra"].items()))
     print("(targets are informative, not asserted)")
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)

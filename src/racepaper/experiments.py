@@ -86,16 +86,19 @@ def safety_scenarios(n_per_count: int = 10, counts=(1, 2, 3), seed: int = 2022, 
                      start=(5.0, 15.0)) -> list[Scenario]:
     """The fixed safety set: ``n_per_count`` scenarios for each number of opponents.
 
-    Case ``j`` (in order) uses ``numpy.random.default_rng([seed, j])``, so a case does not
-    depend on the others.
+    Scenario ``i`` with ``n`` opponents is drawn from ``numpy.random.default_rng([seed, n, i])``
+    and gets the seed ``1000 n + i``, so a case depends on nothing else and the set with
+    ``n_per_count = 2`` (``make test``) is the first two of each count of the full set
+    (``n_per_count = 10``, ``make bench``).
     """
+    if int(n_per_count) < 0:
+        raise ValueError(f"n_per_count must be >= 0, got {n_per_count}")
     out = []
-    j = 0
     for n in counts:
-        for _ in range(int(n_per_count)):
-            rng = np.random.default_rng([seed, j])
-            out.append(sample_scenario(rng, n, speed, start, seed=j, label=f"n={n}"))
-            j += 1
+        for i in range(int(n_per_count)):
+            rng = np.random.default_rng([seed, int(n), i])
+            out.append(sample_scenario(rng, int(n), speed, start, seed=1000 * int(n) + i,
+                                       label=f"n={n}"))
     return out
 
 

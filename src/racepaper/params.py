@@ -280,6 +280,11 @@ class PlannerParams:
     selected only if no candidate is feasible."""
     max_opponents: int = 4
     """The QPs are built for this many opponents in range (the nearest ones are kept)."""
+    condensed: bool = True
+    """Solve the region QPs in the inputs and slacks only (the LTI model eliminates the
+    states: every matrix stays constant, only vectors change).  False: the sparse form with
+    the states as variables and the model as equality rows; same solutions, measured slower
+    with OSQP (the equality rows slow ADMM down)."""
     eps: float = 1e-3
     """OSQP tolerance of the region QPs."""
     max_iter: int = 4000
@@ -308,10 +313,19 @@ class MPCCBFParams:
     """Q~1: weights on the deviation from the planned trajectory (authors' code)."""
     R: tuple[float, float] = (0.1, 0.1)
     """Q~2: input weights."""
+    R_rate: tuple[float, float] = (0.1, 5.0)
+    """Input-rate weights on (a, delta), the first against the last applied input (not in the
+    paper's eq. (8); with 0 the steering chatters between +-0.5 during passes, the car
+    yaws by up to 0.9 rad and leaves the track in 2 of 30 safety scenarios)."""
     gamma: float = 0.6
     """CBF rate, ``h(x_{k+1}) >= gamma omega_k h(x_k)``, ``0 <= gamma < 1``."""
     p_omega: float = 100.0
     """Penalty ``p_omega (1 - omega_k)^2`` on the relaxation ratio ``omega_k >= 0``."""
+    metric_ds: bool = True
+    """Scale the barrier's ``ds`` by ``1 - kappa e_y`` (the cars' mean offset), the arc length
+    between the cars.  False: the paper's ``h`` in plain Frenet ``s``, which on the inside of
+    the l_shape hairpin (radius 0.8 m at ``e_y = 0.6``) takes 0.55 m of ``s`` for 0.34 m and let
+    the ego touch an opponent in 1 of 30 safety scenarios."""
     margin: float = 0.0
     """Extra clearance [m] in the barrier, ``h = ds^2 + de_y^2 - (l + margin)^2 - (d + margin)^2``
     (0: the paper's ``h``)."""
@@ -335,6 +349,10 @@ class MPCCBFParams:
     """Step tolerance of the SQP (``osqp-sqp``; the NLP tolerance otherwise)."""
     qp_eps: float = 1e-4
     """OSQP tolerance of each SQP iteration (``osqp-sqp``)."""
+    polish: bool = True
+    """OSQP's solution polishing in each SQP iteration (an active-set refinement of the ADMM
+    iterate).  Measured: without it the first acceleration differs from IPOPT's by 0.04 at
+    ``qp_eps = 1e-4``; reaching IPOPT without polishing needs ``qp_eps = 1e-6``, 10x slower."""
     barrier_tol: float = 5e-3
     """A solution whose CBF rows are violated by more than this [m^2] counts as failed (for
     ``osqp-sqp``: as *relaxed*, see ``barrier_slack_weight``)."""

@@ -39,12 +39,24 @@ class SparseQP:
         self.A = sp.csc_matrix(A)
         self.A.sort_indices()
         self.n, self.m = self.P.shape[0], self.A.shape[0]
+        # adaptive_rho_interval fixed: OSQP's default (0) picks the interval from the measured
+        # setup time, which makes the iterates -- and a campaign's table -- depend on the
+        # machine's load (measured: 2.5e-10 differences between identical solves)
         opts = dict(verbose=False, warm_starting=True, polishing=False, eps_abs=1e-5,
-                    eps_rel=1e-5, max_iter=4000, adaptive_rho=True)
+                    eps_rel=1e-5, max_iter=4000, adaptive_rho=True, adaptive_rho_interval=25)
         opts.update(settings)
+        self._setup = (self.P, np.asarray(q, float).copy(), self.A.copy(),
+                       np.asarray(l, float).copy(), np.asarray(u, float).copy(), opts)
+        self.reset()
+
+    def reset(self) -> None:
+        """Cold start: set the solver up again from the construction data, so the next solves
+        are bit-for-bit those of a new instance (a campaign case must not depend on what was
+        solved before; zeroing the warm start alone leaves round-off differences)."""
+        P, q, A, l, u, opts = self._setup
         self._solver = osqp.OSQP()
-        self._solver.setup(self.P, np.asarray(q, float), self.A, np.asarray(l, float),
-                           np.asarray(u, float), **opts)
+        # copies: OSQP's update() writes the new values into the arrays it was set up with
+        self._solver.setup(P.copy(), q.copy(), A.copy(), l.copy(), u.copy(), **opts)
 
     def solve(self, q=None, l=None, u=None, Ax=None, accept_inaccurate: bool = False):
         """Update the given vectors and solve.
@@ -69,12 +81,19 @@ class SparseQP:
         if Ax is not None:
             upd["Ax"] = np.asarray(Ax, float)
         t0 = time.perf_counter()
+        bad = [k for k, v in upd.items() if k in ("q", "Ax") and not np.all(np.isfinite(v))]
+        if bad or any(np.any(np.isnan(v)) for v in upd.values()):
+            return None, {"success": False, "status": f"non-finite {', '.join(bad) or 'bounds'}",
+                          "solve_time": time.perf_counter() - t0, "nit": 0, "cost": np.nan}
         if upd:
             self._solver.update(**upd)
         res = self._solver.solve(raise_error=False)
         dt = time.perf_counter() - t0
         status = str(res.info.status)
         ok = status in _OK and res.x is not None and np.all(np.isfinite(res.x))
+        if not ok and status != "solved inaccurate":
+            # never carry a failed state (e.g. a rejected KKT update) into the next solve
+            self.reset()
         usable = ok or (accept_inaccurate and status == "solved inaccurate"
                         and res.x is not None and np.all(np.isfinite(res.x)))
         return (res.x.copy() if usable else None), {

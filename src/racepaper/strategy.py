@@ -7,6 +7,13 @@ TrajectoryPlanner`) plans around them and the MPC-DCBF (:class:`racepaper.contro
 MPCCBF`) tracks the selected trajectory with a barrier for each (mode ``"overtake"``); after
 the last one has left the range the LMPC takes over again from the stored lap nearest the car.
 
+When no candidate is both feasible and in an open corridor (the opponents leave no gap the
+car fits through), the ego *follows* (mode ``"follow"``): the controller tracks the lane it is
+in at the speed of the opponent ahead, closing the gap gently, under its barriers, until the
+planner finds an open corridor; the paper has no such case because it never met it, but
+without it the ego weaves between closed corridors (measured: collisions on 2 of 30
+safety scenarios).
+
 Failures are handled, never hidden: if every region's solve fails, the controller tracks the
 last selected plan shifted by one step (or, with none, a constant-speed straight-ahead
 reference) under its barriers (counted in :attr:`RacingStrategy.n_planner_failures`); if the
@@ -49,8 +56,8 @@ class RacingStrategy:
         self.planner = planner
         self.controller = controller
         self.record = False
-        """When True, every overtaking step appends a dict ``t, x, opponents, planner,
-        controller`` (the :class:`PlannerResult` with every candidate, and the MPC-CBF's
+        """When True, every overtaking step appends a dict ``t, x, opponents, in_range,
+        u_prev, mode, planner, controller`` (the :class:`PlannerResult` with every candidate, and the MPC-CBF's
         :class:`SolveResult`) to :attr:`records`, for figures."""
         self.records: list[dict] = []
         self.reset()
@@ -66,6 +73,7 @@ class RacingStrategy:
         self._plan = None            # last selected (x, u), cumulative s
         self.n_planner_failures = 0
         self.n_mode_switches = 0
+        self.n_follow = 0
         self.records = []
 
     def _fallback_reference(self, x):
@@ -81,6 +89,28 @@ class RacingStrategy:
         xr = np.repeat(x[None, :], N + 1, axis=0)
         xr[:, 4] = x[4] + x[0] * self.controller.dt * k
         xr[:, [1, 2, 3]] = 0.0
+        return xr, np.zeros((N, NU))
+
+    def _follow_reference(self, x, near):
+        """Stay in the lane behind the opponents ahead: their speed, gap closing gently."""
+        N = self.controller.N
+        dt = self.controller.dt
+        veh = self.controller.vehicle
+        ds = np.asarray(self.track.signed_ds(near[:, 0], x[4]), dtype=float)
+        ahead = ds > 0
+        v_ff = float(self.planner.time_optimal.vx_at(x[4]))
+        if ahead.any():
+            j = int(np.argmin(np.where(ahead, ds, np.inf)))
+            gap = ds[j] - veh.length - self.planner.params.separation_margin
+            v = float(np.clip(near[j, 2] + 0.8 * gap, 0.0, v_ff))
+        else:
+            v = v_ff
+        k = np.arange(N + 1)
+        xr = np.zeros((N + 1, x.size))
+        xr[:, 0] = v
+        xr[:, 4] = x[4] + v * dt * k
+        xr[:, 5] = x[5]
+        xr[0] = x
         return xr, np.zeros((N, NU))
 
     def control(self, state: RaceState) -> ControlAction:
@@ -104,22 +134,31 @@ class RacingStrategy:
             self._plan = None
         ids = np.flatnonzero(in_range)
         near = opps[in_range]
-        pr = self.planner.plan(x, near, ids=ids, u_prev=self._u_last)
-        if pr.success:
+        u_prev = self._u_last.copy()
+        pr = self.planner.plan(x, near, ids=ids, u_prev=u_prev)
+        mode = "overtake"
+        if pr.success and pr.usable:
             self._plan = (pr.x, pr.u)
             xr, ur = pr.x, pr.u
+        elif pr.success:
+            # no open, feasible corridor: follow the opponents ahead until one opens
+            mode = "follow"
+            self.n_follow += 1
+            xr, ur = self._follow_reference(x, near)
+            self._plan = (xr, ur)
         else:
             self.n_planner_failures += 1
             xr, ur = self._fallback_reference(x)
-        res = self.controller.solve(x, xr, ur, near)
+        res = self.controller.solve(x, xr, ur, near, u_prev=u_prev)
         u, kind = self.controller.action(res, float(x[0]))
         self._u_last = u
         if self.record:
             self.records.append({"t": state.t, "x": x.copy(), "opponents": opps.copy(),
-                                 "in_range": ids, "planner": pr, "controller": res})
+                                 "in_range": ids, "u_prev": u_prev, "mode": mode,
+                                 "planner": pr, "controller": res})
         ok = bool(res.success and pr.success)
         return ControlAction(
-            u=u, mode="overtake", solve_ms=pr.wall_ms + 1e3 * res.solve_time,
+            u=u, mode=mode, solve_ms=pr.wall_ms + 1e3 * res.solve_time,
             planner_ms=pr.wall_ms, controller_ms=1e3 * res.solve_time, success=ok,
             region=int(pr.region),
             info={"planner": pr, "controller": res, "fallback": kind, "in_range": ids})

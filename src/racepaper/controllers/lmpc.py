@@ -273,8 +273,9 @@ class LMPC:
 
     # ------------------------------------------------------------------ online
     def reset(self) -> None:
-        """Forget the previous plan (the stored data are kept)."""
+        """Forget the previous plan and the solver's warm start (the stored data are kept)."""
         self.fallback.reset()
+        self.qp.reset()
         self._x_plan = None      # previous plan, lap-relative s, shape (N+1, 6)
         self._u_plan = None
         self._plan_lap = None

@@ -3,15 +3,21 @@
 Over ``N_c`` steps the controller tracks the trajectory selected by the planner,
 
 ``min sum_{k=1..N} ||x_k - x*_k||_Q1^2 + sum_{k=0..N-1} ||u_k||_Q2^2 + p_omega (1 - omega_k,i)^2``
-(+ a penalized slack on the lateral track bound), subject to
+(+ an input-rate cost ``||u_k - u_{k-1}||_Rd^2``, not in the paper: without it the steering
+chatters between its bounds during passes, see :attr:`racepaper.params.MPCCBFParams.R_rate`,
+and a penalized slack on the lateral track bound), subject to
 
 * the LTV model along the planned trajectory, ``x_{k+1} = A_k x_k + B_k u_k + C_k``, the exact
   linearization of :class:`racepaper.dynamics.VehicleModel` at ``(x*_k, u*_k)`` (never re-typed);
 * ``x_0`` = the measured state (never bounded), input bounds, ``v_x`` bounds, soft ``|e_y|``;
 * for every opponent ``i`` in range, the discrete-time CBF
   ``h_i(x_{k+1}) >= gamma omega_k,i h_i(x_k)``, ``0 <= omega_k,i <= 1``, with
-  ``h_i = ds^2 + de_y^2 - l^2 - d^2`` and ``ds`` the shortest signed difference of ``s`` on the
-  lap circle (computed before the solve, so it is right across the finish line).
+  ``h_i = (c ds)^2 + de_y^2 - l^2 - d^2`` and ``ds`` the shortest signed difference of ``s``
+  on the lap circle (computed before the solve, so it is right across the finish line);
+  ``c = 1 - kappa e_y`` at the cars' mean offset turns ``ds`` into the arc length between them
+  (the paper's ``c = 1``; on the inside of the hairpin 0.55 m of ``s`` are 0.34 m, and the
+  paper's ``h`` let the cars touch there: measured, see
+  :attr:`racepaper.params.MPCCBFParams.metric_ds`).
 
 The problem is a CasADi ``nlpsol`` built once for ``max_opponents`` opponents: the initial
 state, the LTV matrices, the reference, the opponents' predictions and an on/off flag per
@@ -90,7 +96,9 @@ class MPCCBF:
         self.nz = nz
         Q = np.diag(p.Q)
         R = np.diag(p.R)
-        H = sp.block_diag([sp.kron(sp.eye(N), Q), sp.kron(sp.eye(N), R),
+        D = sp.eye(N) - sp.eye(N, k=-1)        # u_k - u_{k-1}, u_{-1} = the last input
+        H_u = sp.kron(sp.eye(N), R) + sp.kron(D.T @ D, np.diag(p.R_rate))
+        H = sp.block_diag([sp.kron(sp.eye(N), Q), H_u,
                            p.p_omega * sp.eye(nw), p.track_slack_weight * sp.eye(N),
                            p.barrier_slack_weight * sp.eye(nw)],
                           format="csc")
@@ -162,9 +170,9 @@ class MPCCBF:
         self._lo0, self._hi0 = lo, hi
         q = np.zeros(nz)
         self.qp = SparseQP(self._P, q, A0, lo, hi, eps_abs=p.qp_eps, eps_rel=p.qp_eps,
-                            max_iter=4000)
+                            max_iter=4000, polishing=p.polish)
 
-    def _solve_sqp(self, x0, lin, ref, ods, oey, actv, ur):
+    def _solve_sqp(self, x0, lin, ref, ods, oey, oc, actv, ur, u_prev):
         """SQP on OSQP: the barrier linearized at the iterate, the exact-cost Hessian (convex).
 
         Iterates until the step is below ``tol`` or ``max_iter``; returns (u, omega, X, info).
@@ -186,6 +194,7 @@ class MPCCBF:
         Q = np.asarray(p.Q)
         q = np.zeros(self.nz)
         q[:NX * N] = -2.0 * (ref * Q).ravel()
+        q[self._iu:self._iu + NU] = -2.0 * np.asarray(p.R_rate) * u_prev
         q[self._iw:self._ie] = -2.0 * p.p_omega
         q[self._ie:self._inu] = 10.0 * p.track_slack_weight
         q[self._inu:] = 10.0 * p.barrier_slack_weight
@@ -201,17 +210,21 @@ class MPCCBF:
             Xprev = np.vstack([x0, Xb])               # x_0..x_N at the iterate
             ds = Xprev[:, 4][None, :] - ods           # (M, N+1): ego - opponent
             de = Xprev[:, 5][None, :] - oey
-            hval = ds ** 2 + de ** 2 - self._r2        # (M, N+1)
+            hval = (oc * ds) ** 2 + de ** 2 - self._r2  # (M, N+1)
+            dhs = 2 * oc ** 2 * ds                     # dh/ds
             # gradients of g_ki = h_i(x_{k+1}) - gamma w_ki h_i(x_k), k = 0..N-1, (N, M) each
-            g1s, g1e = 2 * ds[:, 1:].T, 2 * de[:, 1:].T
+            g1s, g1e = dhs[:, 1:].T, 2 * de[:, 1:].T
             gW = p.gamma * Wb
-            g0s, g0e = -gW * 2 * ds[:, :-1].T, -gW * 2 * de[:, :-1].T
+            g0s, g0e = -gW * dhs[:, :-1].T, -gW * 2 * de[:, :-1].T
             gw = -p.gamma * hval[:, :-1].T
             gval = hval[:, 1:].T - gW * hval[:, :-1].T
             rhs = (g1s * Xprev[1:, 4:5] + g1e * Xprev[1:, 5:6] + gw * Wb - gval
                    + g0s * Xprev[:-1, 4:5] + g0e * Xprev[:-1, 5:6])   # k = 0: x_0 is fixed
             rhs[0] -= g0s[0] * Xprev[0, 4] + g0e[0] * Xprev[0, 5]   # x_0 is not a variable
             lin_lo = rhs.ravel()
+            off = actv <= 0          # absent opponents: free rows with zero coefficients
+            for g_ in (g1s, g1e, g0s, g0e, gw):
+                g_[:, off] = 0.0
             ones = np.ones_like(g1s)                                     # barrier slack
             first = np.column_stack([g1s[0], g1e[0], gw[0], ones[0]])    # (M, 4)
             rest = np.stack([g1s[1:], g1e[1:], g0s[1:], g0e[1:], gw[1:], ones[1:]],
@@ -253,7 +266,9 @@ class MPCCBF:
         xref = ca.SX.sym("xref", NX, N)
         ods = ca.SX.sym("ods", M, N + 1)      # opponents' s relative to the ego's s_0
         oey = ca.SX.sym("oey", M, N + 1)
+        oc = ca.SX.sym("oc", M, N + 1)
         act = ca.SX.sym("act", M)
+        uprev = ca.SX.sym("uprev", NU)
         # variables, stage-wise: u_k, omega_k (M), eps_k, x_{k+1}
         U, W, E, X = [], [], [], []
         w = []
@@ -271,7 +286,7 @@ class MPCCBF:
         ey_lim = self.track.half_width - p.ey_margin
 
         def h(xs, k):
-            return (ods[:, k] - xs[4]) ** 2 + (oey[:, k] - xs[5]) ** 2 - r2
+            return (oc[:, k] * (ods[:, k] - xs[4])) ** 2 + (oey[:, k] - xs[5]) ** 2 - r2
 
         for k in range(N):
             Ak = ca.reshape(Ap[:, k], NX, NX)
@@ -289,12 +304,14 @@ class MPCCBF:
             ubg += [ca.inf, ey_lim]
             dx = X[k] - xref[:, k]
             J += ca.bilin(Q, dx, dx) + ca.bilin(R, U[k], U[k])
+            du = U[k] - (uprev if k == 0 else U[k - 1])
+            J += ca.bilin(ca.diag(ca.DM(p.R_rate)), du, du)
             J += p.p_omega * ca.sumsqr(1 - W[k])
             J += p.track_slack_weight * (E[k] ** 2 + 10.0 * E[k])
             xk = X[k]
         wv = ca.vertcat(*w)
         P = ca.vertcat(x0, ca.vec(Ap), ca.vec(Bp), ca.vec(Cp), ca.vec(xref), ca.vec(ods),
-                       ca.vec(oey), act)
+                       ca.vec(oey), ca.vec(oc), act, uprev)
         nlp = {"x": wv, "p": P, "f": J, "g": ca.vertcat(*g)}
         opts = {"print_time": False}
         if p.solver == "sqpmethod":
@@ -340,6 +357,8 @@ class MPCCBF:
     def reset(self) -> None:
         """Forget the warm start and the counters."""
         self.fallback.reset()
+        if hasattr(self, "qp"):
+            self.qp.reset()
         self._w0 = None
         self._lam_g = None
         self.n_failures = 0
@@ -358,7 +377,7 @@ class MPCCBF:
         x = st[:, NU + self.M + 1:]
         return u, om, x
 
-    def solve(self, x, x_ref, u_ref=None, opponents=None) -> SolveResult:
+    def solve(self, x, x_ref, u_ref=None, opponents=None, u_prev=None) -> SolveResult:
         """Solve eq. (8) from ``x`` tracking ``x_ref``.
 
         Parameters
@@ -373,6 +392,8 @@ class MPCCBF:
         opponents : array_like, shape (n, 3), optional
             ``(s, e_y, v_x)`` of the opponents in range at the current time (at most
             ``max_opponents``; the nearest are kept); constant-speed predictions.
+        u_prev : array_like, shape (2,), optional
+            The input applied at the last step (for the input-rate cost); default zeros.
 
         Returns
         -------
@@ -382,6 +403,7 @@ class MPCCBF:
         """
         p, N, M = self.params, self.N, self.M
         x = np.asarray(x, dtype=float)
+        up = np.zeros(NU) if u_prev is None else np.asarray(u_prev, dtype=float).reshape(NU)
         s0 = float(x[4])
         xr = np.asarray(x_ref, dtype=float)[:N + 1].copy()
         if xr.shape[0] < N + 1:
@@ -406,6 +428,7 @@ class MPCCBF:
         n = len(o)
         ods = np.full((M, N + 1), 100.0)
         oey = np.zeros((M, N + 1))
+        oc = np.ones((M, N + 1))
         actv = np.zeros(M)
         tk = np.arange(N + 1) * self.dt
         if n:
@@ -413,15 +436,21 @@ class MPCCBF:
             ods[:n] = ds0[:, None] + o[:, 2:3] * tk[None, :]
             oey[:n] = o[:, 1:2]
             actv[:n] = 1.0
+            if p.metric_ds:
+                # arc length at the cars' mean offset: ds (1 - kappa e_y) on a curve
+                kap_o = np.asarray(self.track.curvature(s0 + ods[:n]), dtype=float)
+                ey_mid = 0.5 * (oey[:n] + xr[:, 5][None, :])
+                oc[:n] = np.clip(1.0 - kap_o * ey_mid, 0.2, 2.0)
         if p.solver == "osqp-sqp":
-            u, om, X, info = self._solve_sqp(x0, lin, ref, ods, oey, actv, ur)
+            u, om, X, info = self._solve_sqp(x0, lin, ref, ods, oey, oc, actv, ur, up)
             ok = info["success"]
             status, dt, nit, cost = info["status"], info["solve_time"], info["nit"], info["cost"]
         else:
             P = np.concatenate([x0, lin.A.transpose(0, 2, 1).reshape(N, -1).T.ravel(order="F"),
                                 lin.B.transpose(0, 2, 1).reshape(N, -1).T.ravel(order="F"),
                                 lin.C.T.ravel(order="F"), ref.T.ravel(order="F"),
-                                ods.ravel(order="F"), oey.ravel(order="F"), actv])
+                                ods.ravel(order="F"), oey.ravel(order="F"),
+                                oc.ravel(order="F"), actv, up])
             args = dict(x0=self._warm(x0, ref, ur), p=P, lbx=self._lbw, ubx=self._ubw,
                         lbg=self._lbg, ubg=self._ubg)
             if self._lam_g is not None:
@@ -445,7 +474,7 @@ class MPCCBF:
             return res
         Xfull = np.vstack([x0, X])
         # the barrier along the prediction, and the worst violation of eq. (8)'s CBF rows
-        hv = ((ods - Xfull[:, 4][None, :]) ** 2 + (oey - Xfull[:, 5][None, :]) ** 2
+        hv = ((oc * (ods - Xfull[:, 4][None, :])) ** 2 + (oey - Xfull[:, 5][None, :]) ** 2
               - self._r2)                                          # (M, N+1)
         cbf = hv[:, 1:] - p.gamma * om.T * hv[:, :-1]
         viol = float(np.max(-cbf[actv > 0], initial=0.0))

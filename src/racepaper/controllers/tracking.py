@@ -110,8 +110,9 @@ class TrackingMPC:
         self.reset()
 
     def reset(self) -> None:
-        """Forget the previous solution and the fallback counters."""
+        """Forget the previous solution, the solver's warm start and the fallback counters."""
         self.fallback.reset()
+        self.qp.reset()
         self._s_pred = None
         self.n_failures = 0
 

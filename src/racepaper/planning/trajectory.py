@@ -25,7 +25,10 @@ instance (built once for ``max_opponents``, warm-started from its last solution)
 only updates the vectors ``q, l, u``.
 
 Selection, eq. (6): among the candidates whose solve succeeded (a failed one is never
-chosen) and that are feasible (if none is, among all successful ones), the minimum of
+chosen), preferring those that are feasible (no separation slack) and whose corridor is open
+(the ego's centre fits between the bounding opponents' ``e_y +- (d + epsilon)`` and the
+planner's lateral bound; a closed corridor leads into the opponent, or a deadlock, even while
+its QP is feasible because no overlap falls inside the horizon yet), the minimum of
 ``J_s = -K_s (s_N - s_0) + K_h * #{(k, i): h_ik < 0} + b [region != last region]`` with
 ``h_ik = ds_ik^2 + de_y,ik^2 - l^2 - d^2``.  The paper writes the separation term as
 ``- sum h``, a reward for distance that is unbounded; we use the authors' code's penalty on
@@ -49,7 +52,8 @@ from ..results import SolveResult
 from ..sysid import CurvatureLTI, identify_curvature_lti
 from .geometry import in_overtaking_range, region_references
 
-__all__ = ["TimeOptimalTrajectory", "TrajectoryPlanner", "PlannerResult", "planner_model_from_laps"]
+__all__ = ["TimeOptimalTrajectory", "TrajectoryPlanner", "PlannerResult", "planner_model_from_laps",
+           "plan_rebuilt_ipopt"]
 
 
 class TimeOptimalTrajectory:
@@ -168,7 +172,8 @@ class PlannerResult(SolveResult):
         :func:`racepaper.planning.geometry.region_references` plus ``key`` (the bounding
         opponents' ids), ``success``, ``status``, ``feasible``, ``max_slack`` [m], ``x``
         ((N+1, 6), cumulative ``s``), ``u`` ((N, 2)), ``qp_ms``, ``n_inside`` (steps with
-        ``h < 0``) and ``J_s``.
+        ``h < 0``) and ``J_s``; ``max_slack`` is the largest separation or track-bound
+        slack [m], and a candidate is ``feasible`` when it is below ``infeasible_tol``.
     selected : int
         Index into ``candidates`` of the chosen one (-1: none usable).
     region : int
@@ -181,6 +186,9 @@ class PlannerResult(SolveResult):
         Wall time of the whole step (regions, Beziers, QPs, selection) [ms].
     n_failed : int
         Region solves that did not succeed.
+    usable : bool
+        The selected candidate is feasible and its corridor open (otherwise the racing
+        strategy follows instead of passing, see :mod:`racepaper.strategy`).
     """
 
 
@@ -280,8 +288,32 @@ class TrajectoryPlanner:
         self._u_hi = np.tile(lim.u_max, N)
         self._q_slack = np.concatenate([np.full(N * M, 10.0 * p.separation_slack_weight),
                                         np.full(N, 10.0 * p.track_slack_weight)])
+        if p.condensed:
+            # eliminate the states: X = T beq + Su U (T = the dynamics rows' inverse), so
+            # z = Z w + z0 with w = [U, slacks], z0 = [T beq, 0]; every matrix is constant
+            T = np.linalg.inv(Ax_.toarray())
+            Su = T @ (-Bu_.toarray())
+            nw = nz - nxv
+            Z = np.zeros((nz, nw))
+            Z[:nxv, :nuv] = Su
+            Z[nxv:, :] = np.eye(nw)
+            Pd = self._P.toarray()
+            G = self._A[nxv:, :].toarray()
+            self._T, self._Z = T, Z
+            self._Pc = Z.T @ Pd @ Z
+            self._Ac = G @ Z
+            self._K1 = Z.T @ Pd[:, :nxv] @ T          # q_c = K1 beq + Z' q
+            self._K2 = G[:, :nxv] @ T                 # rows shift by K2 beq
+            self._Ac[np.abs(self._Ac) < 1e-12] = 0.0
 
     def _new_region(self) -> _Region:
+        if self.params.condensed:
+            mc = self.m - NX * self.N
+            qp = SparseQP(sp.csc_matrix(self._Pc), np.zeros(self._Pc.shape[0]),
+                          sp.csc_matrix(self._Ac), np.full(mc, -np.inf), np.full(mc, np.inf),
+                          eps_abs=self.params.eps, eps_rel=self.params.eps,
+                          max_iter=self.params.max_iter)
+            return _Region(qp)
         l0 = np.full(self.m, -np.inf)
         u0 = np.full(self.m, np.inf)
         l0[:NX * self.N] = u0[:NX * self.N] = 0.0
@@ -289,8 +321,20 @@ class TrajectoryPlanner:
                       eps_rel=self.params.eps, max_iter=self.params.max_iter)
         return _Region(qp)
 
+    def _solve_region(self, j, q, lo, hi, shared):
+        """Solve region j's QP; returns ``(z, info)`` in the full variables."""
+        qp = self._regions[j].qp
+        if not self.params.condensed:
+            return qp.solve(q=q, l=lo, u=hi)
+        nxv = NX * self.N
+        kb, g0, z0 = shared
+        w, info = qp.solve(q=kb + self._Z.T @ q, l=lo[nxv:] - g0, u=hi[nxv:] - g0)
+        return (None if w is None else self._Z @ w + z0), info
+
     def reset(self) -> None:
-        """Forget the last selection (the region QPs keep their structure)."""
+        """Forget the last selection and the region QPs' warm starts (not their structure)."""
+        for reg in self._regions:
+            reg.qp.reset()
         self.last_key = None
         self.n_steps = 0
         self.n_failed_solves = 0
@@ -379,6 +423,11 @@ class TrajectoryPlanner:
         lo_base[r["tr_lo"]:r["tr_lo"] + N] = -p.ey_limit
         hi_base[r["tr_hi"]:r["tr_hi"] + N] = p.ey_limit
         lo_base[r["pos"]:] = 0.0
+        shared = None
+        if p.condensed:
+            z0 = np.zeros(self.nz)
+            z0[:NX * N] = self._T @ beq
+            shared = (self._K1 @ beq, self._K2 @ beq, z0)
         jobs = []
         for j, ref in enumerate(refs):
             q = q_base.copy()
@@ -396,10 +445,9 @@ class TrajectoryPlanner:
                     lo[r["sep_lo"] + rows] = o[i, 1] + sep
             jobs.append((j, q, lo, hi))
         if self._pool is not None and len(jobs) > 1:
-            sols = list(self._pool.map(lambda jb: self._regions[jb[0]].qp.solve(q=jb[1], l=jb[2],
-                                                                             u=jb[3]), jobs))
+            sols = list(self._pool.map(lambda jb: self._solve_region(*jb, shared), jobs))
         else:
-            sols = [self._regions[j].qp.solve(q=q, l=lo, u=hi) for j, q, lo, hi in jobs]
+            sols = [self._solve_region(j, q, lo, hi, shared) for j, q, lo, hi in jobs]
         cands = []
         r2 = veh.length ** 2 + veh.width ** 2
         for ref, (z, info) in zip(refs, sols):
@@ -412,7 +460,8 @@ class TrajectoryPlanner:
                 X = np.vstack([xr, z[:NX * N].reshape(N, NX)])
                 X[:, 4] += s0
                 U = z[self._iu:self._iu + NU * N].reshape(N, NU)
-                slack = float(np.max(z[self._isg:self._ie], initial=0.0))
+                slack = float(max(np.max(z[self._isg:self._ie], initial=0.0),
+                                  np.max(z[self._ie:], initial=0.0)))   # separation, track
                 ds = s_opp - X[1:, 4:5]
                 dey = o[None, :, 1] - X[1:, 5:6]
                 n_inside = int(np.sum(ds ** 2 + dey ** 2 - r2 < 0.0))
@@ -425,9 +474,19 @@ class TrajectoryPlanner:
                 cand.update(x=None, u=None, max_slack=np.inf, feasible=False, n_inside=-1,
                             J_s=np.inf)
             cands.append(cand)
+        # the corridor the ego's centre may use in each region (eq. (7)'s separation):
+        # above the opponent bounding it from below, below the one bounding it from above
+        for c_ in cands:
+            lo_c = -p.ey_limit if c_["below"] is None else o[c_["below"], 1] + sep
+            hi_c = p.ey_limit if c_["above"] is None else o[c_["above"], 1] - sep
+            c_["corridor"] = (float(lo_c), float(hi_c))
+            c_["open"] = bool(hi_c >= lo_c)
         ok = [i for i, c_ in enumerate(cands) if c_["success"]]
         feas = [i for i in ok if cands[i]["feasible"]]
-        pool_ = feas or ok
+        # a closed corridor (narrower than the car plus margins) leads into the opponent or a
+        # deadlock even while its QP is still feasible (no overlap within the horizon yet)
+        pool_ = ([i for i in feas if cands[i]["open"]] or [i for i in ok if cands[i]["open"]]
+                 or feas or ok)
         n_failed = len(cands) - len(ok)
         self.n_failed_solves += n_failed
         self.n_steps += 1
@@ -441,14 +500,16 @@ class TrajectoryPlanner:
                                 cost=chosen["J_s"], fallback="", candidates=cands,
                                 selected=best, region=int(chosen["region"]), x=chosen["x"],
                                 u=chosen["u"], qp_ms=qp_ms, n_failed=n_failed,
-                                feasible=bool(feas), opponents=o, ids=ids)
+                                feasible=bool(feas), open=bool(chosen["open"]),
+                                usable=bool(chosen["open"] and chosen["feasible"]),
+                                opponents=o, ids=ids)
         else:
             self.n_no_candidate += 1
             res = PlannerResult(success=False, status="every region failed",
                                 solve_time=1e-3 * qp_ms, nit=0, cost=np.nan, fallback="",
                                 candidates=cands, selected=-1, region=-1, x=None, u=None,
-                                qp_ms=qp_ms, n_failed=n_failed, feasible=False, opponents=o,
-                                ids=ids)
+                                qp_ms=qp_ms, n_failed=n_failed, feasible=False, open=False,
+                                usable=False, opponents=o, ids=ids)
         res.wall_ms = 1e3 * (time.perf_counter() - t_wall)
         return res
 
@@ -456,3 +517,89 @@ class TrajectoryPlanner:
         """Eq. (5) for the ego state ``x`` and opponents' rows ``(s, e_y, v_x)``."""
         o = np.asarray(opps, dtype=float).reshape(-1, 3)
         return in_overtaking_range(x[4], x[0], o[:, 0], o[:, 2], self.track, self.params)
+
+
+def plan_rebuilt_ipopt(planner: TrajectoryPlanner, x, opps, ids=None, u_prev=None) -> dict:
+    """The same planner step, the paper's way: every region's problem rebuilt and solved by IPOPT.
+
+    Builds eq. (7) for each region as a new CasADi ``Opti`` problem (same model, cost,
+    bounds, soft lateral bound and separation rows as :class:`TrajectoryPlanner`) and solves
+    it with IPOPT, then selects with the same rule.  Only for measuring what building once
+    and OSQP buy (``make bench``: ``planner_ms_n3_rebuild_ipopt``); not used in the loop.
+
+    Returns
+    -------
+    dict
+        ``wall_ms`` (the whole step), ``x`` per region (or None), ``success`` per region and
+        ``selected``.
+    """
+    import casadi as ca
+
+    t0 = time.perf_counter()
+    p, N, veh = planner.params, planner.N, planner.vehicle
+    x = np.asarray(x, dtype=float)
+    o, ids = planner._opponents(x, opps, ids)
+    s0 = float(x[4])
+    refs = region_references(s0, float(x[5]), float(x[0]), o, planner.time_optimal.ey_at,
+                             planner.track, p, width=veh.width)
+    k = np.arange(1, N + 1)
+    s_guess = s0 + float(x[0]) * k * planner.dt
+    ey_T = planner.time_optimal.ey_at(s_guess)
+    s_opp = o[None, :, 0] + o[None, :, 2] * (k * planner.dt)[:, None]
+    overlap = np.abs(s_guess[:, None] - s_opp) < veh.length + p.separation_margin
+    sep = veh.width + p.separation_margin
+    kap = np.asarray(planner.track.curvature(s_guess - float(x[0]) * planner.dt), dtype=float)
+    A, B = planner.model.A, planner.model.B
+    c = planner.model.C[None, :] + kap[:, None] * planner.model.E[None, :]
+    cap = np.minimum(np.maximum(planner.time_optimal.vx_at(s_guess) + p.vx_cap_margin,
+                                float(x[0]) + planner.limits.a_min * k * planner.dt + 1e-3),
+                     min(p.vx_max, planner.limits.vx_max))
+    up = np.zeros(NU) if u_prev is None else np.asarray(u_prev, dtype=float)
+    xr = x.copy()
+    xr[4] = 0.0
+    order = np.argsort(-o[:, 1], kind="stable")
+    out = {"x": [], "success": [], "J_s": []}
+    for j, ref in enumerate(refs):
+        opti = ca.Opti()
+        X = opti.variable(NX, N + 1)
+        U = opti.variable(NU, N)
+        e = opti.variable(N)
+        sg = opti.variable(N, max(len(o), 1))
+        opti.subject_to(X[:, 0] == xr)
+        J = -p.K_d * X[4, N]
+        for kk in range(N):
+            opti.subject_to(X[:, kk + 1] == A @ X[:, kk] + B @ U[:, kk] + c[kk])
+            opti.subject_to(opti.bounded(planner.limits.u_min, U[:, kk], planner.limits.u_max))
+            opti.subject_to(opti.bounded(planner.limits.vx_min, X[0, kk + 1], cap[kk]))
+            opti.subject_to(opti.bounded(-p.ey_limit - e[kk], X[5, kk + 1], p.ey_limit + e[kk]))
+            J += p.Q_ref * (X[5, kk + 1] - ref["ey"][kk]) ** 2 + p.Q_opt * (X[5, kk + 1] - ey_T[kk]) ** 2
+            dx = X[:, kk + 1] - X[:, kk]
+            J += ca.sumsqr(np.sqrt(p.R_state_rate) * dx)
+            du = U[:, kk] - (up if kk == 0 else U[:, kk - 1])
+            J += ca.sumsqr(np.sqrt(p.R_input_rate) * du) + ca.sumsqr(np.sqrt(p.R_input) * U[:, kk])
+            J += p.track_slack_weight * (e[kk] ** 2 + 10 * e[kk])
+            for i in range(len(o)):
+                if overlap[kk, i]:
+                    if i in set(order[:j].tolist()):
+                        opti.subject_to(X[5, kk + 1] - sg[kk, i] <= o[i, 1] - sep)
+                    else:
+                        opti.subject_to(X[5, kk + 1] + sg[kk, i] >= o[i, 1] + sep)
+        opti.subject_to(e >= 0)
+        opti.subject_to(ca.vec(sg) >= 0)
+        J += p.separation_slack_weight * (ca.sumsqr(sg) + 10 * ca.sum1(ca.vec(sg)))
+        opti.minimize(J)
+        opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "sb": "yes"})
+        try:
+            sol = opti.solve()
+            Xs = np.asarray(sol.value(X)).T
+            Xs[:, 4] += s0
+            out["x"].append(Xs)
+            out["success"].append(True)
+            out["J_s"].append(float(-p.K_s * (Xs[-1, 4] - s0)))
+        except RuntimeError:
+            out["x"].append(None)
+            out["success"].append(False)
+            out["J_s"].append(np.inf)
+    out["selected"] = int(np.argmin(out["J_s"]))
+    out["wall_ms"] = 1e3 * (time.perf_counter() - t0)
+    return out
