@@ -128,18 +128,23 @@ def _reference(track, to, s0, N=12):
     return xs
 
 
-def test_mpc_cbf_agrees_with_ipopt_and_keeps_the_barrier(track, data, planner, cbf):
-    x = planner.time_optimal.state_at(4.0)
-    opps = np.array([[5.4, 0.2, 0.6]])
-    pr = planner.plan(x, opps)
-    ours = cbf.solve(x, pr.x, pr.u, opps)
-    ref = MPCCBF(track, MPCCBFParams(solver="ipopt")).solve(x, pr.x, pr.u, opps)
+@pytest.mark.parametrize("s0, oey, ov", [(12.3, 0.3, 1.0), (12.3, 0.15, 1.2), (12.5, -0.2, 0.8)])
+def test_mpc_cbf_agrees_with_ipopt_and_keeps_the_barrier(track, cbf, s0, oey, ov):
+    """On the straight, 2 m/s along the centre line, a slower opponent 1.3 m ahead: the barrier
+    is active (the ego must brake or swerve); our SQP and IPOPT (same problem) agree."""
+    x = np.array([2.0, 0.0, 0.0, 0.0, s0, 0.0])
+    xr = np.zeros((13, 6))
+    xr[:, 0] = 2.0
+    xr[:, 4] = s0 + 0.2 * np.arange(13)
+    opps = np.array([[s0 + 1.3, oey, ov]])
+    ours = cbf.solve(x, xr, None, opps)
+    ref = MPCCBF(track, MPCCBFParams(solver="ipopt", tol=1e-8)).solve(x, xr, None, opps)
     assert ours.success and ref.success
-    # steering to 2e-3 rad; the acceleration is weakly determined (flat cost) and OSQP's
-    # 1e-4 tolerance leaves up to ~0.04 m/s^2 of it (1e-6 reaches IPOPT, 10x slower)
     assert abs(ours.u[0, 1] - ref.u[0, 1]) < 2e-3
-    assert abs(ours.u[0, 0] - ref.u[0, 0]) < 5e-2
-    assert ours.h.min() >= -5e-3                 # h >= 0 along the whole prediction
+    assert abs(ours.u[0, 0] - ref.u[0, 0]) < 2e-2     # OSQP at 1e-4, polished
+    free = cbf.solve(x, xr, None, None)
+    assert free.u[0, 0] > ours.u[0, 0] + 0.1            # the barrier changed the input
+    assert ours.h.min() >= -5e-3                         # h >= 0 along the whole prediction
     gamma = cbf.params.gamma
     cbf_rows = ours.h[1:, 0] - gamma * ours.omega[:, 0] * ours.h[:-1, 0]
     assert cbf_rows.min() >= -5e-3

@@ -21,8 +21,11 @@ one QP, eq. (7), over the planner horizon ``N_p``:
   with a heavy slack penalty; a candidate that needs slack is flagged infeasible).
 
 All regions share one sparsity pattern and the same matrices; each region has its own OSQP
-instance (built once for ``max_opponents``, warm-started from its last solution), and a step
-only updates the vectors ``q, l, u``.
+instance, warm-started from its last solution, and a step only updates the vectors
+``q, l, u``.  The instances are built once, in one bank per opponent count ``n = 1 ..
+max_opponents`` (a step with ``n`` in range solves ``n + 1`` QPs sized for ``n``).  With the
+states eliminated (``condensed``, the model is LTI so every matrix stays constant) OSQP needs
+about half the iterations of the sparse form.
 
 Selection, eq. (6): among the candidates whose solve succeeded (a failed one is never
 chosen), preferring those that are feasible (no separation slack) and whose corridor is open
@@ -231,12 +234,27 @@ class TrajectoryPlanner:
             raise ValueError(f"PlannerParams.parallel must be 'sequential' or 'threads', "
                              f"got {p.parallel!r}")
         self.N = int(p.n_steps)
-        self.M = int(p.max_opponents)
+        self.M_max = int(p.max_opponents)
         self.dt = float(p.dt)
-        self._build()
-        self._regions = [self._new_region() for _ in range(self.M + 1)]
+        # one bank of n+1 region QPs per opponent count n = 1..max_opponents, all built here:
+        # a step with n opponents in range solves QPs sized for n (fewer separation rows)
+        self._banks: dict[int, dict] = {}
+        for M in range(1, self.M_max + 1):
+            self.M = M
+            self._build()
+            self._regions = [self._new_region() for _ in range(M + 1)]
+            self._banks[M] = {k: getattr(self, k) for k in self._BANK_KEYS if hasattr(self, k)}
+        self._use(self.M_max)
         self._pool = ThreadPoolExecutor(max_workers=2) if p.parallel == "threads" else None
         self.reset()
+
+    _BANK_KEYS = ("M", "nz", "_iu", "_isg", "_ie", "_P", "_A", "_rows", "m", "_u_lo", "_u_hi",
+                  "_q_slack", "_T", "_Z", "_Pc", "_Ac", "_K1", "_K2", "_regions")
+
+    def _use(self, M: int) -> None:
+        """Point the structure attributes at the bank built for ``M`` opponents."""
+        for k, v in self._banks[M].items():
+            setattr(self, k, v)
 
     # ------------------------------------------------------------------ structure
     def _build(self) -> None:
@@ -333,8 +351,9 @@ class TrajectoryPlanner:
 
     def reset(self) -> None:
         """Forget the last selection and the region QPs' warm starts (not their structure)."""
-        for reg in self._regions:
-            reg.qp.reset()
+        for bank in self._banks.values():
+            for reg in bank["_regions"]:
+                reg.qp.reset()
         self.last_key = None
         self.n_steps = 0
         self.n_failed_solves = 0
@@ -351,8 +370,8 @@ class TrajectoryPlanner:
         """The (at most M) opponents in range nearest the ego, brought next to its ``s``."""
         o = np.asarray(opps, dtype=float).reshape(-1, 3)
         ids = np.arange(len(o)) if ids is None else np.asarray(ids)
-        if len(o) > self.M:
-            keep = np.argsort(np.abs(self.track.signed_ds(o[:, 0], x[4])))[:self.M]
+        if len(o) > self.M_max:
+            keep = np.argsort(np.abs(self.track.signed_ds(o[:, 0], x[4])))[:self.M_max]
             o, ids = o[keep], ids[keep]
         o = o.copy()
         o[:, 0] = x[4] + self.track.signed_ds(o[:, 0], x[4])
@@ -378,11 +397,12 @@ class TrajectoryPlanner:
         PlannerResult
         """
         t_wall = time.perf_counter()
-        p, N, M = self.params, self.N, self.M
         veh = self.vehicle
         x = np.asarray(x, dtype=float)
         o, ids = self._opponents(x, opps, ids)
         n = len(o)
+        self._use(max(n, 1))
+        p, N, M = self.params, self.N, self.M
         s0 = float(x[4])
         refs = region_references(s0, float(x[5]), float(x[0]), o, self.time_optimal.ey_at,
                                  self.track, p, width=veh.width)
