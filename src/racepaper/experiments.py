@@ -102,52 +102,136 @@ def safety_scenarios(n_per_count: int = 10, counts=(1, 2, 3), seed: int = 2022, 
     return out
 
 
-def race_metrics(res, scenario: Scenario, track, length: float = 0.4) -> dict:
-    """Outcome of one race (see the module docstring for the definitions)."""
-    ego = res.ego
-    ego = ego[~ego["mode"].isin(["done", "timeout"])] if len(ego) > 1 else ego
+def race_metrics(res, scenario: Scenario, track, length: float = 0.4, racer=None,
+                 planner_params=None, dt: float = 0.1) -> dict:
+    """Outcome of one race, one flat dict (see the module docstring for the definitions).
+
+    Keys: ``seed, label, n_opponents, status, message, complete, collisions, departures,
+    failures`` (ego steps whose solver failed), ``lap_time`` (first lap, NaN if none),
+    ``overtaken``, ``all_overtaken``, ``success``, ``overtake_time_<i>`` (per opponent: end
+    minus start of its overtake [s], NaN if it did not end), ``overtake_start_<i>``,
+    ``overtake_end_<i>``, ``overtake_time_max``, ``min_distance`` (smallest centre distance to
+    any opponent [m]), ``deadlock`` (the ego stayed behind an opponent in range for more than
+    10 s), ``mode_switches``, ``overtake_steps``, ``follow_steps``, the solve-time statistics
+    ``planner_ms_{mean,median,max}``, ``controller_ms_{mean,median,max}`` (the MPC-CBF),
+    ``lmpc_ms_median``, and with ``racer`` its failure and fallback counters by solver.
+    """
+    from .planning.geometry import in_overtaking_range
+
+    ego_all = res.ego
+    ego = ego_all[~ego_all["mode"].isin(["done", "timeout"])] if len(ego_all) > 1 else ego_all
     t = ego["t"].to_numpy()
     s = ego["s"].to_numpy()
-    final = res.ego.iloc[-1]
+    vx = ego["vx"].to_numpy()
+    final = ego_all.iloc[-1]
+
+    def stat(col, mask, fn):
+        v = ego.loc[mask, col].to_numpy(float)
+        v = v[np.isfinite(v)]
+        return float(fn(v)) if v.size else np.nan
+
+    ot = ego["mode"].isin(["overtake", "follow"]).to_numpy()
     out = {"seed": scenario.seed, "label": scenario.label, "n_opponents": scenario.n_opponents,
            "status": res.status, "message": res.message,
            "complete": res.status == "ok", "collisions": res.n_collisions,
            "departures": res.n_departures, "failures": res.n_failures,
            "lap_time": float(res.laps["lap_time"].iloc[0]) if len(res.laps) else np.nan,
-           "planner_ms_median": float(np.nanmedian(ego["planner_ms"])) if ego["planner_ms"].notna().any() else np.nan,
-           "controller_ms_median": float(np.nanmedian(ego["controller_ms"])) if ego["controller_ms"].notna().any() else np.nan,
-           "overtake_steps": int((ego["mode"] == "overtake").sum())}
-    overtaken = []
-    times = []
+           "overtake_steps": int((ego["mode"] == "overtake").sum()),
+           "follow_steps": int((ego["mode"] == "follow").sum())}
+    for name, fn in (("mean", np.mean), ("median", np.median), ("max", np.max)):
+        out[f"planner_ms_{name}"] = stat("planner_ms", ot, fn)
+        out[f"controller_ms_{name}"] = stat("controller_ms", ot, fn)
+    out["lmpc_ms_median"] = stat("controller_ms", (ego["mode"] == "lmpc").to_numpy(), np.median)
+    # per opponent: overtake start (first step in range), end (ego's rear ahead of its front)
+    overtaken, durations, dead = [], [], False
+    dmin = np.inf
+    log = res.log
+    exy = ego[["X", "Y"]].to_numpy()
     for i, o in enumerate(scenario.opponents):
         so = o.s_at(t)
+        inr = np.array([bool(in_overtaking_range(s[k], vx[k], so[k], o.vx, track,
+                                                 planner_params)[0]) for k in range(len(t))])
         ahead = s - length / 2 > so + length / 2
         passed = bool(final["s"] - length / 2 > o.s_at(final["t"]) + length / 2)
         overtaken.append(passed)
-        # start: first step in range; the strategy's in-range set is in the log's mode column
-        # only as a whole, so recompute eq. (5) here is avoided: use the first step within
-        # the forward range of the planner's tuning via the opponents' distance
-        times.append(float(t[np.argmax(ahead)]) if ahead.any() else np.nan)
+        k0 = int(np.argmax(inr)) if inr.any() else None
+        k1 = int(np.argmax(ahead)) if ahead.any() else None
+        start = float(t[k0]) if k0 is not None else np.nan
+        end = float(t[k1]) if k1 is not None else (float(final["t"]) if passed else np.nan)
+        out[f"overtake_start_{i}"] = start
+        out[f"overtake_end_{i}"] = end
+        dur = end - start if np.isfinite(start) and np.isfinite(end) and end >= start else np.nan
+        out[f"overtake_time_{i}"] = dur
+        durations.append(dur)
+        # deadlock: behind and in range for more than 10 s in a row
+        behind = inr & ~ahead
+        run = best = 0
+        for b in behind:
+            run = run + 1 if b else 0
+            best = max(best, run)
+        dead |= best * dt > 10.0
+        oxy = log.loc[log["vehicle"] == f"opp{i}", ["X", "Y"]].to_numpy()[:len(exy)]
+        if len(oxy):
+            dmin = min(dmin, float(np.min(np.hypot(*(exy[:len(oxy)] - oxy).T))))
     out["overtaken"] = int(sum(overtaken))
     out["all_overtaken"] = bool(all(overtaken))
+    out["overtake_time_max"] = float(np.max(durations)) if durations and np.all(np.isfinite(durations)) else np.nan
+    out["min_distance"] = dmin if np.isfinite(dmin) else np.nan
+    out["deadlock"] = bool(dead)
     out["success"] = bool(out["complete"] and out["collisions"] == 0 and out["departures"] == 0
                           and out["all_overtaken"])
-    out["pass_times"] = times
+    if racer is not None:
+        c = racer.controller
+        out.update({
+            "mode_switches": int(racer.n_mode_switches),
+            "lmpc_failures": int(racer.lmpc.n_failures),
+            "lmpc_fallback_shifted": int(racer.lmpc.fallback.counts["shifted"]),
+            "lmpc_fallback_brake": int(racer.lmpc.fallback.counts["brake"]),
+            "planner_region_failures": int(racer.planner.n_failed_solves),
+            "planner_no_candidate": int(racer.planner.n_no_candidate),
+            "planner_fallback_steps": int(racer.n_planner_failures),
+            "cbf_failures": int(c.n_failures),
+            "cbf_barrier_relaxed": int(c.n_relaxed),
+            "cbf_fallback_shifted": int(c.fallback.counts["shifted"]),
+            "cbf_fallback_brake": int(c.fallback.counts["brake"]),
+        })
     return out
 
 
-def run_scenario(racer, scenario: Scenario, data, config=None, t_max: float = 60.0,
-                 case: int = 0, model=None):
-    """Race one lap of ``scenario`` with ``racer`` (a :class:`RacingStrategy`).
-
-    The noise comes from ``numpy.random.default_rng(scenario.seed)``.  Returns
-    ``(ClosedLoopResult, metrics dict)``.
-    """
+def flying_start(data) -> np.ndarray:
+    """The ego's initial state: the stored time-optimal lap's state at the origin, ``s = 0``."""
     from .params import STATE_NAMES
-    track = racer.track
-    sim = Simulator(track, config, rng=np.random.default_rng([scenario.seed, 1]), model=model)
     to = data.time_optimal.sort_values("s")
     x0 = to.iloc[0][list(STATE_NAMES)].to_numpy(float)
     x0[4] = 0.0
-    res = run_closed_loop(sim, racer, x0, scenario.opponents, n_laps=1, t_max=t_max, case=case)
-    return res, race_metrics(res, scenario, track, (config.vehicle.length if config else 0.4))
+    return x0
+
+
+def run_scenario(racer, scenario: Scenario, data, config=None, t_max: float = 60.0,
+                 case: int = 0, model=None, stop: str = "lap"):
+    """Race ``scenario`` with ``racer`` (a :class:`RacingStrategy`) from the origin.
+
+    ``stop="lap"``: one lap (Table III); ``stop="overtake"``: until every opponent has been
+    overtaken plus one second, or ``t_max`` (Table II).  The noise comes from
+    ``numpy.random.default_rng([scenario.seed, 1])``.  Returns ``(ClosedLoopResult, metrics)``.
+    """
+    if stop not in ("lap", "overtake"):
+        raise ValueError(f"stop must be 'lap' or 'overtake', got {stop!r}")
+    track = racer.track
+    sim = Simulator(track, config, rng=np.random.default_rng([scenario.seed, 1]), model=model)
+    length = config.vehicle.length if config else 0.4
+    stop_fn, n_laps = None, 1
+    if stop == "overtake":
+        n_laps = 10 ** 6
+        passed_at = [None]
+
+        def stop_fn(t, x):
+            done = all(x[4] - length / 2 > o.s_at(t) + length / 2 for o in scenario.opponents)
+            if done and passed_at[0] is None:
+                passed_at[0] = t
+            return passed_at[0] is not None and t >= passed_at[0] + 1.0
+
+    res = run_closed_loop(sim, racer, flying_start(data), scenario.opponents, n_laps=n_laps,
+                          t_max=t_max, case=case, stop=stop_fn)
+    return res, race_metrics(res, scenario, track, length, racer=racer,
+                             planner_params=racer.planner.params, dt=sim.dt)

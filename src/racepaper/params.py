@@ -280,6 +280,9 @@ class PlannerParams:
     selected only if no candidate is feasible."""
     max_opponents: int = 4
     """The QPs are built for this many opponents in range (the nearest ones are kept)."""
+    single_region: bool = False
+    """Ablation: solve only one region per step, the one whose corridor is nearest the ego's
+    ``e_y`` (no parallel homotopy alternatives)."""
     condensed: bool = True
     """Solve the region QPs in the inputs and slacks only (the LTI model eliminates the
     states: every matrix stays constant, only vectors change).  False: the sparse form with

@@ -278,7 +278,7 @@ class ClosedLoopResult:
 
 def run_closed_loop(sim: Simulator, controller: Controller, x0, opponents: Sequence[Opponent] = (),
                     n_laps: int = 1, t_max: float | None = None, case: int = 0,
-                    progress: bool = False) -> ClosedLoopResult:
+                    progress: bool = False, stop=None) -> ClosedLoopResult:
     """Drive the ego with ``controller`` until it completes ``n_laps`` laps or ``t_max`` passes.
 
     Parameters
@@ -300,6 +300,9 @@ def run_closed_loop(sim: Simulator, controller: Controller, x0, opponents: Seque
         Value of the ``case`` column of the log.
     progress : bool
         Show a tqdm progress bar over the laps.
+    stop : callable, optional
+        ``stop(t, x) -> bool`` on the ego's Frenet state (``s`` cumulative), checked every
+        step: when True the run ends with ``status="ok"`` (e.g. once an overtake is done).
 
     Returns
     -------
@@ -352,7 +355,7 @@ def run_closed_loop(sim: Simulator, controller: Controller, x0, opponents: Seque
             if bar is not None:
                 bar.update(min(done_now, n_laps) - laps_done)
             laps_done = done_now
-        if laps_done >= n_laps:
+        if laps_done >= n_laps or (stop is not None and stop(t, xg[:NX])):
             rows_x.append(xg.copy())
             rows_u.append(np.zeros(2))
             rows_meta.append(("done", -1, np.nan, np.nan, np.nan, True))

@@ -32,7 +32,7 @@ from .params import NU
 from .planning.trajectory import TrajectoryPlanner
 from .sim import ControlAction, RaceState
 
-__all__ = ["RacingStrategy", "make_racer"]
+__all__ = ["RacingStrategy", "make_racer", "VARIANTS"]
 
 
 class RacingStrategy:
@@ -50,8 +50,13 @@ class RacingStrategy:
         The overtaking controller.
     """
 
-    def __init__(self, track, lmpc: LMPC, planner: TrajectoryPlanner, controller: MPCCBF):
+    def __init__(self, track, lmpc: LMPC, planner: TrajectoryPlanner, controller: MPCCBF,
+                 use_planner: bool = True):
         self.track = track
+        self.use_planner = bool(use_planner)
+        """False: the ablation "MPC-CBF alone" (the paper's [zeng2021safety] baseline): with
+        opponents in range the controller tracks the time-optimal lap under its barriers,
+        no homotopy planning."""
         self.lmpc = lmpc
         self.planner = planner
         self.controller = controller
@@ -113,6 +118,21 @@ class RacingStrategy:
         xr[0] = x
         return xr, np.zeros((N, NU))
 
+    def _control_without_planner(self, state, x, near, ids, u_prev) -> ControlAction:
+        """Ablation: the MPC-CBF tracks the time-optimal lap (no planner)."""
+        N = self.controller.N
+        to = self.planner.time_optimal
+        s_k = x[4] + np.cumsum(np.r_[0.0, [to.vx_at(x[4])] * N]) * self.controller.dt
+        xr = to.state_at(s_k)
+        xr[0] = x
+        res = self.controller.solve(x, xr, None, near, u_prev=u_prev)
+        u, kind = self.controller.action(res, float(x[0]))
+        self._u_last = u
+        return ControlAction(u=u, mode="overtake", solve_ms=1e3 * res.solve_time,
+                             controller_ms=1e3 * res.solve_time, success=bool(res.success),
+                             region=-1, info={"controller": res, "fallback": kind,
+                                              "in_range": ids})
+
     def control(self, state: RaceState) -> ControlAction:
         """One step of the strategy."""
         x = np.asarray(state.x, dtype=float)
@@ -135,6 +155,8 @@ class RacingStrategy:
         ids = np.flatnonzero(in_range)
         near = opps[in_range]
         u_prev = self._u_last.copy()
+        if not self.use_planner:
+            return self._control_without_planner(state, x, near, ids, u_prev)
         pr = self.planner.plan(x, near, ids=ids, u_prev=u_prev)
         mode = "overtake"
         if pr.success and pr.usable:
@@ -164,8 +186,17 @@ class RacingStrategy:
             info={"planner": pr, "controller": res, "fallback": kind, "in_range": ids})
 
 
+#: Strategy variants for the ablation table: name -> (use the planner, PlannerParams changes).
+VARIANTS = {
+    "full": (True, {}),
+    "mpc_cbf_only": (False, {}),
+    "single_region": (True, {"single_region": True}),
+    "no_switch_penalty": (True, {"switch_penalty": 0.0}),
+}
+
+
 def make_racer(track, data, config=None, planner_params=None, cbf_params=None,
-               lmpc_params=None, model=None) -> RacingStrategy:
+               lmpc_params=None, model=None, variant: str = "full") -> RacingStrategy:
     """The whole racing stack for ``track`` from its offline data, built once.
 
     Parameters
@@ -180,17 +211,25 @@ def make_racer(track, data, config=None, planner_params=None, cbf_params=None,
         Tuning of the planner, the MPC-CBF and the LMPC.
     model : racepaper.dynamics.VehicleModel, optional
         The one vehicle model to share.
+    variant : str
+        One of :data:`VARIANTS`: ``"full"`` (the paper's strategy), ``"mpc_cbf_only"``,
+        ``"single_region"``, ``"no_switch_penalty"`` (ablations).
     """
+    from dataclasses import replace
+    if variant not in VARIANTS:
+        raise ValueError(f"unknown variant {variant!r}; expected one of {', '.join(VARIANTS)}")
+    use_planner, changes = VARIANTS[variant]
     from .dynamics import VehicleModel
     from .offline import lmpc_from_data
-    from .params import Config
+    from .params import Config, PlannerParams
     from .planning.trajectory import TimeOptimalTrajectory, planner_model_from_laps
     config = config or Config()
     model = model or VehicleModel(config.vehicle, config.sim)
     lmpc = lmpc_from_data(track, data, lmpc_params, model, config.limits, learning=False)
     to = TimeOptimalTrajectory.from_frame(data.time_optimal, track.lap_length)
     lti = planner_model_from_laps(track, data.laps, model=model)
-    planner = TrajectoryPlanner(track, lti, to, planner_params, config.limits, config.vehicle)
+    pp = replace(planner_params or PlannerParams(), **changes)
+    planner = TrajectoryPlanner(track, lti, to, pp, config.limits, config.vehicle)
     ctrl = MPCCBF(track, cbf_params, config.limits, model, config.vehicle)
-    return RacingStrategy(track, lmpc, planner, ctrl)
+    return RacingStrategy(track, lmpc, planner, ctrl, use_planner=use_planner)
 

@@ -443,13 +443,25 @@ class TrajectoryPlanner:
         lo_base[r["tr_lo"]:r["tr_lo"] + N] = -p.ey_limit
         hi_base[r["tr_hi"]:r["tr_hi"] + N] = p.ey_limit
         lo_base[r["pos"]:] = 0.0
+        sep = veh.width + p.separation_margin
+        for ref in refs:   # the corridor the ego's centre may use (eq. (7)'s separation)
+            lo_c = -p.ey_limit if ref["below"] is None else o[ref["below"], 1] + sep
+            hi_c = p.ey_limit if ref["above"] is None else o[ref["above"], 1] - sep
+            ref["corridor"] = (float(lo_c), float(hi_c))
+            ref["open"] = bool(hi_c >= lo_c)
+        if p.single_region and len(refs) > 1:
+            ey0 = float(x[5])
+            dist = [max(r_["corridor"][0] - ey0, ey0 - r_["corridor"][1], 0.0)
+                    + (0.0 if r_["open"] else 10.0) for r_ in refs]
+            refs = [refs[int(np.argmin(dist))]]
         shared = None
         if p.condensed:
             z0 = np.zeros(self.nz)
             z0[:NX * N] = self._T @ beq
             shared = (self._K1 @ beq, self._K2 @ beq, z0)
         jobs = []
-        for j, ref in enumerate(refs):
+        for ref in refs:
+            j = int(ref["region"])
             q = q_base.copy()
             q[ey_idx] -= 2.0 * (p.Q_ref * ref["ey"] + p.Q_opt * ey_T)
             lo, hi = lo_base.copy(), hi_base.copy()
@@ -494,13 +506,6 @@ class TrajectoryPlanner:
                 cand.update(x=None, u=None, max_slack=np.inf, feasible=False, n_inside=-1,
                             J_s=np.inf)
             cands.append(cand)
-        # the corridor the ego's centre may use in each region (eq. (7)'s separation):
-        # above the opponent bounding it from below, below the one bounding it from above
-        for c_ in cands:
-            lo_c = -p.ey_limit if c_["below"] is None else o[c_["below"], 1] + sep
-            hi_c = p.ey_limit if c_["above"] is None else o[c_["above"], 1] - sep
-            c_["corridor"] = (float(lo_c), float(hi_c))
-            c_["open"] = bool(hi_c >= lo_c)
         ok = [i for i, c_ in enumerate(cands) if c_["success"]]
         feas = [i for i in ok if cands[i]["feasible"]]
         # a closed corridor (narrower than the car plus margins) leads into the opponent or a

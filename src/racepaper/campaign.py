@@ -1,0 +1,394 @@
+"""Monte Carlo campaigns (the paper's Sec. IV): cases, a parallel engine, an on-disk cache.
+
+**Cases.**  :func:`table2_cases` (one opponent 10-30 m ahead, 100 per speed bin; the output is
+the overtaking time) and :func:`table3_cases` (1, 2 or 3 opponents 5-15 m ahead, 100 per
+speed bin and count; the output is the success rate after one lap).  Opponents drive at a
+constant speed, uniform in the bin, along a constant ``e_y`` uniform in ``[-0.7, 0.7]`` m, no
+two overlapping at the start.  Case ``i`` of a campaign draws its scenario from
+``numpy.random.default_rng([campaign_seed, i])`` and races with the noise of the seed derived
+from them, so its result depends on nothing else -- not on the worker that ran it, nor on the
+order.  (Precisely: case ``i`` of cell ``c`` uses ``default_rng([campaign_seed, c, i])``, so
+the first ``k`` cases of each cell are the same whatever the number per cell.)  The
+definitions of an overtake's start and end and of success are those of
+:mod:`racepaper.experiments`.
+
+**Engine.**  :func:`run_campaign` runs the cases on local processes (default: as many as there
+are cores), or, given a Dask scheduler address (argument or the environment variable
+``RACEPAPER_DASK_SCHEDULER``), on that Dask cluster unchanged.  Each worker builds the racing
+stack once per (track, variant) and reuses it (resetting it between cases, which cold-starts
+every solver).
+
+**Cache.**  Every finished case is written at once to ``cache_dir/<key>.json`` (write to a
+temporary file, then an atomic rename), keyed by the case (campaign, index, seed, scenario,
+variant, stop rule) and a fingerprint of the code (its parameters and sources) and of the
+LMPC data.  A
+campaign killed at any moment (even ``kill -9``) resumes where it stopped: finished cases are
+read back, never recomputed; the others run.  A progress bar shows cases done, rate and time
+left.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .experiments import Scenario, sample_scenario
+from .sim import Opponent
+
+__all__ = ["SPEED_BINS", "Case", "table2_cases", "table3_cases", "campaign_cases",
+           "run_campaign", "run_case", "CampaignResult", "code_fingerprint", "wilson_interval",
+           "deterministic_columns",
+           "SCHEDULER_ENV"]
+
+#: The paper's speed bins [m/s] (the last one closed).
+SPEED_BINS: tuple[tuple[float, float], ...] = ((0.0, 0.4), (0.4, 0.8), (0.8, 1.2), (1.2, 1.6))
+#: Environment variable naming a Dask scheduler (e.g. ``tcp://10.0.0.1:8786``).
+SCHEDULER_ENV = "RACEPAPER_DASK_SCHEDULER"
+
+
+@dataclass(frozen=True)
+class Case:
+    """One race of a campaign."""
+
+    campaign: str
+    """Campaign name (``table2``, ``table3``, ``ablation_<variant>``...)."""
+    index: int
+    """Index of the case in its campaign."""
+    seed: int
+    """The case's own seed (scenario draw and noise), from the campaign seed and the index."""
+    n_opponents: int
+    """Number of opponents."""
+    speed_bin: tuple[float, float]
+    """The opponents' speed bin [m/s]."""
+    opponents: tuple[tuple[float, float, float], ...]
+    """``(s0, e_y, v_x)`` per opponent (``s0`` relative to the ego's start at the origin)."""
+    stop: str = "lap"
+    """``"lap"``: one lap (Table III); ``"overtake"``: until every opponent is overtaken."""
+    t_max: float = 60.0
+    """Time limit of the race [s]."""
+    variant: str = "full"
+    """Strategy variant (:data:`racepaper.strategy.VARIANTS`)."""
+    track: str = "l_shape"
+    """Track name."""
+
+    def scenario(self) -> Scenario:
+        """The :class:`racepaper.experiments.Scenario` of this case."""
+        return Scenario(seed=self.seed, opponents=tuple(Opponent(*o) for o in self.opponents),
+                        label=f"{self.campaign}:{self.index}")
+
+    def key(self, fingerprint: str) -> str:
+        """Cache key: this case and the code/data fingerprint."""
+        blob = json.dumps([asdict(self), fingerprint], sort_keys=True, default=float)
+        return hashlib.sha256(blob.encode()).hexdigest()[:32]
+
+
+def _check_bins(bins):
+    bins = tuple((float(a), float(b)) for a, b in bins)
+    if not bins:
+        raise ValueError("at least one speed bin is needed")
+    for a, b in bins:
+        if not (math.isfinite(a) and math.isfinite(b)):
+            raise ValueError(f"speed bin ({a}, {b}) is not finite")
+        if a < 0 or b < 0:
+            raise ValueError(f"speed bin ({a}, {b}) is negative: speeds are >= 0 m/s")
+        if not a < b:
+            raise ValueError(f"speed bin ({a}, {b}) is inverted or empty: need low < high")
+    return bins
+
+
+def _check_count(name, n):
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or int(n) < 0:
+        raise ValueError(f"{name} must be a non-negative integer, got {n!r}")
+    return int(n)
+
+
+def _check_track(track):
+    from .track import TRACK_NAMES
+    if track not in TRACK_NAMES:
+        raise ValueError(f"unknown track {track!r}; expected one of {', '.join(TRACK_NAMES)}")
+    return track
+
+
+def _cases(campaign, seed, cells, per_cell, start, stop, t_max, variant, track, ey=(-0.7, 0.7)):
+    from .strategy import VARIANTS
+    if variant not in VARIANTS:
+        raise ValueError(f"unknown variant {variant!r}; expected one of {', '.join(VARIANTS)}")
+    lo, hi = float(start[0]), float(start[1])
+    if not (0 <= lo <= hi):
+        raise ValueError(f"start range {start} must satisfy 0 <= low <= high [m]")
+    out = []
+    idx = 0
+    for cell, (n, b) in enumerate(cells):
+        for i in range(per_cell):
+            # (seed, cell, i): the first k cases of a cell are the same for any per_cell, so an
+            # ablation with fewer cases per cell races the first Table III scenarios of each
+            cs = int(np.random.SeedSequence([int(seed), cell, i]).generate_state(1)[0])
+            sc = sample_scenario(np.random.default_rng([int(seed), cell, i]), n, speed=b,
+                                 start=(lo, hi), ey=ey, seed=cs)
+            out.append(Case(campaign, idx, cs, n, b,
+                            tuple((o.s0, o.ey, o.vx) for o in sc.opponents), stop, float(t_max),
+                            variant, track))
+            idx += 1
+    return out
+
+
+def table2_cases(n_per_bin: int = 100, seed: int = 2022, bins=SPEED_BINS, start=(10.0, 30.0),
+                 track: str = "l_shape", variant: str = "full", t_max: float = 90.0) -> list[Case]:
+    """Table II: one opponent ``U(start)`` m ahead, ``n_per_bin`` cases per speed bin."""
+    n = _check_count("n_per_bin", n_per_bin)
+    bins = _check_bins(bins)
+    return _cases("table2" if variant == "full" else f"table2_{variant}", seed,
+                  [(1, b) for b in bins], n, start, "overtake", t_max, variant,
+                  _check_track(track))
+
+
+def table3_cases(n_per_cell: int = 100, seed: int = 2023, counts=(1, 2, 3), bins=SPEED_BINS,
+                 start=(5.0, 15.0), track: str = "l_shape", variant: str = "full",
+                 t_max: float = 60.0) -> list[Case]:
+    """Table III: 1, 2 or 3 opponents ``U(start)`` m ahead, ``n_per_cell`` cases per cell."""
+    n = _check_count("n_per_cell", n_per_cell)
+    bins = _check_bins(bins)
+    counts = tuple(_check_count("opponent count", c) for c in counts)
+    if any(c < 1 for c in counts):
+        raise ValueError(f"opponent counts {counts} must be >= 1")
+    return _cases("table3" if variant == "full" else f"ablation_{variant}", seed,
+                  [(c, b) for c in counts for b in bins], n, start, "lap", t_max, variant,
+                  _check_track(track))
+
+
+def campaign_cases(name: str, per_cell: int, seed: int, track: str = "l_shape") -> list[Case]:
+    """The cases of a named campaign: ``table2``, ``table3`` or ``ablation_<variant>``.
+
+    An ablation runs the Table III scenarios (same seed, hence the same opponents) with
+    another strategy variant.
+    """
+    if name == "table2":
+        return table2_cases(per_cell, seed, track=track)
+    if name == "table3":
+        return table3_cases(per_cell, seed, track=track)
+    if name.startswith("ablation_"):
+        return table3_cases(per_cell, seed, track=track, variant=name[len("ablation_"):])
+    raise ValueError(f"unknown campaign {name!r}: use table2, table3 or ablation_<variant>")
+
+
+def code_fingerprint(data_dir, track: str) -> str:
+    """Hash of the code (every default parameter and the package's sources) and of the LMPC
+    data the races use: a cached case is reused only if nothing that decides it changed."""
+    from . import params as P
+    parts = [repr(cls()) for cls in (P.Config, P.LMPCParams, P.PlannerParams, P.MPCCBFParams)]
+    pkg = Path(__file__).resolve().parent
+    for f in sorted(pkg.rglob("*.py")):
+        parts.append(f"{f.relative_to(pkg)}:{hashlib.sha256(f.read_bytes()).hexdigest()}")
+    folder = Path(data_dir) / track
+    for name in ("laps.csv", "time_optimal.csv"):
+        f = folder / name
+        parts.append(hashlib.sha256(f.read_bytes()).hexdigest() if f.is_file() else "missing")
+    return hashlib.sha256("\n".join(parts).encode()).hexdigest()[:16]
+
+
+# --------------------------------------------------------------------------- workers
+_WORKER: dict = {}
+
+
+def _racer(track: str, variant: str, data_dir: str):
+    key = (track, variant, str(data_dir))
+    if key not in _WORKER:
+        from .offline import load_offline
+        from .strategy import make_racer
+        from .track import Track
+        tr = Track.from_name(track)
+        data = load_offline(data_dir, track)
+        _WORKER[key] = (make_racer(tr, data, variant=variant), data)
+    return _WORKER[key]
+
+
+def run_case(case: Case, data_dir: str, cache_dir: str | None = None,
+             fingerprint: str | None = None) -> dict:
+    """Race one case (in whatever process calls it) and return its result row.
+
+    With ``cache_dir`` the row is also written there at once (atomic rename), so it survives
+    a kill of the campaign.
+    """
+    from .experiments import run_scenario
+    racer, data = _racer(case.track, case.variant, data_dir)
+    t0 = time.perf_counter()
+    res, m = run_scenario(racer, case.scenario(), data, t_max=case.t_max, case=case.index,
+                          stop=case.stop)
+    row = {"campaign": case.campaign, "case": case.index, "variant": case.variant,
+           "track": case.track, "stop": case.stop, "speed_lo": case.speed_bin[0],
+           "speed_hi": case.speed_bin[1],
+           **{f"opp{i}_{k}": v for i, o in enumerate(case.opponents)
+              for k, v in zip(("s0", "ey", "vx"), o)},
+           **{k: v for k, v in m.items() if k not in ("label",)},
+           "wall_s": time.perf_counter() - t0}
+    row["seed"] = case.seed
+    if cache_dir is not None:
+        _write_cache(Path(cache_dir), case.key(fingerprint), row)
+    return row
+
+
+def _write_cache(folder: Path, key: str, row: dict) -> None:
+    folder.mkdir(parents=True, exist_ok=True)
+    tmp = folder / f".{key}.{os.getpid()}.tmp"
+    tmp.write_text(json.dumps(row, default=_json_default))
+    os.replace(tmp, folder / f"{key}.json")
+
+
+def _json_default(v):
+    if isinstance(v, (np.integer,)):
+        return int(v)
+    if isinstance(v, (np.floating,)):
+        return float(v)
+    if isinstance(v, (np.bool_,)):
+        return bool(v)
+    raise TypeError(f"not JSON serializable: {type(v)}")
+
+
+def _read_cache(folder: Path, key: str):
+    f = folder / f"{key}.json"
+    if not f.is_file():
+        return None
+    try:
+        return json.loads(f.read_text())
+    except (json.JSONDecodeError, OSError):
+        return None          # a torn file cannot exist (atomic rename); be safe anyway
+
+
+@dataclass
+class CampaignResult:
+    """Outcome of :func:`run_campaign`."""
+
+    table: pd.DataFrame
+    """One row per case, sorted by case index."""
+    n_cached: int
+    """Cases read back from the cache."""
+    n_computed: int
+    """Cases raced in this call."""
+    wall_time: float
+    """Wall time of the call [s]."""
+    engine: str = "local"
+    """``"local"`` (processes), ``"serial"`` or ``"dask"``."""
+    computed: list = field(default_factory=list)
+    """Indices of the cases raced in this call."""
+
+
+def _deterministic(df: pd.DataFrame) -> pd.DataFrame:
+    return df.sort_values("case").reset_index(drop=True)
+
+
+def run_campaign(cases, data_dir, cache_dir=None, workers: int | None = None,
+                 scheduler: str | None = None, progress: bool = True) -> CampaignResult:
+    """Run every case (or read it from the cache) and return the per-case table.
+
+    Parameters
+    ----------
+    cases : list of Case
+        The campaign (:func:`campaign_cases`).
+    data_dir : path
+        Folder of the LMPC data (``make data``); checked before anything runs.
+    cache_dir : path, optional
+        Per-case cache (resume after a kill); None: no cache.
+    workers : int, optional
+        Local processes (default: the number of cores; 1 runs in this process).
+    scheduler : str, optional
+        A Dask scheduler address; default: the environment variable ``RACEPAPER_DASK_SCHEDULER``
+        if set.  The cases then run on that cluster (which must see ``data_dir``).
+    progress : bool
+        Show a progress bar (cases done, rate, time left).
+    """
+    from .offline import load_offline
+    cases = list(cases)
+    t0 = time.perf_counter()
+    if not cases:
+        raise ValueError("the campaign has no cases")
+    tracks = sorted({c.track for c in cases})
+    for tr in tracks:
+        load_offline(data_dir, tr)          # FileNotFoundError naming `make data`
+    data_dir = str(Path(data_dir).resolve())
+    fp = {tr: code_fingerprint(data_dir, tr) for tr in tracks}
+    cache = None if cache_dir is None else Path(cache_dir)
+    rows, todo = {}, []
+    for c in cases:
+        hit = _read_cache(cache, c.key(fp[c.track])) if cache is not None else None
+        if hit is not None:
+            rows[c.index] = hit
+        else:
+            todo.append(c)
+    n_cached = len(rows)
+    scheduler = scheduler if scheduler is not None else os.environ.get(SCHEDULER_ENV) or None
+    workers = os.cpu_count() or 1 if workers is None else int(workers)
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+        bar = tqdm(total=len(cases), initial=n_cached, desc=cases[0].campaign, unit="case",
+                   smoothing=0.1)
+    engine = "dask" if scheduler else ("serial" if workers == 1 or len(todo) <= 1 else "local")
+    cdir = None if cache is None else str(cache)
+
+    def done(row):
+        rows[row["case"]] = row
+        if bar is not None:
+            bar.update(1)
+
+    try:
+        if engine == "serial":
+            for c in todo:
+                done(run_case(c, data_dir, cdir, fp[c.track]))
+        elif engine == "local":
+            import multiprocessing as mp
+            with ProcessPoolExecutor(max_workers=min(workers, len(todo)),
+                                     mp_context=mp.get_context("spawn")) as ex:
+                futs = [ex.submit(run_case, c, data_dir, cdir, fp[c.track]) for c in todo]
+                for f in as_completed(futs):
+                    done(f.result())
+        else:
+            from distributed import Client, as_completed as das_completed
+            with Client(scheduler) as client:
+                futs = [client.submit(run_case, c, data_dir, None, fp[c.track], pure=False)
+                        for c in todo]
+                for f in das_completed(futs):
+                    row = f.result()
+                    if cache is not None:      # the driver persists what the cluster returns
+                        case = next(c for c in todo if c.index == row["case"])
+                        _write_cache(cache, case.key(fp[case.track]), row)
+                    done(row)
+    finally:
+        if bar is not None:
+            bar.close()
+    table = _deterministic(pd.DataFrame([rows[c.index] for c in cases]))
+    return CampaignResult(table, n_cached, len(todo), time.perf_counter() - t0, engine,
+                          sorted(c.index for c in todo))
+
+
+def deterministic_columns(df: pd.DataFrame) -> list[str]:
+    """The columns of a per-case table that the seed alone decides (all but wall times)."""
+    return [c for c in df.columns if not (c.endswith("_ms_mean") or c.endswith("_ms_median")
+                                          or c.endswith("_ms_max") or c == "wall_s")]
+
+
+def wilson_interval(k, n, z: float = 1.959963984540054):
+    """Wilson score interval of a binomial proportion ``k / n`` (95 % by default).
+
+    Returns ``(low, high)``; ``(nan, nan)`` for ``n = 0``.
+    """
+    k = np.asarray(k, dtype=float)
+    n = np.asarray(n, dtype=float)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        p = k / n
+        den = 1 + z ** 2 / n
+        centre = (p + z ** 2 / (2 * n)) / den
+        half = z * np.sqrt(p * (1 - p) / n + z ** 2 / (4 * n ** 2)) / den
+    lo = np.where(n > 0, centre - half, np.nan)
+    hi = np.where(n > 0, centre + half, np.nan)
+    return lo, hi

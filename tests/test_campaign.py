@@ -1,0 +1,127 @@
+"""The campaign engine: seeded cases, local processes = serial = Dask, cache and resume."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from racepaper.campaign import (deterministic_columns, run_campaign, table2_cases, table3_cases,
+                                wilson_interval)
+
+ROOT = Path(__file__).resolve().parent.parent
+DATA = ROOT / "data"
+
+needs_data = pytest.mark.skipif(not (DATA / "l_shape" / "laps.csv").is_file(),
+                                reason="no LMPC data: run `make data`")
+
+
+def _cases():
+    return table3_cases(1, seed=11, counts=(1,))          # 4 one-opponent cases, one per bin
+
+
+def _det(table):
+    return table[deterministic_columns(table)].reset_index(drop=True)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(bins=[(0.8, 0.4)]), "inverted"),
+    (dict(bins=[(-0.2, 0.4)]), "negative"),
+    (dict(n_per_cell=-3), "non-negative integer"),
+    (dict(n_per_cell="10"), "non-negative integer"),
+    (dict(track="monza"), "unknown track"),
+    (dict(variant="magic"), "unknown variant"),
+    (dict(start=(15.0, 5.0)), "start range"),
+])
+def test_bad_input_stops_with_one_clear_message(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        table3_cases(**kwargs)
+
+
+def test_cases_are_seeded_per_cell():
+    a, b = table3_cases(2, seed=5), table3_cases(3, seed=5)
+    assert a == table3_cases(2, seed=5)
+    assert [c.opponents for c in a[:2]] == [c.opponents for c in b[:2]]   # first of cell 0
+    assert a[2].opponents == b[3].opponents                                 # first of cell 1
+    assert all(c.speed_bin[0] <= o[2] <= c.speed_bin[1] for c in b for o in c.opponents)
+    t2 = table2_cases(3, seed=5)
+    assert all(10 <= o[0] <= 30 and c.stop == "overtake" for c in t2 for o in c.opponents)
+
+
+def test_missing_data_names_make_data_and_writes_nothing(tmp_path):
+    with pytest.raises(FileNotFoundError, match="make data"):
+        run_campaign(_cases(), tmp_path / "nodata", cache_dir=tmp_path / "cache", workers=1,
+                     progress=False)
+    assert not (tmp_path / "cache").exists()
+
+
+def test_wilson_interval_known_values():
+    lo, hi = wilson_interval(8, 10)
+    assert lo == pytest.approx(0.4901625, abs=1e-6) and hi == pytest.approx(0.9433178, abs=1e-6)
+    lo, hi = wilson_interval(0, 20)
+    assert lo == pytest.approx(0.0, abs=1e-12) and hi == pytest.approx(0.1611252, abs=1e-6)
+
+
+@pytest.fixture(scope="module")
+def serial():
+    if not (DATA / "l_shape" / "laps.csv").is_file():
+        pytest.skip("no LMPC data: run `make data`")
+    return run_campaign(_cases(), DATA, workers=1, progress=False)
+
+
+@needs_data
+def test_order_and_engine_do_not_change_the_table(serial, tmp_path):
+    rev = run_campaign(_cases()[::-1], DATA, workers=1, progress=False)
+    assert _det(rev.table).equals(_det(serial.table))
+    par = run_campaign(_cases(), DATA, workers=2, progress=False)
+    assert par.engine == "local" and _det(par.table).equals(_det(serial.table))
+    assert serial.table["case"].tolist() == [0, 1, 2, 3]
+    assert (serial.table["collisions"] == 0).all()
+
+
+@needs_data
+def test_dask_cluster_gives_the_same_table(serial):
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        res = run_campaign(_cases(), DATA, scheduler=cluster.scheduler_address, progress=False)
+    assert res.engine == "dask"
+    assert _det(res.table).equals(_det(serial.table))
+
+
+_SCRIPT = """
+import sys
+from racepaper.campaign import run_campaign, table3_cases
+cases = table3_cases(2, seed=11, counts=(1,))
+run_campaign(cases, sys.argv[1], cache_dir=sys.argv[2], workers=1, progress=False)
+"""
+
+
+@needs_data
+def test_killed_campaign_resumes_without_loss_duplicate_or_recompute(tmp_path):
+    cache = tmp_path / "cache"
+    proc = subprocess.Popen([sys.executable, "-c", _SCRIPT, str(DATA), str(cache)],
+                            start_new_session=True)
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline and len(list(cache.glob("*.json"))) < 3:
+            time.sleep(0.05)
+            assert proc.poll() is None, "the campaign ended before it could be killed"
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    before = {p.name: p.read_bytes() for p in cache.glob("*.json")}
+    assert 3 <= len(before) < 8
+    cases = table3_cases(2, seed=11, counts=(1,))
+    res = run_campaign(cases, DATA, cache_dir=cache, workers=1, progress=False)
+    assert res.n_cached == len(before) and res.n_computed == 8 - len(before)
+    assert {p.name: p.read_bytes() for p in cache.glob("*.json") if p.name in before} == before
+    assert len(list(cache.glob("*.json"))) == 8 and not list(cache.glob(".*.tmp"))
+    assert res.table["case"].tolist() == list(range(8))
+    ref = run_campaign(cases, DATA, workers=1, progress=False)
+    assert _det(res.table).equals(_det(ref.table))
