@@ -110,7 +110,7 @@ def race_metrics(res, scenario: Scenario, track, length: float = 0.4, racer=None
     failures`` (ego steps whose solver failed), ``lap_time`` (first lap, NaN if none),
     ``overtaken``, ``all_overtaken``, ``success``, ``overtake_time_<i>`` (per opponent: end
     minus start of its overtake [s], NaN if it did not end), ``overtake_start_<i>``,
-    ``overtake_end_<i>``, ``overtake_time_max``, ``min_distance`` (smallest centre distance to
+    ``overtake_end_<i>``, ``pass_times`` (the list of the ends), ``overtake_time_max``, ``min_distance`` (smallest centre distance to
     any opponent [m]), ``deadlock`` (the ego stayed behind an opponent in range for more than
     10 s), ``mode_switches``, ``overtake_steps``, ``follow_steps``, the solve-time statistics
     ``planner_ms_{mean,median,max}``, ``controller_ms_{mean,median,max}`` (the MPC-CBF),
@@ -175,6 +175,7 @@ def race_metrics(res, scenario: Scenario, track, length: float = 0.4, racer=None
             dmin = min(dmin, float(np.min(np.hypot(*(exy[:len(oxy)] - oxy).T))))
     out["overtaken"] = int(sum(overtaken))
     out["all_overtaken"] = bool(all(overtaken))
+    out["pass_times"] = [out[f"overtake_end_{i}"] for i in range(len(scenario.opponents))]
     out["overtake_time_max"] = float(np.max(durations)) if durations and np.all(np.isfinite(durations)) else np.nan
     out["min_distance"] = dmin if np.isfinite(dmin) else np.nan
     out["deadlock"] = bool(dead)

@@ -1,0 +1,780 @@
+"""The paper's tables (I, II, III), the planner solve times and the ablation, from the campaigns.
+
+Every builder is a pure function of the per-case campaign tables written by
+``notebooks/04_campaign.ipynb`` (one row per case, the columns of
+:func:`racepaper.campaign.run_case` and :func:`racepaper.experiments.race_metrics`) and returns
+a new :class:`pandas.DataFrame`; :func:`write_table` writes one as CSV (the data), Markdown
+(for reading) and LaTeX.  The paper's own numbers are kept here (``PAPER_*``) and put beside
+ours in every table.
+
+Definitions (those of :mod:`racepaper.experiments`, stated in every caption):
+
+* an overtake of opponent ``i`` *starts* at the first step the opponent is in the overtaking
+  range (eq. (5)) and *ends* at the first step the ego's rear is ahead of the opponent's
+  front (``s_ego - l/2 > s_i + l/2``); the overtaking time is end minus start;
+* a case *succeeds* after one lap when the lap is complete with 0 collisions (oriented-
+  rectangle check), 0 track departures and every opponent overtaken by the finish line;
+* a *deadlock* is more than 10 s in a row behind an opponent in range.
+
+Tables II, III and the ablation hold only deterministic columns (counts, rates, overtaking
+times; never a solve time or a wall time), so the same campaign seed gives the same CSV
+bytes.  The solve-time table and Table I hold measured times and change from run to run.
+
+Speed bins are matched on the per-case ``speed_lo``/``speed_hi`` columns (to 1e-9); a case
+whose bin is not one of ``bins`` is an error, not silently dropped.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .campaign import SPEED_BINS, wilson_interval
+
+__all__ = [
+    "PAPER_CASES", "PAPER_TABLE2", "PAPER_TABLE3", "PAPER_SOLVE_MS", "PAPER_TABLE1",
+    "CAMPAIGN_NAMES", "ABLATION_VARIANTS", "DEFINITIONS", "CAPTIONS", "DECIMALS",
+    "load_campaigns", "table2", "table3", "solve_time_table", "table1", "ablation_table",
+    "markdown_table", "latex_table", "write_table", "bin_label",
+]
+
+# --------------------------------------------------------------------------- the paper
+#: Cases per speed bin (Table II) and per cell (Table III) in the paper.
+PAPER_CASES = 100
+#: Paper Table II: speed bin [m/s] -> (mean, min, max) overtaking time [s], one opponent.
+PAPER_TABLE2: dict[tuple[float, float], tuple[float, float, float]] = {
+    (0.0, 0.4): (1.613, 0.8, 3.6),
+    (0.4, 0.8): (2.312, 1.2, 5.2),
+    (0.8, 1.2): (3.857, 1.8, 21.6),
+    (1.2, 1.6): (13.095, 3.5, 36.1),
+}
+#: Paper Table III: number of opponents -> success rate after one lap per speed bin.
+PAPER_TABLE3: dict[int, dict[tuple[float, float], float]] = {
+    1: dict(zip(SPEED_BINS, (1.00, 1.00, 0.96, 0.84))),
+    2: dict(zip(SPEED_BINS, (1.00, 1.00, 0.98, 0.66))),
+    3: dict(zip(SPEED_BINS, (1.00, 0.98, 0.84, 0.36))),
+}
+#: Paper Sec. IV: mean planner solve time [ms] with 1, 2, 3 surrounding vehicles.
+PAPER_SOLVE_MS: dict[int, float] = {1: 39.21, 2: 39.41, 3: 40.23}
+
+_T1_COLS = ("approach", "publication", "reference", "lap_timing", "static_agent",
+            "moving_agent", "update_frequency_hz", "planner", "dynamics_accuracy")
+# Paper Table I, column by column (its bold face dropped; "N/A" as printed); publication is the
+# paper's cite key, reference its first author and year (read off the key).
+_T1_ROWS = (
+    ("GP", "hewing2018cautious", "Hewing 2018", "Yes", "No", "No", "N/A", "No", "N/A"),
+    ("DRL", "fuchs2021super", "Fuchs 2021", "Yes", "No", "No", "N/A", "No", "N/A"),
+    ("Graph-Search", "stahl2019multilayer", "Stahl 2019", "Yes", "Yes", "One", "15",
+     "Yes", "Yes"),
+    ("Game Theory", "liniger2019noncooperative", "Liniger 2019", "Yes", "Yes", "One",
+     "30", "Yes", "Yes"),
+    ("Game Theory", "wang2021game", "Wang 2021", "No", "Yes", "Multiple", "2", "Yes",
+     "No"),
+    ("Model-Based", "heilmeier2019minimum", "Heilmeier 2019", "Yes", "No", "No",
+     "Offline", "Yes", "Yes"),
+    ("Model-Based", "rosolia2017learning", "Rosolia 2017", "Yes", "No", "No", "20",
+     "No", "Yes"),
+    ("Model-Based", "kabzan2019learning", "Kabzan 2019", "Yes", "No", "No", "20", "No",
+     "Yes"),
+    ("Model-Based", "kapania2020learning", "Kapania 2020", "Yes", "No", "No",
+     "Offline", "No", "Yes"),
+    ("Model-Based", "febbo2017moving", "Febbo 2017", "No", "Yes", "Multiple", "<1",
+     "Yes", "Yes"),
+    ("Model-Based", "brudigam2021gaussian", "Brudigam 2021", "No", "Yes", "One", "10",
+     "Yes", "Yes"),
+    ("Model-Based", "zeng2021safety", "Zeng 2021", "No", "Yes", "One", "<10", "No",
+     "Yes"),
+    ("Model-Based", "Ours", "He 2022 (the paper)", "Yes", "Yes",
+     "Multiple", ">25", "Yes", "Yes"),
+)
+#: Paper Table I (literature comparison), one row per publication.
+PAPER_TABLE1 = pd.DataFrame(list(_T1_ROWS), columns=list(_T1_COLS))
+
+#: The campaign CSVs the tables read (``make campaigns``).
+CAMPAIGN_NAMES = ("table2", "table3", "ablation_mpc_cbf_only", "ablation_single_region",
+                  "ablation_no_switch_penalty")
+#: The ablation variants, in table order (``full`` is the Table III campaign).
+ABLATION_VARIANTS = ("full", "mpc_cbf_only", "single_region", "no_switch_penalty")
+#: Decimals of every float written by :func:`write_table` (stable bytes).
+DECIMALS = 4
+
+DEFINITIONS = (
+    "An overtake starts at the first step the opponent is in the overtaking range (eq. (5)) "
+    "and ends at the first step the ego's rear is ahead of the opponent's front; the "
+    "overtaking time is end minus start. Success after one lap: the lap completed with 0 "
+    "collisions (oriented-rectangle check), 0 track departures and every opponent overtaken "
+    "by the finish line. Deadlock: more than 10 s in a row behind an opponent in range. "
+    "Collision/departure cases: cases with at least one such step. CI: Wilson 95 % score "
+    "interval."
+)
+#: Captions of the tables, each stating the definitions.
+CAPTIONS = {
+    "table2": ("Table II: time taken to overtake one leading vehicle per speed bin of the "
+               "opponent (one opponent starting 10-30 m ahead of the ego at the origin; "
+               "the race runs until the overtake is done). Mean/median/min/max over the "
+               "cases whose overtake completed (overtakes); paper_*: the paper's Table II "
+               "(100 cases per bin). " + DEFINITIONS),
+    "table3": ("Table III: success rate of overtaking 1-3 leading vehicles after one lap "
+               "(opponents starting 5-15 m ahead), per number of opponents and speed bin, "
+               "with its Wilson 95 % CI; paper_success_rate: the paper's Table III (100 cases "
+               "per cell; paper_in_ci: the paper's rate lies in our CI). " + DEFINITIONS),
+    "solve_time": ("Planner solve time per number of opponents over the overtaking steps "
+                   "(modes overtake and follow) of the Table III campaign. planner_ms_mean "
+                   "and controller_ms_mean are exact per-step means (per-case means weighted "
+                   "by the case's overtaking steps); per-step samples are not stored, so "
+                   "planner_ms_median_cases and planner_ms_p90_cases are the median and the "
+                   "90th percentile of the per-case medians; *_max the largest step. "
+                   "planner_rate_hz = 1000 / planner_ms_mean, step_rate_hz = 1000 / "
+                   "(planner + MPC-CBF mean). paper_planner_ms_mean: the paper's 39.21 / 39.41 "
+                   "/ 40.23 ms (IPOPT, i7-9850). Wall-clock times: not reproducible to the "
+                   "byte. " + DEFINITIONS),
+    "table1": ("Table I: the paper's comparison of recent work on autonomous racing (rows "
+               "taken from the paper), plus this reimplementation with the update frequency "
+               "the measured mean planner solve time allows at the worst number of opponents "
+               "(1-3). Update frequency: the optimization update frequency; N/A for "
+               "learning-based approaches. Dynamics accuracy: Yes/No/N/A for a dynamic, "
+               "kinematic, no model in the controller."),
+    "ablation": ("Ablation: the Table III scenarios (1-3 opponents 5-15 m ahead, one lap) "
+                 "raced by the full strategy and by variants without the planner "
+                 "(mpc_cbf_only, the MPC-CBF alone as in [zeng2021safety]), with one region "
+                 "only (single_region) and without the region-switch penalty "
+                 "(no_switch_penalty). shared_scenarios: cases whose opponents are identical "
+                 "to a case of the full campaign; shared_success_rate and "
+                 "reference_success_rate_on_shared: the variant's and the full strategy's "
+                 "success rates on those same races (a paired comparison). " + DEFINITIONS),
+}
+
+# --------------------------------------------------------------------------- input checks
+_BASE_COLS = ("case", "n_opponents", "speed_lo", "speed_hi", "complete", "success",
+              "collisions", "departures", "deadlock")
+
+
+def _require(df, cols: Sequence[str], what: str, unique: Sequence[str] | None = None
+             ) -> pd.DataFrame:
+    if not isinstance(df, pd.DataFrame):
+        raise TypeError(f"{what}: expected a pandas DataFrame, got {type(df).__name__}")
+    if len(df) == 0:
+        raise ValueError(f"{what}: the table is empty (no cases)")
+    missing = [c for c in cols if c not in df.columns]
+    if missing:
+        raise ValueError(f"{what}: missing column(s) {', '.join(missing)}")
+    key = [c for c in (("campaign", "case") if unique is None else unique) if c in df.columns]
+    dup = df.duplicated(key) if key else np.zeros(len(df), dtype=bool)
+    if dup.any():
+        first = df.loc[dup, key].iloc[0].to_dict()
+        raise ValueError(f"{what}: {int(dup.sum())} duplicated row(s) of {key}, first {first}")
+    return df
+
+
+def _numeric(df, col: str, what: str) -> np.ndarray:
+    try:
+        return pd.to_numeric(df[col], errors="raise").to_numpy(float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{what}: column {col} is not numeric ({exc})") from None
+
+
+def _count(df, col: str, what: str) -> np.ndarray:
+    v = _numeric(df, col, what)
+    if not np.all(np.isfinite(v)) or np.any(v < 0) or np.any(v != np.round(v)):
+        raise ValueError(f"{what}: column {col} must hold non-negative integers")
+    return v.astype(np.int64)
+
+
+_TRUE = {"true", "1", "yes", "1.0"}
+_FALSE = {"false", "0", "no", "0.0"}
+
+
+def _flag(df, col: str, what: str) -> np.ndarray:
+    s = df[col]
+    if s.dtype == bool:
+        return s.to_numpy(bool)
+    out = []
+    for v in s.tolist():
+        if isinstance(v, (bool, np.bool_)):
+            out.append(bool(v))
+            continue
+        t = str(v).strip().lower()
+        if t in _TRUE:
+            out.append(True)
+        elif t in _FALSE:
+            out.append(False)
+        else:
+            raise ValueError(f"{what}: column {col} must be boolean, got {v!r}")
+    return np.asarray(out, dtype=bool)
+
+
+def bin_label(b: tuple[float, float]) -> str:
+    """Label of a speed bin ``(low, high)`` [m/s], e.g. ``"0.0-0.4"``.
+
+    Parameters
+    ----------
+    b : (float, float)
+        The bin's bounds.
+
+    Returns
+    -------
+    str
+    """
+    return f"{float(b[0]):.1f}-{float(b[1]):.1f}"
+
+
+def _bin_index(df, bins, what: str) -> np.ndarray:
+    bins = tuple((float(a), float(b)) for a, b in bins)
+    if not bins:
+        raise ValueError(f"{what}: at least one speed bin is needed")
+    lo, hi = _numeric(df, "speed_lo", what), _numeric(df, "speed_hi", what)
+    idx = np.full(len(df), -1)
+    for k, (a, b) in enumerate(bins):
+        idx[np.isclose(lo, a, rtol=0, atol=1e-9) & np.isclose(hi, b, rtol=0, atol=1e-9)] = k
+    if np.any(idx < 0):
+        j = int(np.flatnonzero(idx < 0)[0])
+        raise ValueError(f"{what}: {int(np.sum(idx < 0))} case(s) in no speed bin of "
+                         f"{[bin_label(b) for b in bins]}, first speed_lo={lo[j]}, "
+                         f"speed_hi={hi[j]}")
+    return idx
+
+
+def _wilson(k: int, n: int) -> tuple[float, float]:
+    lo, hi = wilson_interval(k, n)
+    return float(lo), float(hi)
+
+
+def _rate(k: int, n: int) -> float:
+    return k / n if n > 0 else math.nan
+
+
+def _outcomes(df, what):
+    return {"complete": _flag(df, "complete", what), "success": _flag(df, "success", what),
+            "deadlock": _flag(df, "deadlock", what),
+            "collisions": _count(df, "collisions", what),
+            "departures": _count(df, "departures", what)}
+
+
+# --------------------------------------------------------------------------- loading
+def load_campaigns(campaign_dir, names: Sequence[str] = CAMPAIGN_NAMES) -> dict[str, pd.DataFrame]:
+    """Read the campaign CSVs ``campaign_dir/<name>.csv``.
+
+    Parameters
+    ----------
+    campaign_dir : str or os.PathLike
+        Folder written by ``make campaigns`` (``notebooks/04_campaign.ipynb``).
+    names : sequence of str
+        Campaigns to read (default: Tables II, III and the three ablations).
+
+    Returns
+    -------
+    dict of str to pandas.DataFrame
+        Campaign name -> its per-case table, in the order of ``names``.
+
+    Raises
+    ------
+    FileNotFoundError
+        If a file is missing; the message lists them and names ``make campaigns``.
+    ValueError
+        If a file holds no case.
+    """
+    folder = Path(campaign_dir)
+    missing = [n for n in names if not (folder / f"{n}.csv").is_file()]
+    if missing:
+        raise FileNotFoundError(
+            f"campaign table(s) {', '.join(m + '.csv' for m in missing)} not found in "
+            f"{folder.resolve()}: run `make campaigns` (PROFILE=full or smoke) first")
+    out = {}
+    for n in names:
+        df = pd.read_csv(folder / f"{n}.csv")
+        if len(df) == 0:
+            raise ValueError(f"{folder / (n + '.csv')}: the campaign has no case")
+        out[n] = df
+    return out
+
+
+# --------------------------------------------------------------------------- Table II
+def table2(df: pd.DataFrame, bins=SPEED_BINS) -> pd.DataFrame:
+    """Table II: overtaking time of one opponent per speed bin, with the paper's numbers.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        The ``table2`` campaign, one row per case (one opponent each).
+    bins : sequence of (float, float)
+        Speed bins [m/s]; one row each, in this order (default: the paper's four).
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per bin: ``speed_bin, speed_lo, speed_hi, cases, overtakes`` (cases whose
+        overtake completed, i.e. ``overtake_time_0`` is defined), ``overtake_rate``,
+        ``clean_overtakes`` (completed with no collision and no departure),
+        ``overtake_time_{mean,median,min,max}_s`` (over the overtakes; NaN with none),
+        ``collision_cases, departure_cases, deadlocks`` and the paper's
+        ``paper_cases, paper_mean_s, paper_min_s, paper_max_s`` (NaN for a bin the paper
+        does not have).  No timing column: deterministic for a given seed.
+
+    Raises
+    ------
+    ValueError
+        Empty table, a missing or malformed column (named), a duplicated case, a case with
+        other than one opponent or outside every bin.
+    """
+    what = "table2"
+    _require(df, (*_BASE_COLS, "overtake_time_0"), what)
+    n_opp = _count(df, "n_opponents", what)
+    if np.any(n_opp != 1):
+        raise ValueError(f"{what}: Table II has one opponent per case; found n_opponents "
+                         f"{sorted(set(n_opp.tolist()))}")
+    idx = _bin_index(df, bins, what)
+    o = _outcomes(df, what)
+    t_ot = _numeric(df, "overtake_time_0", what)
+    rows = []
+    for k, b in enumerate(tuple((float(a), float(c)) for a, c in bins)):
+        m = idx == k
+        n = int(m.sum())
+        done = m & np.isfinite(t_ot)
+        t = t_ot[done]
+        clean = done & (o["collisions"] == 0) & (o["departures"] == 0)
+        paper = PAPER_TABLE2.get(b, (math.nan,) * 3)
+        rows.append({
+            "speed_bin": bin_label(b), "speed_lo": b[0], "speed_hi": b[1], "cases": n,
+            "overtakes": int(done.sum()), "overtake_rate": _rate(int(done.sum()), n),
+            "clean_overtakes": int(clean.sum()),
+            "overtake_time_mean_s": float(t.mean()) if t.size else math.nan,
+            "overtake_time_median_s": float(np.median(t)) if t.size else math.nan,
+            "overtake_time_min_s": float(t.min()) if t.size else math.nan,
+            "overtake_time_max_s": float(t.max()) if t.size else math.nan,
+            "collision_cases": int((m & (o["collisions"] > 0)).sum()),
+            "departure_cases": int((m & (o["departures"] > 0)).sum()),
+            "deadlocks": int((m & o["deadlock"]).sum()),
+            "paper_cases": PAPER_CASES if b in PAPER_TABLE2 else 0,
+            "paper_mean_s": paper[0], "paper_min_s": paper[1], "paper_max_s": paper[2],
+        })
+    return pd.DataFrame(rows)
+
+
+# --------------------------------------------------------------------------- Table III
+def _success_block(o, m) -> dict:
+    n = int(m.sum())
+    k = int((m & o["success"]).sum())
+    lo, hi = _wilson(k, n)
+    return {"cases": n, "successes": k, "success_rate": _rate(k, n), "ci_low": lo,
+            "ci_high": hi, "collision_cases": int((m & (o["collisions"] > 0)).sum()),
+            "departure_cases": int((m & (o["departures"] > 0)).sum()),
+            "deadlocks": int((m & o["deadlock"]).sum()),
+            "incomplete_cases": int((m & ~o["complete"]).sum())}
+
+
+def table3(df: pd.DataFrame, counts: Sequence[int] = (1, 2, 3), bins=SPEED_BINS) -> pd.DataFrame:
+    """Table III: success rate after one lap per (number of opponents, speed bin).
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        The ``table3`` campaign (or an ablation's), one row per case.
+    counts : sequence of int
+        Numbers of opponents; one block of rows each (default 1, 2, 3).
+    bins : sequence of (float, float)
+        Speed bins [m/s] (default: the paper's four).
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per cell, counts outer, bins inner: ``n_opponents, speed_bin, speed_lo,
+        speed_hi, cases, successes, success_rate, ci_low, ci_high`` (Wilson 95 %, NaN for an
+        empty cell), ``collision_cases, departure_cases, deadlocks, incomplete_cases`` (the
+        lap not completed: error or time limit), ``paper_success_rate, paper_cases,
+        paper_in_ci`` (the paper's rate lies in ``[ci_low, ci_high]``; NA if either is
+        missing).  Deterministic.
+
+    Raises
+    ------
+    ValueError
+        Empty table, a missing or malformed column (named), a duplicated case, a case whose
+        number of opponents is not in ``counts`` or whose bin is not in ``bins``.
+    """
+    what = "table3"
+    _require(df, _BASE_COLS, what)
+    counts = tuple(int(c) for c in counts)
+    n_opp = _count(df, "n_opponents", what)
+    bad = sorted(set(n_opp.tolist()) - set(counts))
+    if bad:
+        raise ValueError(f"{what}: cases with n_opponents {bad} not in counts {list(counts)}")
+    idx = _bin_index(df, bins, what)
+    o = _outcomes(df, what)
+    rows = []
+    for c in counts:
+        for k, b in enumerate(tuple((float(a), float(h)) for a, h in bins)):
+            m = (n_opp == c) & (idx == k)
+            row = {"n_opponents": c, "speed_bin": bin_label(b), "speed_lo": b[0],
+                   "speed_hi": b[1], **_success_block(o, m)}
+            paper = PAPER_TABLE3.get(c, {}).get(b, math.nan)
+            row["paper_success_rate"] = paper
+            row["paper_cases"] = PAPER_CASES if np.isfinite(paper) else 0
+            row["paper_in_ci"] = (pd.NA if not (np.isfinite(paper) and np.isfinite(row["ci_low"]))
+                                  else bool(row["ci_low"] - 1e-12 <= paper <= row["ci_high"] + 1e-12))
+            rows.append(row)
+    out = pd.DataFrame(rows)
+    out["paper_in_ci"] = out["paper_in_ci"].astype("boolean")
+    return out
+
+
+# --------------------------------------------------------------------------- solve times
+def _weighted_mean(values, weights) -> tuple[float, int]:
+    ok = np.isfinite(values) & (weights > 0)
+    w = weights[ok]
+    if w.sum() == 0:
+        return math.nan, 0
+    return float(np.sum(values[ok] * w) / w.sum()), int(w.sum())
+
+
+def solve_time_table(df: pd.DataFrame, counts: Sequence[int] = (1, 2, 3)) -> pd.DataFrame:
+    """Planner and MPC-CBF solve times per number of opponents, beside the paper's.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        The ``table3`` campaign (one row per case) with ``planner_ms_{mean,median,max}``,
+        ``controller_ms_{mean,max}`` (statistics over the case's overtaking steps, modes
+        ``overtake`` and ``follow``) and ``overtake_steps, follow_steps``.
+    counts : sequence of int
+        Numbers of opponents; one row each (default 1, 2, 3).
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per count: ``n_opponents, cases, cases_with_planner, planner_steps``,
+        ``planner_ms_mean`` -- the exact mean over every overtaking step of every case (the
+        per-case means weighted by the case's steps ``overtake_steps + follow_steps``),
+        ``planner_ms_median_cases`` and ``planner_ms_p90_cases`` -- the median and 90th
+        percentile of the per-case medians (the per-step samples are not in the table),
+        ``planner_ms_max`` (largest step), ``planner_rate_hz = 1000 / planner_ms_mean``,
+        ``controller_ms_mean`` (step-weighted, the MPC-CBF), ``controller_ms_max``,
+        ``step_ms_mean`` (planner + controller), ``step_rate_hz``, and the paper's
+        ``paper_planner_ms_mean, paper_rate_hz``, ``speedup_vs_paper`` (paper / ours).
+        Cases without an overtaking step do not count; NaN where nothing is left.
+
+    Raises
+    ------
+    ValueError
+        Empty table, a missing or malformed column (named), a duplicated case.
+    """
+    what = "solve_time_table"
+    cols = ("n_opponents", "planner_ms_mean", "planner_ms_median", "planner_ms_max",
+            "controller_ms_mean", "controller_ms_max", "overtake_steps", "follow_steps")
+    _require(df, cols, what)
+    n_opp = _count(df, "n_opponents", what)
+    steps = _count(df, "overtake_steps", what) + _count(df, "follow_steps", what)
+    p_mean, p_med, p_max = (_numeric(df, c, what) for c in
+                            ("planner_ms_mean", "planner_ms_median", "planner_ms_max"))
+    c_mean, c_max = _numeric(df, "controller_ms_mean", what), _numeric(df, "controller_ms_max", what)
+    rows = []
+    for c in (int(v) for v in counts):
+        m = n_opp == c
+        pm, n_p = _weighted_mean(p_mean[m], steps[m])
+        cm, _ = _weighted_mean(c_mean[m], steps[m])
+        has_p = m & np.isfinite(p_med) & (steps > 0)
+        med = p_med[has_p]
+        pmx, cmx = p_max[m & np.isfinite(p_max)], c_max[m & np.isfinite(c_max)]
+        paper = PAPER_SOLVE_MS.get(c, math.nan)
+        step = pm + cm
+        rows.append({
+            "n_opponents": c, "cases": int(m.sum()), "cases_with_planner": int(has_p.sum()),
+            "planner_steps": n_p, "planner_ms_mean": pm,
+            "planner_ms_median_cases": float(np.median(med)) if med.size else math.nan,
+            "planner_ms_p90_cases": float(np.percentile(med, 90)) if med.size else math.nan,
+            "planner_ms_max": float(pmx.max()) if pmx.size else math.nan,
+            "planner_rate_hz": 1e3 / pm if pm > 0 else math.nan,
+            "controller_ms_mean": cm,
+            "controller_ms_max": float(cmx.max()) if cmx.size else math.nan,
+            "step_ms_mean": step, "step_rate_hz": 1e3 / step if step > 0 else math.nan,
+            "paper_planner_ms_mean": paper, "paper_rate_hz": 1e3 / paper,
+            "speedup_vs_paper": paper / pm if pm > 0 else math.nan,
+        })
+    return pd.DataFrame(rows)
+
+
+# --------------------------------------------------------------------------- Table I
+def table1(solve_df: pd.DataFrame) -> pd.DataFrame:
+    """Table I: the paper's literature comparison plus this reimplementation's row.
+
+    Parameters
+    ----------
+    solve_df : pandas.DataFrame
+        The output of :func:`solve_time_table` (``n_opponents, planner_rate_hz,
+        step_rate_hz, planner_ms_mean``).
+
+    Returns
+    -------
+    pandas.DataFrame
+        :data:`PAPER_TABLE1` (one row per publication, the paper's "Ours" included) and a
+        last row ``racepaper`` whose ``update_frequency_hz`` is the planner update rate our
+        measured mean solve time allows at the worst number of opponents, and whose other
+        attributes are the paper's (the same method); a ``notes`` column gives the rates per
+        count and with the MPC-CBF.
+
+    Raises
+    ------
+    ValueError
+        Empty table or a missing column (named), or no finite planner rate.
+    """
+    what = "table1"
+    _require(solve_df, ("n_opponents", "planner_ms_mean", "planner_rate_hz", "step_rate_hz"),
+             what, unique=("n_opponents",))
+    rate = _numeric(solve_df, "planner_rate_hz", what)
+    step = _numeric(solve_df, "step_rate_hz", what)
+    n = _count(solve_df, "n_opponents", what)
+    ok = np.isfinite(rate)
+    if not ok.any():
+        raise ValueError(f"{what}: no finite planner_rate_hz (no overtaking step measured)")
+    worst = float(rate[ok].min())
+    per = ", ".join(f"{c} opp. {r:.0f} Hz" for c, r in zip(n[ok], rate[ok]))
+    st = step[np.isfinite(step)]
+    out = PAPER_TABLE1.copy()
+    out["notes"] = ""
+    out.loc[out["publication"] == "Ours", "notes"] = (
+        "paper: mean planner solve time 39.21 / 39.41 / 40.23 ms (1 / 2 / 3 opp.)")
+    ours = dict(zip(_T1_COLS, ("Model-Based", "racepaper", "this reimplementation (measured)",
+                               "Yes", "Yes", "Multiple", f"{worst:.0f}", "Yes", "Yes")))
+    ours["notes"] = (f"planner: {per}; planner + MPC-CBF: "
+                     f"{st.min():.0f} Hz (worst count)" if st.size else f"planner: {per}")
+    return pd.concat([out, pd.DataFrame([ours])], ignore_index=True)
+
+
+# --------------------------------------------------------------------------- ablation
+def _scenario_keys(df, decimals: int = 9) -> list:
+    """One hashable key per case: its number of opponents and their (s0, e_y, v_x)."""
+    n_opp = pd.to_numeric(df["n_opponents"], errors="coerce").fillna(-1).astype(int)
+    keys = []
+    for r, n in enumerate(n_opp.tolist()):
+        key = [n]
+        for i in range(max(n, 0)):
+            for k in ("s0", "ey", "vx"):
+                col = f"opp{i}_{k}"
+                v = float(df[col].iloc[r]) if col in df.columns else math.nan
+                key.append(round(v, decimals) if math.isfinite(v) else None)
+        keys.append(tuple(key))
+    return keys
+
+
+def ablation_table(tables: Mapping[str, pd.DataFrame], reference: str = "full") -> pd.DataFrame:
+    """The ablation: success, safety and deadlocks per strategy variant.
+
+    Parameters
+    ----------
+    tables : mapping of str to pandas.DataFrame
+        Variant name -> its per-case campaign table, e.g. ``{"full": table3_df,
+        "mpc_cbf_only": ..., "single_region": ..., "no_switch_penalty": ...}``; one row per
+        entry, in this order.
+    reference : str
+        The entry the others are compared with (default ``"full"``).
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per variant: ``variant, cases, successes, success_rate, ci_low, ci_high``
+        (Wilson 95 %), ``collision_cases, departure_cases, deadlocks, incomplete_cases``,
+        ``success_rate_minus_reference`` (overall rates), ``shared_scenarios`` (cases whose
+        opponents -- count, start, offset and speed -- are those of a case of the reference)
+        and, over those paired cases, ``shared_success_rate`` (this variant) and
+        ``reference_success_rate_on_shared`` (the reference on the same races); NaN with no
+        shared case.  Deterministic.
+
+    Raises
+    ------
+    ValueError
+        No table, a missing reference, an empty table or a missing column (named, with the
+        variant).
+    """
+    if not isinstance(tables, Mapping) or not tables:
+        raise ValueError("ablation_table: expected a non-empty mapping variant -> DataFrame")
+    if reference not in tables:
+        raise ValueError(f"ablation_table: the reference {reference!r} is not among "
+                         f"{list(tables)}")
+    ref = tables[reference]
+    _require(ref, _BASE_COLS, f"ablation_table[{reference}]")
+    ref_success = {}
+    for k, ok in zip(_scenario_keys(ref), _flag(ref, "success", f"ablation_table[{reference}]")):
+        ref_success.setdefault(k, bool(ok))
+    rows = []
+    for name, df in tables.items():
+        what = f"ablation_table[{name}]"
+        _require(df, _BASE_COLS, what)
+        o = _outcomes(df, what)
+        row = {"variant": str(name), **_success_block(o, np.ones(len(df), dtype=bool))}
+        keys = _scenario_keys(df)
+        shared = np.array([k in ref_success for k in keys], dtype=bool)
+        n_sh = int(shared.sum())
+        row["shared_scenarios"] = n_sh
+        row["shared_success_rate"] = _rate(int((o["success"] & shared).sum()), n_sh)
+        row["reference_success_rate_on_shared"] = _rate(
+            sum(ref_success[k] for k, sh in zip(keys, shared) if sh), n_sh)
+        rows.append(row)
+    out = pd.DataFrame(rows)
+    ref_rate = float(out.loc[out["variant"] == reference, "success_rate"].iloc[0])
+    out.insert(out.columns.get_loc("ci_high") + 1, "success_rate_minus_reference",
+               out["success_rate"] - ref_rate)
+    return out
+
+
+# --------------------------------------------------------------------------- writers
+def _rounded(df: pd.DataFrame, decimals: int) -> pd.DataFrame:
+    out = df.copy()
+    for c in out.columns:
+        if pd.api.types.is_float_dtype(out[c]):
+            out[c] = out[c].round(decimals) + 0.0       # + 0.0: no "-0.0000"
+    return out
+
+
+def _cell(v, decimals: int) -> str:
+    if v is None or v is pd.NA or (isinstance(v, float) and math.isnan(v)):
+        return ""
+    if isinstance(v, (bool, np.bool_)):
+        return "yes" if v else "no"
+    if isinstance(v, (float, np.floating)):
+        return f"{float(v) + 0.0:.{decimals}f}"
+    return str(v)
+
+
+def markdown_table(df: pd.DataFrame, decimals: int = DECIMALS, caption: str | None = None) -> str:
+    """A GitHub/pandoc pipe table of ``df`` (no dependency on ``tabulate``).
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        The table (its index is not written).
+    decimals : int
+        Decimals of every float; NaN/NA is an empty cell, booleans are ``yes``/``no``.
+    caption : str, optional
+        Written before the table as ``Table: <caption>`` (pandoc's caption syntax).
+
+    Returns
+    -------
+    str
+        The Markdown text, ending with a newline.
+    """
+    def esc(s):
+        return str(s).replace("|", r"\|").replace("\n", " ")
+
+    header = [esc(c) for c in df.columns]
+    body = [[esc(_cell(v, decimals)) for v in row] for row in df.itertuples(index=False)]
+    numeric = [pd.api.types.is_numeric_dtype(df[c]) and not pd.api.types.is_bool_dtype(df[c])
+               for c in df.columns]
+    width = [max([len(h), 3, *(len(r[j]) for r in body)]) for j, h in enumerate(header)]
+
+    def line(cells):
+        return "| " + " | ".join(c.rjust(w) if num else c.ljust(w)
+                                 for c, w, num in zip(cells, width, numeric)) + " |"
+
+    sep = "| " + " | ".join(("-" * (w - 1) + ":") if num else ("-" * w)
+                            for w, num in zip(width, numeric)) + " |"
+    lines = [line(header), sep, *(line(r) for r in body)]
+    text = "\n".join(lines) + "\n"
+    if caption:
+        text = f"Table: {esc(caption)}\n\n" + text
+    return text
+
+
+_LATEX_SPECIAL = {"\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#",
+                  "_": r"\_", "{": r"\{", "}": r"\}", "~": r"\textasciitilde{}",
+                  "^": r"\textasciicircum{}", "<": r"\textless{}", ">": r"\textgreater{}"}
+
+
+def _latex_escape(s: str) -> str:
+    return "".join(_LATEX_SPECIAL.get(ch, ch) for ch in str(s))
+
+
+def latex_table(df: pd.DataFrame, caption: str, label: str, decimals: int = DECIMALS) -> str:
+    """A LaTeX ``table`` (booktabs) of ``df`` with ``caption`` and ``label``.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        The table (its index is not written).
+    caption : str
+        Caption (plain text; LaTeX's special characters are escaped).
+    label : str
+        LaTeX label, e.g. ``"tab:table3"``.
+    decimals : int
+        Decimals of every float; the cells read as in the Markdown table.
+
+    Returns
+    -------
+    str
+        The LaTeX text.
+
+    Notes
+    -----
+    Uses :meth:`pandas.DataFrame.to_latex` (which needs jinja2) and falls back to a small
+    formatter of our own when jinja2 is missing; both give the same ``tabular`` body.
+    """
+    shown = df.copy()
+    for c in shown.columns:                      # the same cell text as the Markdown table
+        shown[c] = [_cell(v, decimals) for v in shown[c]]
+    shown.columns = [str(c) for c in shown.columns]
+    align = "".join("r" if pd.api.types.is_numeric_dtype(df[c])
+                    and not pd.api.types.is_bool_dtype(df[c]) else "l" for c in df.columns)
+    cap = _latex_escape(caption)
+    try:
+        import jinja2  # noqa: F401  (to_latex's Styler needs it)
+        # cells are strings (already formatted); escape them and the header ourselves
+        esc = shown.map(_latex_escape)
+        esc.columns = [_latex_escape(c) for c in shown.columns]
+        return esc.to_latex(index=False, escape=False, caption=cap, label=label,
+                            column_format=align)
+    except ImportError:
+        lines = [r"\begin{table}", rf"\caption{{{cap}}}", rf"\label{{{label}}}",
+                 rf"\begin{{tabular}}{{{align}}}", r"\toprule",
+                 " & ".join(_latex_escape(c) for c in shown.columns) + r" \\", r"\midrule"]
+        for row in shown.itertuples(index=False):
+            lines.append(" & ".join(_latex_escape(v) for v in row) + r" \\")
+        lines += [r"\bottomrule", r"\end{tabular}", r"\end{table}"]
+        return "\n".join(lines) + "\n"
+
+
+def write_table(df: pd.DataFrame, stem, caption: str, decimals: int = DECIMALS) -> dict[str, Path]:
+    """Write ``stem.csv`` (the data), ``stem.md`` and ``stem.tex``; the folder is created.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        The table (its index is not written).
+    stem : str or os.PathLike
+        Target path without suffix, e.g. ``"../tables/table3"``; its name is also the LaTeX
+        label (``tab:<name>``).
+    caption : str
+        Caption of the Markdown and LaTeX tables (state the definitions in it; see
+        :data:`CAPTIONS`).
+    decimals : int
+        Every float is rounded to this many decimals and written with exactly as many, so
+        equal inputs give identical bytes (default :data:`DECIMALS`).
+
+    Returns
+    -------
+    dict of str to pathlib.Path
+        ``{"csv": ..., "md": ..., "tex": ...}``.
+
+    Raises
+    ------
+    ValueError
+        For an empty table, a table without columns or an empty caption.
+    """
+    if not isinstance(df, pd.DataFrame) or df.shape[1] == 0 or len(df) == 0:
+        raise ValueError("write_table: expected a non-empty DataFrame")
+    if not isinstance(caption, str) or not caption.strip():
+        raise ValueError("write_table: the caption must be a non-empty string")
+    decimals = int(decimals)
+    base = Path(stem)
+    if base.suffix.lower() in (".csv", ".md", ".tex"):
+        base = base.with_suffix("")
+    base.parent.mkdir(parents=True, exist_ok=True)
+    data = _rounded(df.reset_index(drop=True), decimals)
+    paths = {"csv": base.parent / f"{base.name}.csv", "md": base.parent / f"{base.name}.md",
+             "tex": base.parent / f"{base.name}.tex"}
+    csv = data.to_csv(index=False, float_format=f"%.{decimals}f", lineterminator="\n")
+    paths["csv"].write_bytes(csv.encode("utf-8"))
+    paths["md"].write_bytes(markdown_table(data, decimals, caption).encode("utf-8"))
+    paths["tex"].write_bytes(latex_table(data, caption, f"tab:{base.name}", decimals)
+                             .encode("utf-8"))
+    return paths

@@ -1,0 +1,350 @@
+"""Tables I-III, solve times, ablation (racepaper.tables) and the notebooks 05 / 06 that use them."""
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from racepaper import tables as T
+from racepaper.campaign import SPEED_BINS
+
+ROOT = Path(__file__).resolve().parent.parent
+NB = ROOT / "notebooks"
+SMOKE = ROOT / "build" / "smoke" / "campaigns"
+Z = 1.959963984540054
+
+
+def wilson(k, n, z=Z):
+    """Textbook Wilson score interval, written out independently of the package."""
+    p = k / n
+    den = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / den
+    half = z / den * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+    return centre - half, centre + half
+
+
+def cases(cells, campaign="table3"):
+    """Synthetic per-case table: cells = [(n_opponents, bin, outcomes)], one dict per case."""
+    rows = []
+    for n_opp, b, outs in cells:
+        for o in outs:
+            i = len(rows)
+            row = {"campaign": campaign, "case": i, "seed": 1000 + i, "n_opponents": n_opp,
+                   "speed_lo": b[0], "speed_hi": b[1], "complete": True, "success": False,
+                   "collisions": 0, "departures": 0, "deadlock": False,
+                   "overtake_time_0": np.nan, "overtake_steps": 10, "follow_steps": 0,
+                   "planner_ms_mean": 2.0, "planner_ms_median": 2.0, "planner_ms_max": 3.0,
+                   "controller_ms_mean": 1.0, "controller_ms_median": 1.0,
+                   "controller_ms_max": 2.0, "wall_s": 1.0}
+            for j in range(n_opp):
+                row.update({f"opp{j}_s0": 5.0 + i + j, f"opp{j}_ey": 0.1 * j,
+                            f"opp{j}_vx": b[0] + 0.1})
+            row.update(o)
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def outcomes(k_success, n, **extra):
+    return [{"success": i < k_success, **extra} for i in range(n)]
+
+
+# --------------------------------------------------------------------------- Table III
+def test_table3_counts_rates_and_wilson_bounds():
+    b0, b3 = SPEED_BINS[0], SPEED_BINS[3]
+    df = cases([
+        (1, b0, outcomes(7, 10)),
+        (1, b3, outcomes(0, 4) + [{"collisions": 2}, {"departures": 1, "complete": False}]),
+        (2, b0, outcomes(5, 5)),
+        (3, b3, outcomes(1, 3) + [{"deadlock": True}]),
+    ])
+    t = T.table3(df).set_index(["n_opponents", "speed_bin"])
+    assert len(t) == 12                                # every cell, empty ones included
+    r = t.loc[(1, "0.0-0.4")]
+    assert (r["cases"], r["successes"]) == (10, 7)
+    assert r["success_rate"] == pytest.approx(0.7, abs=1e-12)
+    lo, hi = wilson(7, 10)
+    assert r["ci_low"] == pytest.approx(lo, abs=1e-9) and r["ci_high"] == pytest.approx(hi, abs=1e-9)
+    assert (r["ci_low"], r["ci_high"]) == pytest.approx((0.3968, 0.8922), abs=1e-4)  # textbook
+    r = t.loc[(1, "1.2-1.6")]
+    assert (r["cases"], r["successes"], r["collision_cases"], r["departure_cases"],
+            r["incomplete_cases"]) == (6, 0, 1, 1, 1)
+    assert r["ci_low"] == pytest.approx(0.0, abs=1e-12)
+    assert r["ci_high"] == pytest.approx(wilson(0, 6)[1], abs=1e-9)
+    r = t.loc[(2, "0.0-0.4")]
+    assert r["success_rate"] == 1.0 and r["ci_high"] == pytest.approx(1.0, abs=1e-12)
+    assert r["ci_low"] == pytest.approx(wilson(5, 5)[0], abs=1e-9)
+    r = t.loc[(3, "1.2-1.6")]
+    assert (r["cases"], r["successes"], r["deadlocks"]) == (4, 1, 1)
+    assert r["success_rate"] == pytest.approx(0.25)
+    empty = t.loc[(2, "0.4-0.8")]
+    assert empty["cases"] == 0 and np.isnan(empty["success_rate"]) and np.isnan(empty["ci_low"])
+    # the paper's Table III beside ours
+    assert t.loc[(1, "0.8-1.2"), "paper_success_rate"] == pytest.approx(0.96)
+    assert t.loc[(2, "1.2-1.6"), "paper_success_rate"] == pytest.approx(0.66)
+    assert t.loc[(3, "1.2-1.6"), "paper_success_rate"] == pytest.approx(0.36)
+    assert bool(t.loc[(1, "0.0-0.4"), "paper_in_ci"]) is False      # 100 % outside [0.40, 0.89]
+    assert bool(t.loc[(3, "1.2-1.6"), "paper_in_ci"]) is True       # 36 % inside
+    assert pd.isna(t.loc[(2, "0.4-0.8"), "paper_in_ci"])
+    assert not [c for c in t.columns if "_ms" in c or "wall" in c]
+
+
+def test_table3_reads_booleans_written_as_text():
+    df = cases([(1, SPEED_BINS[0], outcomes(2, 3))])
+    for c in ("success", "complete", "deadlock"):
+        df[c] = df[c].map({True: "True", False: "False"})
+    t = T.table3(df)
+    assert t.loc[0, "successes"] == 2
+    df.loc[0, "success"] = "maybe"
+    with pytest.raises(ValueError, match="success"):
+        T.table3(df)
+
+
+# --------------------------------------------------------------------------- Table II
+def test_table2_overtaking_times_over_completed_overtakes():
+    b = SPEED_BINS
+    df = cases([
+        (1, b[0], [{"overtake_time_0": 1.0}, {"overtake_time_0": 2.0},
+                   {"overtake_time_0": 4.5, "collisions": 1}]),
+        (1, b[1], [{"overtake_time_0": 3.0}, {"overtake_time_0": np.nan, "departures": 2}]),
+        (1, b[2], [{"overtake_time_0": np.nan}]),
+    ], campaign="table2")
+    t = T.table2(df).set_index("speed_bin")
+    assert list(t.index) == ["0.0-0.4", "0.4-0.8", "0.8-1.2", "1.2-1.6"]
+    r = t.loc["0.0-0.4"]
+    assert (r["cases"], r["overtakes"], r["clean_overtakes"], r["collision_cases"]) == (3, 3, 2, 1)
+    assert r["overtake_time_mean_s"] == pytest.approx(2.5, abs=1e-12)
+    assert (r["overtake_time_min_s"], r["overtake_time_max_s"]) == (1.0, 4.5)
+    r = t.loc["0.4-0.8"]
+    assert (r["cases"], r["overtakes"], r["departure_cases"]) == (2, 1, 1)
+    assert r["overtake_rate"] == 0.5 and r["overtake_time_mean_s"] == 3.0
+    r = t.loc["0.8-1.2"]
+    assert r["overtakes"] == 0 and np.isnan(r["overtake_time_mean_s"])
+    assert t.loc["1.2-1.6", "cases"] == 0
+    # the paper's Table II
+    assert list(t["paper_mean_s"]) == [1.613, 2.312, 3.857, 13.095]
+    assert list(t["paper_min_s"]) == [0.8, 1.2, 1.8, 3.5]
+    assert list(t["paper_max_s"]) == [3.6, 5.2, 21.6, 36.1]
+    assert not [c for c in t.columns if "_ms" in c or "wall" in c]
+
+
+def test_table2_rejects_more_than_one_opponent_and_unknown_bins():
+    df = cases([(2, SPEED_BINS[0], [{}])], campaign="table2")
+    with pytest.raises(ValueError, match="one opponent"):
+        T.table2(df)
+    df = cases([(1, (0.0, 0.5), [{}])], campaign="table2")
+    with pytest.raises(ValueError, match="speed bin"):
+        T.table2(df)
+
+
+# --------------------------------------------------------------------------- malformed input
+@pytest.mark.parametrize("column", ["success", "speed_hi", "collisions", "deadlock"])
+def test_table3_missing_column_names_it(column):
+    df = cases([(1, SPEED_BINS[0], outcomes(1, 2))]).drop(columns=column)
+    with pytest.raises(ValueError, match=rf"missing column\(s\) {column}"):
+        T.table3(df)
+
+
+@pytest.mark.parametrize("fn, column", [
+    (T.table2, "overtake_time_0"),
+    (T.solve_time_table, "planner_ms_mean"),
+    (T.solve_time_table, "follow_steps"),
+    (lambda d: T.ablation_table({"full": d}), "departures"),
+])
+def test_missing_column_names_it(fn, column):
+    df = cases([(1, SPEED_BINS[0], outcomes(1, 2))]).drop(columns=column)
+    with pytest.raises(ValueError, match=column):
+        fn(df)
+
+
+@pytest.mark.parametrize("fn", [T.table2, T.table3, T.solve_time_table,
+                                lambda d: T.ablation_table({"full": d})])
+def test_empty_table_is_an_error(fn):
+    df = cases([(1, SPEED_BINS[0], outcomes(1, 2))]).iloc[:0]
+    with pytest.raises(ValueError, match="empty"):
+        fn(df)
+
+
+def test_duplicated_cases_and_unknown_counts_are_errors():
+    df = cases([(1, SPEED_BINS[0], outcomes(1, 2))])
+    with pytest.raises(ValueError, match="duplicated"):
+        T.table3(pd.concat([df, df.iloc[:1]], ignore_index=True))
+    with pytest.raises(ValueError, match="n_opponents"):
+        T.table3(cases([(4, SPEED_BINS[0], outcomes(1, 1))]))
+
+
+def test_load_campaigns_names_make_campaigns(tmp_path):
+    with pytest.raises(FileNotFoundError, match="make campaigns"):
+        T.load_campaigns(tmp_path)
+
+
+# --------------------------------------------------------------------------- solve times, Table I
+def test_solve_time_means_are_step_weighted():
+    b = SPEED_BINS[0]
+    df = cases([
+        (1, b, [{"planner_ms_mean": 1.0, "planner_ms_median": 1.0, "planner_ms_max": 2.0,
+                 "overtake_steps": 2, "follow_steps": 1, "controller_ms_mean": 2.0},
+                {"planner_ms_mean": 4.0, "planner_ms_median": 3.0, "planner_ms_max": 9.0,
+                 "overtake_steps": 1, "follow_steps": 0, "controller_ms_mean": 6.0},
+                {"planner_ms_mean": np.nan, "planner_ms_median": np.nan,
+                 "planner_ms_max": np.nan, "overtake_steps": 0, "follow_steps": 0,
+                 "controller_ms_mean": np.nan, "controller_ms_max": np.nan}]),
+        (2, b, [{"planner_ms_mean": 5.0, "planner_ms_median": 5.0, "overtake_steps": 4}]),
+    ])
+    s = T.solve_time_table(df).set_index("n_opponents")
+    r = s.loc[1]
+    assert (r["cases"], r["cases_with_planner"], r["planner_steps"]) == (3, 2, 4)
+    assert r["planner_ms_mean"] == pytest.approx((3 * 1.0 + 1 * 4.0) / 4, abs=1e-12)
+    assert r["controller_ms_mean"] == pytest.approx((3 * 2.0 + 6.0) / 4, abs=1e-12)
+    assert r["planner_ms_median_cases"] == pytest.approx(2.0)
+    assert r["planner_ms_p90_cases"] == pytest.approx(1.0 + 0.9 * 2.0)
+    assert r["planner_ms_max"] == 9.0
+    assert r["planner_rate_hz"] == pytest.approx(1000 / 1.75)
+    assert r["step_rate_hz"] == pytest.approx(1000 / (1.75 + 3.0))
+    assert r["paper_planner_ms_mean"] == 39.21
+    assert s.loc[2, "planner_ms_mean"] == 5.0 and s.loc[2, "paper_planner_ms_mean"] == 39.41
+    assert s.loc[3, "cases"] == 0 and np.isnan(s.loc[3, "planner_ms_mean"])
+    assert s.loc[3, "paper_planner_ms_mean"] == 40.23
+
+    t1 = T.table1(s.reset_index())
+    assert list(t1["publication"].iloc[:3]) == ["hewing2018cautious", "fuchs2021super",
+                                                "stahl2019multilayer"]
+    assert t1.loc[t1["publication"] == "Ours", "update_frequency_hz"].item() == ">25"
+    assert t1.loc[t1["publication"] == "zeng2021safety", "update_frequency_hz"].item() == "<10"
+    ours = t1.iloc[-1]
+    assert ours["publication"] == "racepaper"
+    assert ours["update_frequency_hz"] == "200"            # worst count: 1000 / 5 ms
+    assert len(t1) == len(T.PAPER_TABLE1) + 1 == 14
+
+
+def test_table1_needs_a_measured_rate():
+    s = T.solve_time_table(cases([(1, SPEED_BINS[0], outcomes(1, 1))]))
+    s["planner_rate_hz"] = np.nan
+    with pytest.raises(ValueError, match="planner_rate_hz"):
+        T.table1(s)
+    with pytest.raises(ValueError, match="step_rate_hz"):
+        T.table1(s.drop(columns="step_rate_hz"))
+
+
+# --------------------------------------------------------------------------- ablation
+def test_ablation_rates_and_shared_scenarios():
+    b = SPEED_BINS[1]
+    full = cases([(1, b, outcomes(8, 10))])
+    variant = full.copy()
+    variant["success"] = [i < 3 for i in range(10)]
+    variant.loc[0, "collisions"] = 1
+    variant.loc[1, "deadlock"] = True
+    variant.loc[:3, "opp0_vx"] += 0.05                   # 4 scenarios differ from the full's
+    ab = T.ablation_table({"full": full, "mpc_cbf_only": variant}).set_index("variant")
+    assert list(ab.index) == ["full", "mpc_cbf_only"]
+    r = ab.loc["mpc_cbf_only"]
+    assert (r["cases"], r["successes"], r["collision_cases"], r["deadlocks"]) == (10, 3, 1, 1)
+    assert r["ci_low"] == pytest.approx(wilson(3, 10)[0], abs=1e-9)
+    assert r["ci_high"] == pytest.approx(wilson(3, 10)[1], abs=1e-9)
+    assert r["success_rate_minus_reference"] == pytest.approx(0.3 - 0.8)
+    assert r["shared_scenarios"] == 6 and ab.loc["full", "shared_scenarios"] == 10
+    # paired over cases 4-9: the variant succeeds in none, the full strategy in 4 (cases 4-7)
+    assert r["shared_success_rate"] == 0.0
+    assert r["reference_success_rate_on_shared"] == pytest.approx(4 / 6)
+    assert ab.loc["full", "shared_success_rate"] == pytest.approx(0.8)
+    with pytest.raises(ValueError, match="reference"):
+        T.ablation_table({"single_region": variant})
+    assert not [c for c in ab.columns if "_ms" in c or "wall" in c]
+
+
+# --------------------------------------------------------------------------- writers
+def test_write_table_is_byte_stable_and_complete(tmp_path):
+    df = cases([(1, SPEED_BINS[0], outcomes(1, 3)), (2, SPEED_BINS[2], outcomes(2, 3))])
+    t = T.table3(df)
+    t.loc[0, "ci_low"] = -1e-7                           # must not come out as "-0.0000"
+    a = T.write_table(t, tmp_path / "a" / "table3", T.CAPTIONS["table3"])
+    b = T.write_table(t.copy(), tmp_path / "b" / "table3", T.CAPTIONS["table3"])
+    for kind in ("csv", "md", "tex"):
+        assert a[kind].read_bytes() == b[kind].read_bytes()
+        assert a[kind].stat().st_size > 200
+    csv = a["csv"].read_text()
+    assert csv.splitlines()[0].startswith("n_opponents,speed_bin,speed_lo,speed_hi,cases")
+    assert "-0.0000" not in csv and "0.3333" in csv and "\r" not in csv
+    back = pd.read_csv(a["csv"])
+    assert list(back.columns) == list(t.columns) and len(back) == 12
+    md = a["md"].read_text()
+    lines = md.splitlines()
+    assert lines[0].startswith("Table: Table III") and "eq. (5)" in lines[0]
+    assert "oriented-rectangle" in lines[0] and "rear is ahead" in lines[0]
+    table = [ln for ln in lines if ln.startswith("|")]
+    assert len(table) == 2 + 12 and all(ln.count("|") == table[0].count("|") for ln in table)
+    tex = a["tex"].read_text()
+    assert r"\caption{" in tex and r"\label{tab:table3}" in tex and r"n\_opponents" in tex
+    assert r"95 \%" in tex
+    with pytest.raises(ValueError, match="caption"):
+        T.write_table(t, tmp_path / "c", "  ")
+    with pytest.raises(ValueError, match="non-empty"):
+        T.write_table(t.iloc[:0], tmp_path / "c", "x")
+
+
+def test_markdown_formatter_escapes_and_aligns():
+    df = pd.DataFrame({"name": ["a|b", "c"], "x": [1.23456, np.nan], "n": [1, 20],
+                       "ok": [True, False]})
+    md = T.markdown_table(df, decimals=2)
+    lines = md.splitlines()
+    assert lines[0] == "| name |    x |   n | ok  |"
+    assert lines[3] == "| c    |      |  20 | no  |"           # NaN: an empty cell
+    assert r"a\|b" in md and "1.23" in md and "yes" in md and "no" in md
+    assert lines[1].split("|")[2].strip().endswith(":")      # numeric column right-aligned
+    assert not lines[1].split("|")[1].strip().endswith(":")  # text column left-aligned
+
+
+# --------------------------------------------------------------------------- notebooks
+def _run(papermill, name, out_dir, **params):
+    out = Path(out_dir) / f"{name}.out.ipynb"
+    papermill.execute_notebook(str(NB / f"{name}.ipynb"), str(out), parameters=params,
+                               kernel_name="racepaper", cwd=str(NB), progress_bar=False,
+                               execution_timeout=300)
+    return out
+
+
+@pytest.fixture(scope="module")
+def papermill():
+    pm = pytest.importorskip("papermill")
+    if not all((SMOKE / f"{n}.csv").is_file() for n in T.CAMPAIGN_NAMES):
+        pytest.skip(f"no smoke campaigns in {SMOKE}: run `make campaigns PROFILE=smoke`")
+    return pm
+
+
+def test_tables_notebook_writes_every_table(papermill, tmp_path):
+    out = tmp_path / "tables"
+    _run(papermill, "05_tables", tmp_path, campaign_dir=str(SMOKE), table_dir=str(out),
+         profile="smoke")
+    for stem in ("table2", "table3", "solve_time", "table1", "ablation"):
+        for ext in ("csv", "md", "tex"):
+            f = out / f"{stem}.{ext}"
+            assert f.is_file() and f.stat().st_size > 300, f
+    t3 = pd.read_csv(out / "table3.csv")
+    assert len(t3) == 12 and (t3["cases"] > 0).all()
+    assert t3["success_rate"].between(0, 1).all()
+    assert len(pd.read_csv(out / "table2.csv")) == 4
+    assert len(pd.read_csv(out / "table1.csv")) == 14
+    # the deterministic tables are exactly what the package writes from the same inputs
+    camp = T.load_campaigns(SMOKE)
+    ref = tmp_path / "ref"
+    T.write_table(T.table2(camp["table2"]), ref / "table2", T.CAPTIONS["table2"])
+    T.write_table(T.table3(camp["table3"]), ref / "table3", T.CAPTIONS["table3"])
+    for stem in ("table2", "table3"):
+        for ext in ("csv", "md", "tex"):
+            assert (out / f"{stem}.{ext}").read_bytes() == (ref / f"{stem}.{ext}").read_bytes()
+
+
+def test_tables_notebook_names_make_campaigns_when_inputs_are_missing(papermill, tmp_path):
+    with pytest.raises(papermill.PapermillExecutionError, match="make campaigns"):
+        _run(papermill, "05_tables", tmp_path, campaign_dir=str(tmp_path / "none"),
+             table_dir=str(tmp_path / "tables"), profile="smoke")
+    assert not (tmp_path / "tables").exists()
+
+
+def test_campaign_figures_notebook_writes_its_figures(papermill, tmp_path):
+    _run(papermill, "06_campaign_figures", tmp_path, campaign_dir=str(SMOKE),
+         fig_dir=str(tmp_path), profile="smoke")
+    for stem in ("solve_time_boxplot", "success_rates", "overtaking_time_distributions"):
+        for ext in ("pdf", "png"):
+            assert (tmp_path / f"{stem}.{ext}").stat().st_size > 5000
