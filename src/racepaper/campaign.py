@@ -4,11 +4,12 @@
 the overtaking time) and :func:`table3_cases` (1, 2 or 3 opponents 5-15 m ahead, 100 per
 speed bin and count; the output is the success rate after one lap).  Opponents drive at a
 constant speed, uniform in the bin, along a constant ``e_y`` uniform in ``[-0.7, 0.7]`` m, no
-two overlapping at the start.  Case ``i`` of a campaign draws its scenario from
-``numpy.random.default_rng([campaign_seed, i])`` and races with the noise of the seed derived
-from them, so its result depends on nothing else -- not on the worker that ran it, nor on the
-order.  (Precisely: case ``i`` of cell ``c`` uses ``default_rng([campaign_seed, c, i])``, so
-the first ``k`` cases of each cell are the same whatever the number per cell.)  The
+two overlapping at the start, and none starting (after wrapping around the lap) less than 5 m
+ahead of or 1 m behind the ego, which starts at racing speed.  Case ``i`` of cell ``c`` draws
+its scenario from ``numpy.random.default_rng([campaign_seed, c, i])`` and races with the noise
+of the seed derived from them, so its result depends on nothing else -- not on the worker that
+ran it, nor on the order -- and the first ``k`` cases of each cell are the same whatever the
+number per cell.  The
 definitions of an overtake's start and end and of success are those of
 :mod:`racepaper.experiments`.
 
@@ -122,9 +123,11 @@ def _cases(campaign, seed, cells, per_cell, start, stop, t_max, variant, track, 
     from .strategy import VARIANTS
     if variant not in VARIANTS:
         raise ValueError(f"unknown variant {variant!r}; expected one of {', '.join(VARIANTS)}")
+    from .track import Track
     lo, hi = float(start[0]), float(start[1])
     if not (0 <= lo <= hi):
         raise ValueError(f"start range {start} must satisfy 0 <= low <= high [m]")
+    lap = Track.from_name(track).lap_length
     out = []
     idx = 0
     for cell, (n, b) in enumerate(cells):
@@ -133,7 +136,7 @@ def _cases(campaign, seed, cells, per_cell, start, stop, t_max, variant, track, 
             # ablation with fewer cases per cell races the first Table III scenarios of each
             cs = int(np.random.SeedSequence([int(seed), cell, i]).generate_state(1)[0])
             sc = sample_scenario(np.random.default_rng([int(seed), cell, i]), n, speed=b,
-                                 start=(lo, hi), ey=ey, seed=cs)
+                                 start=(lo, hi), ey=ey, seed=cs, lap_length=lap)
             out.append(Case(campaign, idx, cs, n, b,
                             tuple((o.s0, o.ey, o.vx) for o in sc.opponents), stop, float(t_max),
                             variant, track))

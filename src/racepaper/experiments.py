@@ -49,11 +49,16 @@ class Scenario:
 def sample_scenario(rng: np.random.Generator, n_opponents: int, speed=(0.2, 1.4),
                     start=(5.0, 15.0), ey=(-0.7, 0.7), length: float = 0.4,
                     width: float = 0.2, seed: int = 0, label: str = "",
-                    max_tries: int = 1000) -> Scenario:
+                    max_tries: int = 1000, lap_length: float | None = None,
+                    clear_ahead: float = 5.0, clear_behind: float = 1.0) -> Scenario:
     """Draw ``n_opponents`` opponents: start ``U(start)`` ahead, ``e_y ~ U(ey)``, speed ``U(speed)``.
 
     No two opponents overlap at the start: their footprints (plus 0.1 m) are disjoint, i.e.
-    ``|ds| >= length + 0.1`` or ``|de_y| >= width + 0.1``.
+    ``|ds| >= length + 0.1`` or ``|de_y| >= width + 0.1``.  With ``lap_length``, a start that
+    wraps around the lap to less than ``clear_ahead`` ahead of the ego's start, or less than
+    ``clear_behind`` behind it, is drawn again: Table II's 10-30 m on the 19.23 m ``l_shape``
+    would otherwise put a car right in front of an ego that starts at racing speed (measured:
+    8 of 400 cases collided within the first second, all with starts of 18.9-20.5 m).
 
     Raises
     ------
@@ -72,6 +77,9 @@ def sample_scenario(rng: np.random.Generator, n_opponents: int, speed=(0.2, 1.4)
         e = rng.uniform(*ey, size=n_opponents)
         v = rng.uniform(*speed, size=n_opponents)
         ok = True
+        if lap_length is not None:
+            w = np.mod(s0, float(lap_length))
+            ok = bool(np.all((w >= clear_ahead) & (w <= float(lap_length) - clear_behind)))
         for i in range(n_opponents):
             for j in range(i):
                 if abs(s0[i] - s0[j]) < length + 0.1 and abs(e[i] - e[j]) < width + 0.1:

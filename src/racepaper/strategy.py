@@ -10,7 +10,10 @@ the last one has left the range the LMPC takes over again from the stored lap ne
 When no candidate is both feasible and in an open corridor (the opponents leave no gap the
 car fits through), the ego *follows* (mode ``"follow"``): the controller tracks the lane it is
 in at the speed of the opponent ahead, closing the gap gently, under its barriers, until the
-planner finds an open corridor; the paper has no such case because it never met it, but
+planner finds an open corridor.  After the last opponent has left the range the planner keeps
+driving (mode ``"overtake"``, no opponent: one reference back to the time-optimal lap) until the
+car is near the racing line again (:attr:`RacingStrategy.rejoin_ey`), then the LMPC takes
+over; the paper has no such case because it never met it, but
 without it the ego weaves between closed corridors (measured: collisions on 2 of 30
 safety scenarios).
 
@@ -60,6 +63,17 @@ class RacingStrategy:
         self.lmpc = lmpc
         self.planner = planner
         self.controller = controller
+        self.barrier_radius = 1.5
+        """[m] Opponents within this ``|ds|`` get a barrier in the MPC-CBF even when they are
+        not in the overtaking range (e.g. just passed, behind the ego)."""
+        self.rejoin_ey = 0.25
+        """[m] After the last opponent has left the range, the planner (with no opponent: one
+        Bezier back to the time-optimal lap) keeps driving until ``|e_y - e_y,T| <= rejoin_ey``
+        and ``|e_psi - e_psi,T| <= rejoin_epsi``; then the LMPC takes over."""
+        self.rejoin_epsi = 0.3
+        """[rad] See :attr:`rejoin_ey`."""
+        self.rejoin_max_steps = 30
+        """Hand over to the LMPC after this many rejoining steps in any case."""
         self.record = False
         """When True, every overtaking step appends a dict ``t, x, opponents, in_range,
         u_prev, mode, planner, controller`` (the :class:`PlannerResult` with every candidate, and the MPC-CBF's
@@ -79,6 +93,7 @@ class RacingStrategy:
         self.n_planner_failures = 0
         self.n_mode_switches = 0
         self.n_follow = 0
+        self._rejoin_steps = 0
         self.records = []
 
     def _fallback_reference(self, x):
@@ -118,14 +133,14 @@ class RacingStrategy:
         xr[0] = x
         return xr, np.zeros((N, NU))
 
-    def _control_without_planner(self, state, x, near, ids, u_prev) -> ControlAction:
+    def _control_without_planner(self, state, x, guarded, ids, u_prev) -> ControlAction:
         """Ablation: the MPC-CBF tracks the time-optimal lap (no planner)."""
         N = self.controller.N
         to = self.planner.time_optimal
         s_k = x[4] + np.cumsum(np.r_[0.0, [to.vx_at(x[4])] * N]) * self.controller.dt
         xr = to.state_at(s_k)
         xr[0] = x
-        res = self.controller.solve(x, xr, None, near, u_prev=u_prev)
+        res = self.controller.solve(x, xr, None, guarded, u_prev=u_prev)
         u, kind = self.controller.action(res, float(x[0]))
         self._u_last = u
         return ControlAction(u=u, mode="overtake", solve_ms=1e3 * res.solve_time,
@@ -138,7 +153,16 @@ class RacingStrategy:
         x = np.asarray(state.x, dtype=float)
         opps = state.opponents_at(0)
         in_range = self.planner.in_range(x, opps) if len(opps) else np.zeros(0, dtype=bool)
-        if not in_range.any():
+        rejoining = False
+        if not in_range.any() and self.mode != "lmpc":
+            # back to the LMPC only once the car is near the time-optimal lap again: handing it
+            # over far off the racing line (e.g. on the outside edge at a hairpin's entry) is
+            # outside what its safe set knows (measured: track departures right after passes)
+            xt = self.planner.time_optimal.state_at(x[4])
+            rejoining = (abs(x[5] - xt[5]) > self.rejoin_ey or abs(x[3] - xt[3]) > self.rejoin_epsi)
+            if rejoining and self._rejoin_steps >= self.rejoin_max_steps:
+                rejoining = False
+        if not in_range.any() and not rejoining:
             if self.mode != "lmpc":
                 self.lmpc.forget_plan()
                 self.n_mode_switches += 1
@@ -152,11 +176,16 @@ class RacingStrategy:
             self.mode = "overtake"
             self.controller.reset_warm_start()
             self._plan = None
+        self._rejoin_steps = self._rejoin_steps + 1 if rejoining else 0
         ids = np.flatnonzero(in_range)
         near = opps[in_range]
+        # the barriers guard every car in range and any other within barrier_radius (a car just
+        # behind, out of the planner's range, can still touch a yawing ego)
+        close = np.abs(np.asarray(self.track.signed_ds(opps[:, 0], x[4]), dtype=float))
+        guarded = opps[in_range | (close <= self.barrier_radius)]
         u_prev = self._u_last.copy()
         if not self.use_planner:
-            return self._control_without_planner(state, x, near, ids, u_prev)
+            return self._control_without_planner(state, x, guarded, ids, u_prev)
         pr = self.planner.plan(x, near, ids=ids, u_prev=u_prev)
         mode = "overtake"
         if pr.success and pr.usable:
@@ -171,7 +200,7 @@ class RacingStrategy:
         else:
             self.n_planner_failures += 1
             xr, ur = self._fallback_reference(x)
-        res = self.controller.solve(x, xr, ur, near, u_prev=u_prev)
+        res = self.controller.solve(x, xr, ur, guarded, u_prev=u_prev)
         u, kind = self.controller.action(res, float(x[0]))
         self._u_last = u
         if self.record:

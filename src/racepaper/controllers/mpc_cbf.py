@@ -413,6 +413,9 @@ class MPCCBF:
             ur = np.vstack([ur, np.repeat(ur[-1:], N - ur.shape[0], axis=0)])
         xl = xr[:N].copy()
         xl[0] = x
+        # linearize at v_x >= 0.1 m/s: at v_x = vy = wz = 0 the slip angles' atan2 has no
+        # derivative (NaN Jacobians; measured: a follow reference at standstill did this)
+        xl[:, 0] = np.maximum(xl[:, 0], 0.1)
         kap = np.asarray(self.track.curvature(xl[:, 4]), dtype=float)
         xl_rel = xl.copy()
         xl_rel[:, 4] -= s0
