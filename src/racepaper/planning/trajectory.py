@@ -377,6 +377,24 @@ class TrajectoryPlanner:
         o[:, 0] = x[4] + self.track.signed_ds(o[:, 0], x[4])
         return o, ids
 
+    def _horizon(self, x, o) -> dict:
+        """What one step's problems share: the constant-speed guess ``s_ck``, the time-optimal
+        ``e_y`` there, the opponents' predictions and the guess's longitudinal overlaps with
+        them, the curvature feed-forward of the model and the speed cap along the horizon."""
+        p, N, veh = self.params, self.N, self.vehicle
+        k = np.arange(1, N + 1)
+        s_guess = float(x[4]) + float(x[0]) * k * self.dt          # s_ck, cumulative
+        s_opp = o[None, :, 0] + o[None, :, 2] * (k * self.dt)[:, None]   # (N, n)
+        kap = np.asarray(self.track.curvature(s_guess - float(x[0]) * self.dt), dtype=float)
+        cap = self.time_optimal.vx_at(s_guess) + p.vx_cap_margin
+        reach = float(x[0]) + self.limits.a_min * k * self.dt + 1e-3   # slowest reachable
+        return {"k": k, "s_guess": s_guess, "ey_T": self.time_optimal.ey_at(s_guess),
+                "s_opp": s_opp,
+                "overlap": np.abs(s_guess[:, None] - s_opp) < veh.length + p.separation_margin,
+                "sep": veh.width + p.separation_margin,
+                "c": self.model.C[None, :] + kap[:, None] * self.model.E[None, :],   # (N, 6)
+                "vx_cap": np.minimum(np.maximum(cap, reach), min(p.vx_max, self.limits.vx_max))}
+
     def plan(self, x, opps, ids=None, u_prev=None) -> PlannerResult:
         """Plan from ego state ``x`` around the opponents ``opps`` (rows ``s, e_y, v_x``).
 
@@ -406,18 +424,12 @@ class TrajectoryPlanner:
         s0 = float(x[4])
         refs = region_references(s0, float(x[5]), float(x[0]), o, self.time_optimal.ey_at,
                                  self.track, p, width=veh.width)
-        k = np.arange(1, N + 1)
-        s_guess = s0 + float(x[0]) * k * self.dt             # s_ck, cumulative
-        ey_T = self.time_optimal.ey_at(s_guess)
-        # opponents' predictions and longitudinal overlap of the guess, (N, n)
-        s_opp = o[None, :, 0] + o[None, :, 2] * (k * self.dt)[:, None]
-        overlap = np.abs(s_guess[:, None] - s_opp) < veh.length + p.separation_margin
-        sep = veh.width + p.separation_margin
+        hz = self._horizon(x, o)
+        ey_T, s_opp, overlap, sep, c = (hz[key] for key in ("ey_T", "s_opp", "overlap", "sep",
+                                                              "c"))
         # vectors shared by every region
         xr = x.copy()
         xr[4] = 0.0
-        kap = np.asarray(self.track.curvature(s_guess - float(x[0]) * self.dt), dtype=float)
-        c = self.model.C[None, :] + kap[:, None] * self.model.E[None, :]   # (N, 6)
         beq = c.reshape(-1).copy()
         beq[:NX] += self.model.A @ xr
         R1 = np.asarray(p.R_state_rate)
@@ -436,14 +448,10 @@ class TrajectoryPlanner:
         lo_base[r["u"]:r["u"] + NU * N] = self._u_lo
         hi_base[r["u"]:r["u"] + NU * N] = self._u_hi
         lo_base[r["vx"]:r["vx"] + N] = self.limits.vx_min
-        cap = self.time_optimal.vx_at(s_guess) + p.vx_cap_margin
-        reach = float(x[0]) + self.limits.a_min * k * self.dt + 1e-3  # slowest reachable
-        hi_base[r["vx"]:r["vx"] + N] = np.minimum(np.maximum(cap, reach),
-                                                  min(p.vx_max, self.limits.vx_max))
+        hi_base[r["vx"]:r["vx"] + N] = hz["vx_cap"]
         lo_base[r["tr_lo"]:r["tr_lo"] + N] = -p.ey_limit
         hi_base[r["tr_hi"]:r["tr_hi"] + N] = p.ey_limit
         lo_base[r["pos"]:] = 0.0
-        sep = veh.width + p.separation_margin
         for ref in refs:   # the corridor the ego's centre may use (eq. (7)'s separation)
             lo_c = -p.ey_limit if ref["below"] is None else o[ref["below"], 1] + sep
             hi_c = p.ey_limit if ref["above"] is None else o[ref["above"], 1] - sep
@@ -567,18 +575,9 @@ def plan_rebuilt_ipopt(planner: TrajectoryPlanner, x, opps, ids=None, u_prev=Non
     s0 = float(x[4])
     refs = region_references(s0, float(x[5]), float(x[0]), o, planner.time_optimal.ey_at,
                              planner.track, p, width=veh.width)
-    k = np.arange(1, N + 1)
-    s_guess = s0 + float(x[0]) * k * planner.dt
-    ey_T = planner.time_optimal.ey_at(s_guess)
-    s_opp = o[None, :, 0] + o[None, :, 2] * (k * planner.dt)[:, None]
-    overlap = np.abs(s_guess[:, None] - s_opp) < veh.length + p.separation_margin
-    sep = veh.width + p.separation_margin
-    kap = np.asarray(planner.track.curvature(s_guess - float(x[0]) * planner.dt), dtype=float)
+    hz = planner._horizon(x, o)
+    ey_T, overlap, sep, c, cap = (hz[key] for key in ("ey_T", "overlap", "sep", "c", "vx_cap"))
     A, B = planner.model.A, planner.model.B
-    c = planner.model.C[None, :] + kap[:, None] * planner.model.E[None, :]
-    cap = np.minimum(np.maximum(planner.time_optimal.vx_at(s_guess) + p.vx_cap_margin,
-                                float(x[0]) + planner.limits.a_min * k * planner.dt + 1e-3),
-                     min(p.vx_max, planner.limits.vx_max))
     up = np.zeros(NU) if u_prev is None else np.asarray(u_prev, dtype=float)
     xr = x.copy()
     xr[4] = 0.0
