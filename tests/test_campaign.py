@@ -125,3 +125,24 @@ def test_killed_campaign_resumes_without_loss_duplicate_or_recompute(tmp_path):
     assert res.table["case"].tolist() == list(range(8))
     ref = run_campaign(cases, DATA, workers=1, progress=False)
     assert _det(res.table).equals(_det(ref.table))
+
+
+@pytest.mark.parametrize("params, match", [
+    (dict(track_name="monza"), "unknown track"),
+    (dict(speed_bins=[[0.8, 0.4]]), "inverted"),
+    (dict(per_cell=-1), "non-negative integer"),
+    (dict(workers="two"), "workers"),
+    (dict(data_dir="/nonexistent"), "make data"),
+])
+def test_campaign_notebook_rejects_bad_input_before_writing(tmp_path, params, match):
+    papermill = pytest.importorskip("papermill")
+    out = tmp_path / "out"
+    with pytest.raises(papermill.PapermillExecutionError, match=match):
+        papermill.execute_notebook(
+            str(ROOT / "notebooks" / "04_campaign.ipynb"), str(tmp_path / "run.ipynb"),
+            parameters=dict(dict(campaign="table3", per_cell=1, out_dir=str(out),
+                                 cache_dir=str(tmp_path / "cache"), profile="smoke",
+                                 data_dir=str(DATA)), **params),
+            kernel_name="racepaper", cwd=str(ROOT / "notebooks"), progress_bar=False,
+            execution_timeout=300)
+    assert not out.exists() and not (tmp_path / "cache").exists()
