@@ -75,6 +75,7 @@ def serial():
 
 
 @needs_data
+@pytest.mark.slow
 def test_order_and_engine_do_not_change_the_table(serial, tmp_path):
     rev = run_campaign(_cases()[::-1], DATA, workers=1, progress=False)
     assert _det(rev.table).equals(_det(serial.table))
@@ -85,6 +86,7 @@ def test_order_and_engine_do_not_change_the_table(serial, tmp_path):
 
 
 @needs_data
+@pytest.mark.slow
 def test_dask_cluster_gives_the_same_table(serial):
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
@@ -103,6 +105,7 @@ run_campaign(cases, sys.argv[1], cache_dir=sys.argv[2], workers=1, progress=Fals
 
 
 @needs_data
+@pytest.mark.slow
 def test_killed_campaign_resumes_without_loss_duplicate_or_recompute(tmp_path):
     cache = tmp_path / "cache"
     proc = subprocess.Popen([sys.executable, "-c", _SCRIPT, str(DATA), str(cache)],

@@ -183,6 +183,7 @@ def test_scenarios_are_seeded_and_valid():
         sample_scenario(np.random.default_rng(0), -1)
 
 
+@pytest.mark.slow
 def test_reduced_safety_set_is_safe(track, data):
     """6 of the safety scenarios (1, 2, 3 opponents): complete, 0 collisions, on track.
 
@@ -199,6 +200,7 @@ def test_reduced_safety_set_is_safe(track, data):
         assert len(ot) > 0 and ot["planner_ms"].notna().all() and (ot["region"] >= 0).all()
 
 
+@pytest.mark.slow
 def test_a_case_does_not_depend_on_what_ran_before(track, data):
     """Resetting the racer cold-starts every solver: same case -> same log, in any order."""
     sc = safety_scenarios(2)
