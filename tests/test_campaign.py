@@ -83,6 +83,12 @@ def test_order_and_engine_do_not_change_the_table(serial, tmp_path):
     assert par.engine == "local" and _det(par.table).equals(_det(serial.table))
     assert serial.table["case"].tolist() == [0, 1, 2, 3]
     assert (serial.table["collisions"] == 0).all()
+    # per-step solve times: one row per overtaking/following step of every case
+    st = serial.steps
+    steps_per_case = (serial.table["overtake_steps"] + serial.table["follow_steps"]).to_numpy()
+    assert st.groupby("case").size().reindex(range(4), fill_value=0).tolist() == \
+        steps_per_case.tolist()
+    assert st["n_in_range"].between(0, 1).all() and (st["controller_ms"] > 0).all()
 
 
 @needs_data

@@ -231,7 +231,7 @@ def run_case(case: Case, data_dir: str, cache_dir: str | None = None,
            "speed_hi": case.speed_bin[1],
            **{f"opp{i}_{k}": v for i, o in enumerate(case.opponents)
               for k, v in zip(("s0", "ey", "vx"), o)},
-           **{k: v for k, v in m.items() if k not in ("label", "pass_times")},
+           **{k: v for k, v in m.items() if k not in ("label", "pass_times")},  # + steps
            "wall_s": time.perf_counter() - t0}
     row["seed"] = case.seed
     if cache_dir is not None:
@@ -282,6 +282,9 @@ class CampaignResult:
     """``"local"`` (processes), ``"serial"`` or ``"dask"``."""
     computed: list = field(default_factory=list)
     """Indices of the cases raced in this call."""
+    steps: pd.DataFrame | None = None
+    """Per overtaking step of every case: ``case, n_in_range, planner_ms, controller_ms``
+    (wall times: not reproducible bit for bit, unlike :attr:`table`)."""
 
 
 def _deterministic(df: pd.DataFrame) -> pd.DataFrame:
@@ -369,9 +372,14 @@ def run_campaign(cases, data_dir, cache_dir=None, workers: int | None = None,
     finally:
         if bar is not None:
             bar.close()
-    table = _deterministic(pd.DataFrame([rows[c.index] for c in cases]))
+    ordered = [rows[c.index] for c in cases]
+    steps = pd.DataFrame(
+        [(r["case"], *st) for r in ordered for st in r.get("steps", [])],
+        columns=["case", "n_in_range", "planner_ms", "controller_ms"])
+    table = _deterministic(pd.DataFrame([{k: v for k, v in r.items() if k != "steps"}
+                                         for r in ordered]))
     return CampaignResult(table, n_cached, len(todo), time.perf_counter() - t0, engine,
-                          sorted(c.index for c in todo))
+                          sorted(c.index for c in todo), steps)
 
 
 def deterministic_columns(df: pd.DataFrame) -> list[str]:

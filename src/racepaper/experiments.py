@@ -122,7 +122,8 @@ def race_metrics(res, scenario: Scenario, track, length: float = 0.4, racer=None
     any opponent [m]), ``deadlock`` (the ego stayed behind an opponent in range for more than
     10 s), ``mode_switches``, ``overtake_steps``, ``follow_steps``, the solve-time statistics
     ``planner_ms_{mean,median,max}``, ``controller_ms_{mean,median,max}`` (the MPC-CBF),
-    ``lmpc_ms_median``, and with ``racer`` its failure and fallback counters by solver.
+    ``lmpc_ms_median``, ``steps`` (per overtaking step: ``[opponents in range, planner_ms,
+controller_ms]``), and with ``racer`` its failure and fallback counters by solver.
     """
     from .planning.geometry import in_overtaking_range
 
@@ -152,6 +153,7 @@ def race_metrics(res, scenario: Scenario, track, length: float = 0.4, racer=None
     out["lmpc_ms_median"] = stat("controller_ms", (ego["mode"] == "lmpc").to_numpy(), np.median)
     # per opponent: overtake start (first step in range), end (ego's rear ahead of its front)
     overtaken, durations, dead = [], [], False
+    n_in_range = np.zeros(len(t), dtype=int)
     dmin = np.inf
     log = res.log
     exy = ego[["X", "Y"]].to_numpy()
@@ -159,6 +161,7 @@ def race_metrics(res, scenario: Scenario, track, length: float = 0.4, racer=None
         so = o.s_at(t)
         inr = np.array([bool(in_overtaking_range(s[k], vx[k], so[k], o.vx, track,
                                                  planner_params)[0]) for k in range(len(t))])
+        n_in_range += inr
         ahead = s - length / 2 > so + length / 2
         passed = bool(final["s"] - length / 2 > o.s_at(final["t"]) + length / 2)
         overtaken.append(passed)
@@ -181,6 +184,10 @@ def race_metrics(res, scenario: Scenario, track, length: float = 0.4, racer=None
         oxy = log.loc[log["vehicle"] == f"opp{i}", ["X", "Y"]].to_numpy()[:len(exy)]
         if len(oxy):
             dmin = min(dmin, float(np.min(np.hypot(*(exy[:len(oxy)] - oxy).T))))
+    # per-step solve times of the overtaking steps, with the opponents in range at each
+    pm = ego["planner_ms"].to_numpy(float)
+    cm = ego["controller_ms"].to_numpy(float)
+    out["steps"] = [[int(n_in_range[k]), float(pm[k]), float(cm[k])] for k in np.flatnonzero(ot)]
     out["overtaken"] = int(sum(overtaken))
     out["all_overtaken"] = bool(all(overtaken))
     out["pass_times"] = [out[f"overtake_end_{i}"] for i in range(len(scenario.opponents))]

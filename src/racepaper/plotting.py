@@ -1719,8 +1719,13 @@ def _count_color(c: int) -> str:
 def plot_solve_time_boxplot(df: pd.DataFrame, counts: Sequence[int] = (1, 2, 3),
                             stat: str = "median", ax: Axes | None = None,
                             paper_ms: dict[int, float] | None = None,
-                            budget_ms: float | None = 100.0, log: bool = True) -> Axes:
+                            budget_ms: float | None = 100.0, log: bool = True,
+                            steps: pd.DataFrame | None = None) -> Axes:
     """Planner and MPC-CBF solve times against the number of opponents, as box plots.
+
+    With ``steps`` (the per-step file ``<campaign>_steps.csv``: ``n_in_range, planner_ms,
+    controller_ms``), each box is the distribution over the overtaking *steps* with that many
+    opponents in range, and the diamonds their means.  Without it, as follows.
 
     The campaign tables hold per-case statistics over each case's overtaking steps, not the
     per-step samples: each box is the distribution over cases of ``planner_ms_<stat>`` (and
@@ -1762,13 +1767,21 @@ def plot_solve_time_boxplot(df: pd.DataFrame, counts: Sequence[int] = (1, 2, 3),
     ax = _new_axes(ax, (5.5, 4.0))
     n_opp = pd.to_numeric(df["n_opponents"]).to_numpy(int)
     pooled = solve_time_table(df, counts).set_index("n_opponents")
+    if steps is not None:
+        _campaign_columns(steps, ["n_in_range", "planner_ms", "controller_ms"],
+                          "plot_solve_time_boxplot(steps=...)")
+        n_step = pd.to_numeric(steps["n_in_range"]).to_numpy(int)
     off, w = 0.2, 0.32
     for col, sign, name in ((cols[0], -1, "planner"), (cols[1], +1, "controller")):
         color = CAMPAIGN_STYLE[name]
         label = "planner (n+1 region QPs + selection)" if name == "planner" else "MPC-CBF"
         data, pos = [], []
         for c in counts:
-            v = pd.to_numeric(df.loc[n_opp == c, col], errors="coerce").to_numpy(float)
+            if steps is not None:
+                v = pd.to_numeric(steps.loc[n_step == c, f"{name}_ms"], errors="coerce")
+                v = v.to_numpy(float)
+            else:
+                v = pd.to_numeric(df.loc[n_opp == c, col], errors="coerce").to_numpy(float)
             v = v[np.isfinite(v) & (v > 0)]
             if v.size:
                 data.append(v)
@@ -1781,14 +1794,20 @@ def plot_solve_time_boxplot(df: pd.DataFrame, counts: Sequence[int] = (1, 2, 3),
             patch.set_facecolor(color)
             patch.set_alpha(0.35)
             patch.set_edgecolor(color)
-        for p, v in zip(pos, data):
-            ax.plot(p + _spread(v.size, 0.8 * w), v, "o", ms=2.5, color=color, alpha=0.7,
-                    zorder=3)
-        ax.plot([], [], "s", color=color, alpha=0.5, label=f"{label}: per-case {stat}")
-        mean_col = "planner_ms_mean" if name == "planner" else "controller_ms_mean"
-        means = [pooled.loc[c, mean_col] for c in counts]
-        ax.plot(np.asarray(counts) + sign * off, means, "D", mfc="white", mec=color, ms=6,
-                zorder=4, label=f"{label}: mean over steps")
+        if steps is None:
+            for p, v in zip(pos, data):
+                ax.plot(p + _spread(v.size, 0.8 * w), v, "o", ms=2.5, color=color, alpha=0.7,
+                        zorder=3)
+            ax.plot([], [], "s", color=color, alpha=0.5, label=f"{label}: per-case {stat}")
+            mean_col = "planner_ms_mean" if name == "planner" else "controller_ms_mean"
+            means = [pooled.loc[c, mean_col] for c in counts]
+            mpos = np.asarray(counts) + sign * off
+        else:
+            ax.plot([], [], "s", color=color, alpha=0.5, label=f"{label}: per step")
+            means = [float(np.mean(v)) for v in data]
+            mpos = np.asarray(pos)
+        ax.plot(mpos, means, "D", mfc="white", mec=color, ms=6, zorder=4,
+                label=f"{label}: mean over steps")
     pc = [c for c in counts if c in paper_ms]
     if pc:
         ax.plot(np.asarray(pc) - off, [paper_ms[c] for c in pc], "x", color=CAMPAIGN_STYLE["paper"],
