@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import run_notebook
 
 from racepaper.campaign import (deterministic_columns, run_campaign, table2_cases, table3_cases,
                                 wilson_interval)
@@ -147,11 +148,8 @@ def test_campaign_notebook_rejects_bad_input_before_writing(tmp_path, params, ma
     papermill = pytest.importorskip("papermill")
     out = tmp_path / "out"
     with pytest.raises(papermill.PapermillExecutionError, match=match):
-        papermill.execute_notebook(
-            str(ROOT / "notebooks" / "04_campaign.ipynb"), str(tmp_path / "run.ipynb"),
-            parameters=dict(dict(campaign="table3", per_cell=1, out_dir=str(out),
+        run_notebook("04_campaign", tmp_path, timeout=300,
+                     **dict(dict(campaign="table3", per_cell=1, out_dir=str(out),
                                  cache_dir=str(tmp_path / "cache"), profile="smoke",
-                                 data_dir=str(DATA)), **params),
-            kernel_name="racepaper", cwd=str(ROOT / "notebooks"), progress_bar=False,
-            execution_timeout=300)
+                                 data_dir=str(DATA)), **params))
     assert not out.exists() and not (tmp_path / "cache").exists()

@@ -8,11 +8,11 @@ import json
 from pathlib import Path
 
 import pytest
+from conftest import run_notebook
 
 papermill = pytest.importorskip("papermill")
 
 ROOT = Path(__file__).resolve().parent.parent
-NB = ROOT / "notebooks"
 DATA = ROOT / "data"
 
 STEMS = ("overtake_snapshots_curve", "overtake_snapshots_straight", "planner_candidates",
@@ -24,12 +24,8 @@ def executed(tmp_path_factory):
     if not (DATA / "l_shape" / "laps.csv").is_file():
         pytest.skip(f"{DATA / 'l_shape' / 'laps.csv'} is missing: run `make data` first")
     out_dir = tmp_path_factory.mktemp("overtaking")
-    out = out_dir / "03_overtaking.out.ipynb"
-    papermill.execute_notebook(str(NB / "03_overtaking.ipynb"), str(out),
-                               parameters={"track_name": "l_shape", "data_dir": str(DATA),
-                                           "fig_dir": str(out_dir), "profile": "smoke"},
-                               kernel_name="racepaper", cwd=str(NB), progress_bar=False,
-                               execution_timeout=600)
+    out = run_notebook("03_overtaking", out_dir, track_name="l_shape", data_dir=str(DATA),
+                       fig_dir=str(out_dir), profile="smoke")
     return out_dir, json.loads(out.read_text(encoding="utf-8"))
 
 

@@ -5,17 +5,9 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from conftest import run_notebook as _run
+
 papermill = pytest.importorskip("papermill")
-
-NB = Path(__file__).resolve().parent.parent / "notebooks"
-
-
-def _run(name, out_dir, **params):
-    out = Path(out_dir) / f"{name}.out.ipynb"
-    papermill.execute_notebook(str(NB / f"{name}.ipynb"), str(out), parameters=params,
-                               kernel_name="racepaper", cwd=str(NB), progress_bar=False,
-                               execution_timeout=600)
-    return out
 
 
 @pytest.fixture(scope="module")

@@ -6,12 +6,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import run_notebook
 
 from racepaper import tables as T
 from racepaper.campaign import SPEED_BINS
 
 ROOT = Path(__file__).resolve().parent.parent
-NB = ROOT / "notebooks"
 SMOKE = ROOT / "build" / "smoke" / "campaigns"
 Z = 1.959963984540054
 
@@ -297,11 +297,7 @@ def test_markdown_formatter_escapes_and_aligns():
 
 # --------------------------------------------------------------------------- notebooks
 def _run(papermill, name, out_dir, **params):
-    out = Path(out_dir) / f"{name}.out.ipynb"
-    papermill.execute_notebook(str(NB / f"{name}.ipynb"), str(out), parameters=params,
-                               kernel_name="racepaper", cwd=str(NB), progress_bar=False,
-                               execution_timeout=300)
-    return out
+    return run_notebook(name, out_dir, timeout=300, **params)
 
 
 @pytest.fixture(scope="module")
