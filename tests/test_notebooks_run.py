@@ -1,6 +1,5 @@
 """The notebooks run end to end through papermill (small parameters), as `make figures` runs them."""
 
-from pathlib import Path
 
 import pandas as pd
 import pytest
