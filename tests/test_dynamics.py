@@ -62,6 +62,28 @@ def test_linearization_matches_finite_differences(model):
     np.testing.assert_allclose(lin3.C[2], lin.C, atol=1e-12)
 
 
+def test_track_linearization_predicts_the_simulator_across_a_segment_boundary(tracks, model):
+    """The optimizers' model with kappa(s) inside the sub-steps is the simulator's step (to
+    round-off); the curvature frozen at the step's start is off by ~0.1 rad in e_psi there."""
+    track = tracks["l_shape"]
+    s_entry = float(track.s_start[1])          # straight -> 180 deg arc
+    x = np.array([[3.0, -0.3, 1.0, 0.1, s_entry - 0.15, 0.2],
+                  [2.0, 0.0, 0.0, 0.0, 5.0, 0.0]])
+    u = np.array([[1.0, 0.1], [0.5, -0.05]])
+    step = model.sim_step_function(track)
+    x_next = np.array([np.asarray(step(np.r_[xi, 0.0, 0.0, 0.0], ui)).ravel()[:6]
+                       for xi, ui in zip(x, u)])
+    lin = model.linearize_on_track(track, x, u)
+    pred = np.einsum("nij,nj->ni", lin.A, x) + np.einsum("nij,nj->ni", lin.B, u) + lin.C
+    np.testing.assert_allclose(pred, x_next, atol=1e-9)
+    frozen = model.linearize(x, u, track.curvature(x[:, 4]))
+    pred_f = np.einsum("nij,nj->ni", frozen.A, x) + np.einsum("nij,nj->ni", frozen.B, u) + frozen.C
+    assert abs(pred_f[0, 3] - x_next[0, 3]) > 0.05          # e_psi at the boundary
+    np.testing.assert_allclose(pred_f[1], x_next[1], atol=1e-9)   # same inside a segment
+    # away from a boundary the Jacobians are those of the frozen-curvature model
+    np.testing.assert_allclose(lin.A[1], frozen.A[1], atol=1e-9)
+
+
 @pytest.mark.parametrize("name", ["l_shape", "m_shape", "goggle", "ellipse"])
 def test_frenet_and_global_pose_stay_consistent_over_a_lap(tracks, model, name):
     from racepaper.controllers.tracking import TrackingMPC

@@ -77,7 +77,8 @@ def test_qp_constraints_hold(offline, tracks, model, where):
     x, res = _solve_at(lm, data, track, 3, step)
     assert res.success, res.status
     lam = res.lam
-    assert lam.min() > -1e-4 and abs(lam.sum() - 1) < 1e-3
+    # to OSQP's primal tolerance (eps_abs = 1e-3)
+    assert lam.min() > -1e-3 and abs(lam.sum() - 1) < 1e-3
     SS = lm.last_selection["SS"]
     np.testing.assert_allclose(res.x[-1], SS.T @ lam, atol=2e-2)
     assert np.all(np.abs(res.u[:, 1]) <= 0.5 + 1e-3) and np.all(np.abs(res.u[:, 0]) <= 1 + 1e-3)
@@ -162,3 +163,21 @@ def test_data_identified_rows_solve(offline, tracks, model):
     x, res = _solve_at(lm, offline, track, 3, 20)
     assert res.success, res.status
     assert lm.n_data_fallback < lm.N          # most points found data near them
+
+
+def test_stored_l_shape_laps_reach_the_limit():
+    """The issue's lap-time criteria on the stored l_shape data (`make data`, 15 LMPC laps):
+    within 3 % of the minimum-lap-time OCP, and no lap more than 0.1 s slower than the best
+    before it (measured: 4.85 s against 4.80 s, worst slow-down 0.05 s)."""
+    from pathlib import Path
+    folder = Path(__file__).resolve().parent.parent / "data" / "l_shape"
+    if not (folder / "lap_times.csv").is_file():
+        pytest.skip("no LMPC data: run `make data`")
+    lt = pd.read_csv(folder / "lap_times.csv")
+    laps = lt.loc[lt["controller"] == "lmpc", "lap_time"].to_numpy()
+    if len(laps) < 15:
+        pytest.skip(f"the stored data have {len(laps)} LMPC laps (smoke profile), not 15")
+    ocp = pd.read_csv(folder / "ocp.csv")["t"].iloc[-1]
+    assert laps.min() <= 1.03 * ocp
+    best_before = np.minimum.accumulate(laps)[:-1]
+    assert np.all(laps[1:] <= best_before + 0.1)

@@ -190,6 +190,43 @@ class VehicleModel:
         C = xn - np.einsum("nij,nj->ni", A, x) - np.einsum("nij,nj->ni", B, u)
         return LinearModel(A, B, C)
 
+    def linearize_on_track(self, track, x, u) -> LinearModel:
+        """As :meth:`linearize` for a sequence, but with the curvature ``kappa(s)`` of ``track``
+        evaluated inside every Euler sub-step (as the simulator does) instead of frozen at the
+        step's start: a step that crosses a segment boundary is predicted as it is driven.
+
+        ``x`` (N, 6) with ``s`` anywhere on the track (wrapped inside), ``u`` (N, 2); returns
+        stacked (N, 6, 6), (N, 6, 2), (N, 6).  Built once per (track, N), cached.
+        """
+        x = np.asarray(x, dtype=float)
+        u = np.asarray(u, dtype=float)
+        N = x.shape[0]
+        fmap = self._track_lin_function(track, N)
+        xn, A, B = fmap(x.T, u.T)
+        A = np.asarray(A).reshape(NX, N, NX).transpose(1, 0, 2)
+        B = np.asarray(B).reshape(NX, N, NU).transpose(1, 0, 2)
+        xn = np.asarray(xn).T
+        C = xn - np.einsum("nij,nj->ni", A, x) - np.einsum("nij,nj->ni", B, u)
+        return LinearModel(A, B, C)
+
+    def _track_lin_function(self, track, N: int) -> ca.Function:
+        key = ("lin", id(track), N)
+        cached = self._sim_steps.get(key)
+        if cached is not None and cached[1] is track:
+            return cached[0]
+        base = self._sim_steps.get(("lin", id(track)))
+        if base is None or base[1] is not track:
+            x = ca.SX.sym("x", NX)
+            u = ca.SX.sym("u", NU)
+            xk = x
+            for _ in range(int(self.sim.substeps)):
+                xk = xk + self.h * frenet_rhs(xk, u, _curvature_expr(xk[4], track), self.vehicle)
+            lin = ca.Function("lin_track", [x, u], [xk, ca.jacobian(xk, x), ca.jacobian(xk, u)])
+            self._sim_steps[("lin", id(track))] = base = (lin, track)
+        fn = base[0].map(N)
+        self._sim_steps[key] = (fn, track)
+        return fn
+
     # ------------------------------------------------------------------ simulator side
     def sim_step_function(self, track) -> ca.Function:
         """Compiled simulator step for ``track``: ``(xg, u) -> xg+`` over one control period.

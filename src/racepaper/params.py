@@ -181,8 +181,13 @@ class LMPCParams:
     R: tuple[float, float] = (0.01, 0.01)
     """Input weights on (a, delta).  The authors' (1, 0.25) with rate (4, 0) make accelerating
     cost more than the steps it saves here: measured on l_shape, laps stay at 24-31 s."""
-    R_rate: tuple[float, float] = (0.1, 0.1)
-    """Input-rate weights on (a, delta), including the change from the last applied input."""
+    R_rate: tuple[float, float] = (0.1, 1.0)
+    """Input-rate weights on (a, delta), including the change from the last applied input.
+    Measured with the curvature evaluated inside the LTV model's sub-steps (l_shape, 15 LMPC
+    laps, noise on, seeds 0-2): a steering-rate weight of 1 gives best laps 4.85-4.88 s and no
+    lap more than 0.05 s slower than the best before it; 0.1 gives 4.91-4.94 s and 0.13-0.16 s;
+    2 gives 4.87 s and 0.30 s.  N = 15 with 1: 4.89 s, 0.05 s (m_shape 0.13 s against 0.22 s at
+    N = 12, at 25 % more solve time)."""
     slack_weight: float = 1e4
     """Quadratic weight on the terminal-set slack (x_N - SS lambda)."""
     track_slack_weight: float = 1e3
@@ -204,7 +209,9 @@ class LMPCParams:
     the steering looks like thrust): delta chatters +-0.5, the one-step prediction overestimates
     vx by ~0.4 m/s, and l_shape laps plateau at 8-9.5 s (noise on, seed 0); with (2, 0.2)
     (a unrestricted) they reach 5.4-5.9 s.  Measured: re-linearizing along the new plan and
-    re-solving once did not help further."""
+    re-solving once did not help further.  (These numbers predate evaluating the curvature
+    inside the sub-steps; with it and a steering-rate
+    weight of 0.1, 0.3 instead of 0.2 gave 5.09 s against 4.94 s.)"""
     eps: float = 1e-3
     """OSQP tolerance."""
     max_iter: int = 4000

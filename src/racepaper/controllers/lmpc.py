@@ -14,7 +14,10 @@ nearest (in ``s``) to the previous plan's terminal state are selected; the termi
 ``x_N = sum_j lambda_j x_j + sigma``, ``lambda >= 0``, ``sum lambda = 1`` puts the end of the plan in
 their convex hull, and the cost ``sum_j lambda_j q_j + sum ||u_k||_R^2 + sum ||u_k - u_{k-1}||_Rd^2 +
 w ||sigma||^2`` (+ soft track bounds) is minimised under the local LTV model: the kinematic rows
-from the exact linearization of :class:`racepaper.dynamics.VehicleModel`, the (vx, vy, wz) rows
+from the exact linearization of :class:`racepaper.dynamics.VehicleModel` with the track's
+curvature evaluated inside every 1 ms sub-step (:meth:`~racepaper.dynamics.VehicleModel.linearize_on_track`:
+a step across a segment boundary is predicted as the simulator drives it; frozen at the step's
+start, e_psi was off by up to 0.35 rad there and the laps plateaued 11 % above the OCP), the (vx, vy, wz) rows
 identified by weighted least squares from the stored data nearest each linearization point (the
 paper's eq. (4)); if too few data are near, the exact rows are used instead.  The inputs are kept
 in a trust region ``|u_k - ubar_k| <= u_trust`` around the linearization inputs (the shifted
@@ -305,8 +308,7 @@ class LMPC:
 
     def _ltv(self, xbar, ubar):
         """Local LTV model at each (xbar_k, ubar_k), k = 0..N-1 (lap-relative s)."""
-        kap = self.track.curvature(xbar[:, 4])
-        lin = self.model.linearize(xbar, ubar, kap)
+        lin = self.model.linearize_on_track(self.track, xbar, ubar)
         A, B, C = lin.A.copy(), lin.B.copy(), lin.C.copy()
         if not self.params.data_model:
             return A, B, C
