@@ -36,7 +36,7 @@ import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 
-from ..dynamics import VehicleModel
+from ..dynamics import LinearModel, VehicleModel
 from ..params import NU, NX, Limits, MPCCBFParams, VehicleParams
 from ..qp import SparseQP
 from ..results import SolveResult
@@ -416,10 +416,12 @@ class MPCCBF:
         # linearize at v_x >= 0.1 m/s: at v_x = vy = wz = 0 the slip angles' atan2 has no
         # derivative (NaN Jacobians; measured: a follow reference at standstill did this)
         xl[:, 0] = np.maximum(xl[:, 0], 0.1)
-        kap = np.asarray(self.track.curvature(xl[:, 4]), dtype=float)
-        xl_rel = xl.copy()
-        xl_rel[:, 4] -= s0
-        lin = self.model.linearize(xl_rel, ur, kap)
+        # the curvature is evaluated inside every sub-step, as the simulator does; the model is
+        # then written in s relative to s0: x+ - s0 e_s = A (x - s0 e_s) + B u + C_rel
+        lin = self.model.linearize_on_track(self.track, xl, ur)
+        e_s = np.zeros(NX)
+        e_s[4] = 1.0
+        lin = LinearModel(lin.A, lin.B, lin.C + s0 * (lin.A[:, :, 4] - e_s))
         x0 = x.copy()
         x0[4] = 0.0
         ref = xr[1:N + 1].copy()
