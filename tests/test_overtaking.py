@@ -52,7 +52,15 @@ def test_curvature_lti_recovers_a_known_model():
         identify_curvature_lti(X, U, k[:-1], Xn)
 
 
-def test_planner_returns_n_plus_one_candidates_on_their_sides(planner):
+@pytest.fixture(scope="module")
+def planner_all(track, planner):
+    """The planner solving every region's QP, closed corridors too."""
+    return TrajectoryPlanner(track, planner.model, planner.time_optimal,
+                             replace(PlannerParams(), skip_closed=False))
+
+
+def test_planner_returns_n_plus_one_candidates_on_their_sides(planner_all):
+    planner = planner_all
     x = planner.time_optimal.state_at(3.0)
     opps = np.array([[4.2, 0.3, 0.5], [5.5, -0.5, 0.6]])
     res = planner.plan(x, opps)
@@ -83,6 +91,26 @@ def test_planner_returns_n_plus_one_candidates_on_their_sides(planner):
                                                       if c["feasible"])
 
 
+def test_closed_corridors_are_skipped_without_changing_the_selection(track, planner, planner_all):
+    x = planner.time_optimal.state_at(3.0)
+    # the corridor between the two opponents (0.45 m apart laterally) is closed
+    opps = np.array([[4.2, 0.25, 0.5], [4.6, -0.2, 0.6]])
+    planner.reset()
+    planner_all.reset()
+    a, b = planner.plan(x, opps), planner_all.plan(x, opps)
+    closed = [c["region"] for c in b.candidates if not c["open"]]
+    assert closed == [1]                                    # between the two opponents
+    assert a.n_skipped == 1 and a.candidates[1]["status"].startswith("skipped")
+    assert a.candidates[1]["x"] is None and a.n_failed == 0
+    assert a.selected == b.selected and b.candidates[b.selected]["open"]
+    np.testing.assert_allclose(a.x, b.x, atol=1e-9)
+    # every corridor closed: nothing is solved and the strategy is told to follow
+    wall = np.array([[4.2, 0.45, 0.5], [4.4, 0.0, 0.5], [4.6, -0.45, 0.5]])
+    c = planner.plan(x, wall)
+    assert c.success and not c.usable and c.status == "no open corridor"
+    assert c.n_skipped == 4 and c.selected == -1 and c.qp_ms == 0.0
+
+
 def test_progress_weight_drives_farther(track, data, planner):
     x = planner.time_optimal.state_at(12.0)   # straight, no opponent in the way
     opps = np.array([[15.5, 0.6, 0.5]])
@@ -104,6 +132,8 @@ def test_failed_candidate_is_never_selected(planner, monkeypatch):
     res = planner.plan(x, opps)
     assert res.selected != best and res.candidates[best]["success"] is False
     assert res.n_failed == 1
+    # the other corridor is closed (0.45 + 0.5 > 0.8): solved only because the open one failed
+    assert not res.candidates[res.selected]["open"] and res.n_skipped == 0
 
 
 def test_switching_penalty_is_charged_on_a_region_change(planner):
@@ -197,7 +227,10 @@ def test_reduced_safety_set_is_safe(track, data):
         ego = res.ego
         assert set(ego["mode"]) <= {"lmpc", "overtake", "follow", "done"}
         ot = ego[ego["mode"].isin(["overtake", "follow"])]
-        assert len(ot) > 0 and ot["planner_ms"].notna().all() and (ot["region"] >= 0).all()
+        assert len(ot) > 0 and ot["planner_ms"].notna().all()
+        # a pass tracks a region's trajectory; following may have none (every corridor closed)
+        assert (ot.loc[ot["mode"] == "overtake", "region"] >= 0).all()
+        assert (ot["region"] >= -1).all()
 
 
 @pytest.mark.slow

@@ -63,6 +63,8 @@ REPS: dict[str, dict[str, dict[str, int]]] = {
     # planner steps with each problem rebuilt and solved by IPOPT: the first `steps` of
     # the recorded 3-opponent steps (every one is also timed the built-once way)
     "planner_ms_n3_rebuild_ipopt": {"full": {"steps": 30}, "smoke": {"steps": 3}},
+    # the planner benchmarks replay the recorded steps `repeat` times (reset in between)
+    "planner_replay": {"full": {"repeat": 5}, "smoke": {"repeat": 1}},
 }
 
 #: Results of the benchmarks that are not timings (the safety set's outcome), by name.
@@ -267,22 +269,28 @@ def _planner_steps(profile: str, n: int) -> list[dict]:
     return [r for _, _, recs in _safety_races(profile) for r in recs if len(r["in_range"]) == n]
 
 
-def _replay_planner(profile: str, n: int, parallel: str = "sequential") -> list[float]:
-    """Re-time the recorded planner steps with ``n`` opponents in range on a fresh planner."""
+def _replay_planner(profile: str, n: int, name: str, **changes) -> list[float]:
+    """Re-time the recorded planner steps with ``n`` opponents in range on a fresh planner
+    (``PlannerParams`` changed by ``changes``), ``planner_replay["repeat"]`` times over; the
+    mean number of region QPs solved per step goes to ``EXTRAS[name]``."""
     from dataclasses import replace
 
     from .planning.trajectory import TrajectoryPlanner
     _safety_races(profile)
     base = _RACES[profile + "_racer"].planner
     pl = TrajectoryPlanner(base.track, base.model, base.time_optimal,
-                           replace(base.params, parallel=parallel), base.limits, base.vehicle)
-    times = []
-    for r in _planner_steps(profile, n):
-        near = r["opponents"][r["in_range"]]
-        t0 = time.perf_counter()
-        pl.plan(r["x"], near, ids=r["in_range"], u_prev=r["u_prev"])
-        times.append(time.perf_counter() - t0)
+                           replace(base.params, **changes), base.limits, base.vehicle)
+    times, solved = [], []
+    for _ in range(reps("planner_replay", profile)["repeat"]):
+        pl.reset()
+        for r in _planner_steps(profile, n):
+            near = r["opponents"][r["in_range"]]
+            t0 = time.perf_counter()
+            res = pl.plan(r["x"], near, ids=r["in_range"], u_prev=r["u_prev"])
+            times.append(time.perf_counter() - t0)
+            solved.append(len(res.candidates) - res.n_skipped)
     pl.close()
+    EXTRAS[name] = {"steps": len(solved), "region_qps_per_step": float(np.mean(solved))}
     if not times:
         raise RuntimeError(f"the safety set recorded no planner step with {n} opponents in range")
     return times
@@ -290,22 +298,29 @@ def _replay_planner(profile: str, n: int, parallel: str = "sequential") -> list[
 
 def bench_planner_n1(profile: str = "full") -> list[float]:
     """One planner step (regions, Beziers, n+1 QPs, selection) with 1 opponent in range."""
-    return _replay_planner(profile, 1)
+    return _replay_planner(profile, 1, "planner_ms_n1")
 
 
 def bench_planner_n2(profile: str = "full") -> list[float]:
     """One planner step with 2 opponents in range (recorded safety-set steps, replayed)."""
-    return _replay_planner(profile, 2)
+    return _replay_planner(profile, 2, "planner_ms_n2")
 
 
 def bench_planner_n3(profile: str = "full") -> list[float]:
     """One planner step with 3 opponents in range (recorded safety-set steps, replayed)."""
-    return _replay_planner(profile, 3)
+    return _replay_planner(profile, 3, "planner_ms_n3")
+
+
+def bench_planner_n3_all_regions(profile: str = "full") -> list[float]:
+    """As ``planner_ms_n3`` with the QPs of closed corridors solved too (all 4, one after
+    another): what skipping them saves."""
+    return _replay_planner(profile, 3, "planner_ms_n3_all_regions", skip_closed=False)
 
 
 def bench_planner_n3_threads(profile: str = "full") -> list[float]:
-    """As ``planner_ms_n3`` with the 4 region QPs on a persistent 2-thread pool."""
-    return _replay_planner(profile, 3, parallel="threads")
+    """As ``planner_ms_n3_all_regions`` with the 4 region QPs on a persistent 2-thread pool."""
+    return _replay_planner(profile, 3, "planner_ms_n3_threads", skip_closed=False,
+                           parallel="threads")
 
 
 def bench_mpc_cbf_n3(profile: str = "full") -> list[float]:
@@ -326,20 +341,32 @@ def bench_planner_n3_rebuild_ipopt(profile: str = "full") -> list[float]:
     steps = _planner_steps(profile, 3)[: reps("planner_ms_n3_rebuild_ipopt", profile)["steps"]]
     if not steps:
         raise RuntimeError("the safety set recorded no planner step with 3 opponents in range")
+    from dataclasses import replace
+
+    from .planning.trajectory import TrajectoryPlanner
     racer = _RACES[profile + "_racer"]
-    rebuilt, once = [], []
+    base = racer.planner
+    every = TrajectoryPlanner(base.track, base.model, base.time_optimal,
+                              replace(base.params, skip_closed=False), base.limits, base.vehicle)
+    rebuilt, once, once_all = [], [], []
     for r in steps:
         near = r["opponents"][r["in_range"]]
         t0 = time.perf_counter()
-        plan_rebuilt_ipopt(racer.planner, r["x"], near, r["in_range"], r["u_prev"])
+        plan_rebuilt_ipopt(base, r["x"], near, r["in_range"], r["u_prev"])
         rebuilt.append(time.perf_counter() - t0)
         t0 = time.perf_counter()
-        racer.planner.plan(r["x"], near, ids=r["in_range"], u_prev=r["u_prev"])
+        base.plan(r["x"], near, ids=r["in_range"], u_prev=r["u_prev"])
         once.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        every.plan(r["x"], near, ids=r["in_range"], u_prev=r["u_prev"])
+        once_all.append(time.perf_counter() - t0)
+    # the rebuilt planner solves every region: the like-for-like ratio is against `every`
     EXTRAS["planner_ms_n3_rebuild_ipopt"] = {
         "steps": len(steps), "rebuild_ipopt_median_ms": 1e3 * float(np.median(rebuilt)),
         "built_once_median_ms": 1e3 * float(np.median(once)),
-        "ratio": float(np.median(rebuilt) / np.median(once))}
+        "built_once_all_regions_median_ms": 1e3 * float(np.median(once_all)),
+        "ratio": float(np.median(rebuilt) / np.median(once)),
+        "ratio_all_regions": float(np.median(rebuilt) / np.median(once_all))}
     return rebuilt
 
 
@@ -352,6 +379,7 @@ BENCHMARKS: dict[str, Callable[[str], list[float]]] = {
     "planner_ms_n1": bench_planner_n1,
     "planner_ms_n2": bench_planner_n2,
     "planner_ms_n3": bench_planner_n3,
+    "planner_ms_n3_all_regions": bench_planner_n3_all_regions,
     "planner_ms_n3_threads": bench_planner_n3_threads,
     "mpc_cbf_ms_n3": bench_mpc_cbf_n3,
     "planner_ms_n3_rebuild_ipopt": bench_planner_n3_rebuild_ipopt,
@@ -374,10 +402,11 @@ DESCRIPTIONS: dict[str, str] = {
     "mpc_tracking_ms": "TrackingMPC.solve(x) over closed-loop MPC laps on l_shape",
     "lmpc_ms": "LMPC.solve(x) (LTV model, safe set, QP) over closed-loop LMPC laps on l_shape",
     "safety_set": "one lap of a safety-set race (1-3 opponents), whole closed loop [per race]",
-    "planner_ms_n1": "TrajectoryPlanner.plan, 1 opponent in range (2 region QPs), replayed",
-    "planner_ms_n2": "TrajectoryPlanner.plan, 2 opponents in range (3 region QPs), replayed",
-    "planner_ms_n3": "TrajectoryPlanner.plan, 3 opponents in range (4 region QPs), replayed",
-    "planner_ms_n3_threads": "as planner_ms_n3, region QPs on a persistent 2-thread pool",
+    "planner_ms_n1": "TrajectoryPlanner.plan, 1 opponent in range (open corridors' QPs), replayed",
+    "planner_ms_n2": "TrajectoryPlanner.plan, 2 opponents in range, replayed",
+    "planner_ms_n3": "TrajectoryPlanner.plan, 3 opponents in range, replayed",
+    "planner_ms_n3_all_regions": "as planner_ms_n3, all 4 region QPs solved (closed corridors too)",
+    "planner_ms_n3_threads": "as planner_ms_n3_all_regions, on a persistent 2-thread pool",
     "mpc_cbf_ms_n3": "MPCCBF.solve (SQP on OSQP), 3 opponents in range, closed loop",
     "planner_ms_n3_rebuild_ipopt": "planner step, each region problem rebuilt (Opti) + IPOPT",
 }
@@ -524,6 +553,9 @@ def run(names=None, profile: str = "full", echo: Callable[[str], None] | None = 
                          "description": DESCRIPTIONS.get(name, "")}
         if name in EXTRAS:
             results[name]["extra"] = EXTRAS[name]
+    if "planner_ms_n1" in results and "planner_ms_n3" in results:
+        results["planner_ms_n3"].setdefault("extra", {})["ratio_to_n1"] = (
+            results["planner_ms_n3"]["median_ms"] / results["planner_ms_n1"]["median_ms"])
     report: dict = {name: r["median_ms"] for name, r in results.items()}
     report.update({
         "benchmarks": results,

@@ -290,6 +290,14 @@ class PlannerParams:
     single_region: bool = False
     """Ablation: solve only one region per step, the one whose corridor is nearest the ego's
     ``e_y`` (no parallel homotopy alternatives)."""
+    skip_closed: bool = True
+    """Solve the QPs of closed corridors (narrower than the car plus the separation margins on
+    both sides, :func:`racepaper.planning.geometry.homotopy_regions`) only when no open
+    corridor's QP succeeds: the selection never picks a closed corridor while an open one
+    succeeded, and with every corridor closed the strategy follows, whatever the QPs return.
+    The selected trajectory is therefore the one of solving all n+1.  Measured on the safety
+    set's planner steps: 51 of the 68 region QPs at 3 opponents in range and 373 of 1454 at 1
+    are closed ones.  False: always solve all n+1 (the figures of every candidate)."""
     condensed: bool = True
     """Solve the region QPs in the inputs and slacks only (the LTI model eliminates the
     states: every matrix stays constant, only vectors change).  False: the sparse form with

@@ -850,7 +850,7 @@ def pick_planner_step(records: Sequence[dict], min_in_range: int = 2) -> int | N
     for i, r in enumerate(records):
         pr = r["planner"]
         n = len(pr.candidates) - 1
-        if n < min_in_range or not pr.success:
+        if n < min_in_range or not pr.success or int(pr.selected) < 0:
             continue
         cands = pr.candidates
         sel = cands[int(pr.selected)]

@@ -95,7 +95,8 @@ class ControlAction:
     success: bool = True
     """False when the solver failed and a fallback input was applied."""
     region: int = -1
-    """The overtaking planner's chosen homotopy region (-1 when not overtaking)."""
+    """The overtaking planner's chosen homotopy region (-1 when not overtaking, or when
+    following with every corridor closed)."""
     info: dict = field(default_factory=dict)
     """Anything else worth logging (not stored in the tidy log)."""
 

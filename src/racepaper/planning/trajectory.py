@@ -189,6 +189,11 @@ class PlannerResult(SolveResult):
         Wall time of the whole step (regions, Beziers, QPs, selection) [ms].
     n_failed : int
         Region solves that did not succeed.
+    n_skipped : int
+        Closed corridors whose QP was not solved (:attr:`PlannerParams.skip_closed`; their
+        candidates have ``status = "skipped (corridor closed)"`` and no trajectory).  With
+        every corridor closed nothing is solved: ``status = "no open corridor"``, ``success``
+        True, ``selected = -1``, ``usable`` False (the strategy follows).
     usable : bool
         The selected candidate is feasible and its corridor open (otherwise the racing
         strategy follows instead of passing, see :mod:`racepaper.strategy`).
@@ -236,13 +241,14 @@ class TrajectoryPlanner:
         self.N = int(p.n_steps)
         self.M_max = int(p.max_opponents)
         self.dt = float(p.dt)
-        # one bank of n+1 region QPs per opponent count n = 1..max_opponents, all built here:
-        # a step with n opponents in range solves QPs sized for n (fewer separation rows)
+        # one bank of region QPs per count M = 1..max_opponents of opponents with separation
+        # rows, all built here: a step solves the QPs sized for the opponents it overlaps
+        # within the horizon (fewer rows); each bank holds max_opponents + 1 region QPs
         self._banks: dict[int, dict] = {}
         for M in range(1, self.M_max + 1):
             self.M = M
             self._build()
-            self._regions = [self._new_region() for _ in range(M + 1)]
+            self._regions = [self._new_region() for _ in range(self.M_max + 1)]
             self._banks[M] = {k: getattr(self, k) for k in self._BANK_KEYS if hasattr(self, k)}
         self._use(self.M_max)
         self._pool = ThreadPoolExecutor(max_workers=2) if p.parallel == "threads" else None
@@ -419,14 +425,18 @@ class TrajectoryPlanner:
         x = np.asarray(x, dtype=float)
         o, ids = self._opponents(x, opps, ids)
         n = len(o)
-        self._use(max(n, 1))
-        p, N, M = self.params, self.N, self.M
+        p, N = self.params, self.N
         s0 = float(x[4])
         refs = region_references(s0, float(x[5]), float(x[0]), o, self.time_optimal.ey_at,
                                  self.track, p, width=veh.width)
         hz = self._horizon(x, o)
         ey_T, s_opp, overlap, sep, c = (hz[key] for key in ("ey_T", "s_opp", "overlap", "sep",
                                                               "c"))
+        # separation rows exist only for the opponents the ego overlaps at some step of the
+        # horizon (eq. (7) imposes nothing for the others): the QPs of the bank sized for those
+        slot = np.cumsum(overlap.any(axis=0)) - 1          # opponent i -> its row slot
+        self._use(max(int(overlap.any(axis=0).sum()), 1))
+        M = self.M
         # vectors shared by every region
         xr = x.copy()
         xr[4] = 0.0
@@ -467,27 +477,42 @@ class TrajectoryPlanner:
             z0 = np.zeros(self.nz)
             z0[:NX * N] = self._T @ beq
             shared = (self._K1 @ beq, self._K2 @ beq, z0)
-        jobs = []
-        for ref in refs:
+        order = np.argsort(-o[:, 1], kind="stable")
+
+        def job(ref):
             j = int(ref["region"])
             q = q_base.copy()
             q[ey_idx] -= 2.0 * (p.Q_ref * ref["ey"] + p.Q_opt * ey_T)
             lo, hi = lo_base.copy(), hi_base.copy()
             # region j lies below the opponents sorted before it, above the others
-            order = np.argsort(-o[:, 1], kind="stable")
             above_set = set(order[:j].tolist())
             for i in range(n):
                 act = np.flatnonzero(overlap[:, i])
-                rows = act * M + i
+                rows = act * M + slot[i]
                 if i in above_set:
                     hi[r["sep_hi"] + rows] = o[i, 1] - sep
                 else:
                     lo[r["sep_lo"] + rows] = o[i, 1] + sep
-            jobs.append((j, q, lo, hi))
-        if self._pool is not None and len(jobs) > 1:
-            sols = list(self._pool.map(lambda jb: self._solve_region(*jb, shared), jobs))
-        else:
-            sols = [self._solve_region(j, q, lo, hi, shared) for j, q, lo, hi in jobs]
+            return j, q, lo, hi
+
+        def solve(idx):
+            jobs = [job(refs[i]) for i in idx]
+            if self._pool is not None and len(jobs) > 1:
+                return list(self._pool.map(lambda jb: self._solve_region(*jb, shared), jobs))
+            return [self._solve_region(j, q, lo, hi, shared) for j, q, lo, hi in jobs]
+
+        skipped_info = {"success": False, "status": "skipped (corridor closed)",
+                        "solve_time": 0.0, "nit": 0}
+        sols: list = [None] * len(refs)
+        first = [i for i, ref in enumerate(refs) if ref["open"] or not p.skip_closed]
+        for i, sol in zip(first, solve(first)):
+            sols[i] = sol
+        rest = [i for i in range(len(refs)) if sols[i] is None]
+        if rest and len(rest) < len(refs) and not any(sols[i][1]["success"] for i in first):
+            for i, sol in zip(rest, solve(rest)):      # every open corridor's QP failed
+                sols[i] = sol
+        sols = [(None, dict(skipped_info)) if sol is None else sol for sol in sols]
+        n_skipped = sum(sol[1]["status"] == skipped_info["status"] for sol in sols)
         cands = []
         r2 = veh.length ** 2 + veh.width ** 2
         for ref, (z, info) in zip(refs, sols):
@@ -520,7 +545,7 @@ class TrajectoryPlanner:
         # deadlock even while its QP is still feasible (no overlap within the horizon yet)
         pool_ = ([i for i in feas if cands[i]["open"]] or [i for i in ok if cands[i]["open"]]
                  or feas or ok)
-        n_failed = len(cands) - len(ok)
+        n_failed = len(cands) - len(ok) - n_skipped
         self.n_failed_solves += n_failed
         self.n_steps += 1
         qp_ms = float(sum(c_["qp_ms"] for c_ in cands))
@@ -536,6 +561,12 @@ class TrajectoryPlanner:
                                 feasible=bool(feas), open=bool(chosen["open"]),
                                 usable=bool(chosen["open"] and chosen["feasible"]),
                                 opponents=o, ids=ids)
+        elif n_skipped == len(cands):
+            # every corridor closed: nothing to pass through, the strategy follows
+            res = PlannerResult(success=True, status="no open corridor", solve_time=0.0, nit=0,
+                                cost=np.nan, fallback="", candidates=cands, selected=-1,
+                                region=-1, x=None, u=None, qp_ms=0.0, n_failed=0,
+                                feasible=False, open=False, usable=False, opponents=o, ids=ids)
         else:
             self.n_no_candidate += 1
             res = PlannerResult(success=False, status="every region failed",
@@ -543,6 +574,7 @@ class TrajectoryPlanner:
                                 candidates=cands, selected=-1, region=-1, x=None, u=None,
                                 qp_ms=qp_ms, n_failed=n_failed, feasible=False, open=False,
                                 usable=False, opponents=o, ids=ids)
+        res.n_skipped = n_skipped
         res.wall_ms = 1e3 * (time.perf_counter() - t_wall)
         return res
 
