@@ -10,8 +10,8 @@ from racepaper.controllers.mpc_cbf import MPCCBF
 from racepaper.experiments import run_scenario, safety_scenarios, sample_scenario
 from racepaper.offline import load_offline
 from racepaper.params import MPCCBFParams, PlannerParams
-from racepaper.planning.trajectory import (PlannerResult, TimeOptimalTrajectory,
-                                           TrajectoryPlanner, planner_model_from_laps)
+from racepaper.planning.trajectory import (TimeOptimalTrajectory, TrajectoryPlanner,
+                                           planner_model_from_laps)
 from racepaper.strategy import make_racer
 from racepaper.sysid import identify_curvature_lti
 from racepaper.track import Track
@@ -243,28 +243,3 @@ def test_a_case_does_not_depend_on_what_ran_before(track, data):
     after, _ = run_scenario(racer, sc[3], data)
     cols = ["t", "vx", "vy", "wz", "epsi", "s", "ey", "a", "delta", "mode", "region"]
     assert alone.ego[cols].equals(after.ego[cols])
-
-
-def test_one_unusable_planner_step_keeps_the_pass(track, data, monkeypatch):
-    """While passing, up to ``follow_patience`` unusable planner steps in a row keep tracking
-    the last plan (shifted); one more and the ego follows."""
-    from racepaper.sim import Opponent, RaceState
-    racer = make_racer(track, data)
-    x = racer.planner.time_optimal.state_at(3.0)
-    state = RaceState(t=0.0, x=x, track=track, opponents=(Opponent(4.5, 0.0, 0.5),))
-    real = racer.planner.plan(x, state.opponents_at(0))
-    assert real.usable
-    blocked = PlannerResult(**{**real, "usable": False, "status": "no feasible region"})
-    answers = iter([real] + [blocked] * (racer.follow_patience + 1))
-    monkeypatch.setattr(racer.planner, "plan", lambda *a, **k: next(answers))
-    racer.reset()
-    modes, refs = [], []
-    monkeypatch.setattr(racer.controller, "solve",
-                        lambda x_, xr, ur, *a, **k: refs.append(np.array(xr)) or
-                        MPCCBF.solve(racer.controller, x_, xr, ur, *a, **k))
-    for _ in range(racer.follow_patience + 2):
-        modes.append(racer.control(state).mode)
-    assert modes == ["overtake"] * (racer.follow_patience + 1) + ["follow"]
-    # the patient steps track the selected plan shifted by one step each
-    np.testing.assert_allclose(refs[1][1:-1, 4], real.x[2:, 4])
-    np.testing.assert_allclose(refs[2][1:-2, 4], real.x[3:, 4])

@@ -74,10 +74,6 @@ class RacingStrategy:
         """[rad] See :attr:`rejoin_ey`."""
         self.rejoin_max_steps = 30
         """Hand over to the LMPC after this many rejoining steps in any case."""
-        self.follow_patience = 2
-        """While passing, a planner step without a usable corridor keeps tracking the last
-        selected plan (shifted) for up to this many steps in a row before following: a single
-        unusable step no longer flips the reference between the pass and the lane behind."""
         self.record = False
         """When True, every overtaking step appends a dict ``t, x, opponents, in_range,
         u_prev, mode, planner, controller`` (the :class:`PlannerResult` with every candidate, and the MPC-CBF's
@@ -94,13 +90,10 @@ class RacingStrategy:
         self.mode = "lmpc"
         self._u_last = np.zeros(NU)
         self._plan = None            # last selected (x, u), cumulative s
-        self._plan_region = -1       # and its region
         self.n_planner_failures = 0
         self.n_mode_switches = 0
         self.n_follow = 0
         self._rejoin_steps = 0
-        self._unusable = 0           # consecutive passing steps without a usable corridor
-        self._step_mode = "lmpc"     # the mode of the last step
         self.records = []
 
     def _fallback_reference(self, x):
@@ -174,7 +167,6 @@ class RacingStrategy:
                 self.lmpc.forget_plan()
                 self.n_mode_switches += 1
                 self.mode = "lmpc"
-            self._step_mode = "lmpc"
             act = self.lmpc.control(state)
             self._u_last = np.asarray(act.u, dtype=float)
             act.controller_ms = act.solve_ms
@@ -196,17 +188,9 @@ class RacingStrategy:
             return self._control_without_planner(state, x, guarded, ids, u_prev)
         pr = self.planner.plan(x, near, ids=ids, u_prev=u_prev)
         mode = "overtake"
-        patient = (pr.success and not pr.usable and self._step_mode == "overtake"
-                   and self._plan is not None and self._unusable < self.follow_patience)
-        self._unusable = 0 if (pr.success and pr.usable) else self._unusable + 1
-        region = int(pr.region)
         if pr.success and pr.usable:
             self._plan = (pr.x, pr.u)
-            self._plan_region = region
             xr, ur = pr.x, pr.u
-        elif patient:
-            region = self._plan_region
-            xr, ur = self._fallback_reference(x)      # the last pass, shifted
         elif pr.success:
             # no open, feasible corridor: follow the opponents ahead until one opens
             mode = "follow"
@@ -216,7 +200,6 @@ class RacingStrategy:
         else:
             self.n_planner_failures += 1
             xr, ur = self._fallback_reference(x)
-        self._step_mode = mode
         res = self.controller.solve(x, xr, ur, guarded, u_prev=u_prev)
         u, kind = self.controller.action(res, float(x[0]))
         self._u_last = u
@@ -228,7 +211,7 @@ class RacingStrategy:
         return ControlAction(
             u=u, mode=mode, solve_ms=pr.wall_ms + 1e3 * res.solve_time,
             planner_ms=pr.wall_ms, controller_ms=1e3 * res.solve_time, success=ok,
-            region=region,
+            region=int(pr.region),
             info={"planner": pr, "controller": res, "fallback": kind, "in_range": ids})
 
 
