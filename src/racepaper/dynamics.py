@@ -121,6 +121,15 @@ class LinearModel:
     """Affine term, shape (6,) (or (N, 6))."""
 
 
+def _stacked_affine(x, u, xn, A, B) -> LinearModel:
+    """The affine models of N points from a mapped ``(x, u) -> (x+, A, B)`` CasADi call."""
+    N = x.shape[0]
+    A = np.asarray(A).reshape(NX, N, NX).transpose(1, 0, 2)
+    B = np.asarray(B).reshape(NX, N, NU).transpose(1, 0, 2)
+    C = np.asarray(xn).T - np.einsum("nij,nj->ni", A, x) - np.einsum("nij,nj->ni", B, u)
+    return LinearModel(A, B, C)
+
+
 class VehicleModel:
     """Numeric functions derived from :func:`frenet_rhs`, built once.
 
@@ -183,12 +192,7 @@ class VehicleModel:
         fmap = self._lin_maps.get(N)
         if fmap is None:
             fmap = self._lin_maps[N] = self._lin.map(N)
-        xn, A, B = fmap(x.T, u.T, kap[None, :])
-        A = np.asarray(A).reshape(NX, N, NX).transpose(1, 0, 2)
-        B = np.asarray(B).reshape(NX, N, NU).transpose(1, 0, 2)
-        xn = np.asarray(xn).T
-        C = xn - np.einsum("nij,nj->ni", A, x) - np.einsum("nij,nj->ni", B, u)
-        return LinearModel(A, B, C)
+        return _stacked_affine(x, u, *fmap(x.T, u.T, kap[None, :]))
 
     def linearize_on_track(self, track, x, u) -> LinearModel:
         """As :meth:`linearize` for a sequence, but with the curvature ``kappa(s)`` of ``track``
@@ -201,13 +205,7 @@ class VehicleModel:
         x = np.asarray(x, dtype=float)
         u = np.asarray(u, dtype=float)
         N = x.shape[0]
-        fmap = self._track_lin_function(track, N)
-        xn, A, B = fmap(x.T, u.T)
-        A = np.asarray(A).reshape(NX, N, NX).transpose(1, 0, 2)
-        B = np.asarray(B).reshape(NX, N, NU).transpose(1, 0, 2)
-        xn = np.asarray(xn).T
-        C = xn - np.einsum("nij,nj->ni", A, x) - np.einsum("nij,nj->ni", B, u)
-        return LinearModel(A, B, C)
+        return _stacked_affine(x, u, *self._track_lin_function(track, N)(x.T, u.T))
 
     def _track_lin_function(self, track, N: int) -> ca.Function:
         key = ("lin", id(track), N)
