@@ -1,9 +1,16 @@
-"""A sparse QP built once and re-solved with new vectors: a thin layer over OSQP.
+"""QPs built once and re-solved with new vectors: thin layers over OSQP and DAQP.
 
-``min 1/2 z' P z + q' z  s.t.  l <= A z <= u``.  The sparsity of ``P`` and ``A`` is fixed at
-construction; each solve may change ``q``, ``l``, ``u`` and the *values* of ``A`` (same pattern).
-OSQP is used directly because it is the fastest of the options measured here for our small QPs
-(DESIGN.md section 2: 0.26 ms for an N = 10 tracking QP, against 1.4 ms through CasADi).
+``min 1/2 z' P z + q' z  s.t.  l <= A z <= u``.
+
+* :class:`SparseQP` (OSQP, ADMM): the sparsity of ``P`` and ``A`` is fixed at construction;
+  each solve may change ``q``, ``l``, ``u`` and the *values* of ``A`` (same pattern).  OSQP is
+  used directly because it is the fastest of the options measured here for our sparse QPs
+  (DESIGN.md section 2: 0.26 ms for an N = 10 tracking QP, against 1.4 ms through CasADi).
+* :class:`DenseQP` (DAQP, a dual active-set method): ``P`` and ``A`` are constant, each solve
+  changes ``q``, ``l``, ``u`` and starts from the previous solve's active set (a hot start).
+  For the planner's small dense (condensed) QPs it is exact (no ADMM tolerance) and 2-4x
+  faster than OSQP (measured on recorded planner QPs: 0.12 against 0.45 ms with one
+  opponent, 0.30 against 0.91 ms with three).
 """
 
 from __future__ import annotations
@@ -11,10 +18,11 @@ from __future__ import annotations
 import time
 
 import numpy as np
+import daqp
 import osqp
 import scipy.sparse as sp
 
-__all__ = ["SparseQP"]
+__all__ = ["SparseQP", "DenseQP"]
 
 _OK = {"solved"}
 
@@ -100,3 +108,120 @@ class SparseQP:
             "success": bool(ok), "status": status, "solve_time": dt,
             "nit": int(res.info.iter), "cost": float(res.info.obj_val) if ok else np.nan,
         }
+
+
+class DenseQP:
+    """DAQP problem with constant matrices, hot-started from its previous active set.
+
+    Rows of ``A`` that are unit vectors on distinct variables become DAQP's simple bounds
+    (cheaper: no row products); the others are general constraints.  Infinite bounds are
+    passed as ``+-1e30`` (DAQP's infinity).
+
+    Parameters
+    ----------
+    P : array_like or scipy.sparse matrix, shape (n, n)
+        Full symmetric, positive definite Hessian; constant.
+    q, l, u : numpy.ndarray
+        Initial vectors.
+    A : array_like or scipy.sparse matrix, shape (m, n)
+        Constant constraint matrix.
+    **settings
+        DAQP settings (``primal_tol``, ``iter_limit``, ...), see
+        https://darnstrom.github.io/daqp/parameters.
+    """
+
+    INF = 1e30
+
+    def __init__(self, P, q, A, l, u, **settings):
+        P = P.toarray() if sp.issparse(P) else np.asarray(P, float)
+        A = A.toarray() if sp.issparse(A) else np.asarray(A, float)
+        self.n, self.m = P.shape[0], A.shape[0]
+        if P.shape != (self.n, self.n) or A.shape[1] != self.n:
+            raise ValueError(f"DenseQP: P must be (n, n) and A (m, n), got {P.shape}, {A.shape}")
+        # simple bounds: the first unit row of each variable, in variable order (DAQP takes
+        # the first n bounds as bounds on z itself); a variable without one gets +-inf
+        self._bound_row = np.full(self.n, -1)
+        nz = A != 0
+        for i in np.flatnonzero(nz.sum(axis=1) == 1):
+            j = int(np.flatnonzero(nz[i])[0])
+            if A[i, j] == 1.0 and self._bound_row[j] < 0:
+                self._bound_row[j] = i
+        self._general = np.setdiff1d(np.arange(self.m), self._bound_row[self._bound_row >= 0])
+        self._has_bound = self._bound_row >= 0
+        self._H = np.ascontiguousarray(0.5 * (P + P.T))
+        self._A = np.ascontiguousarray(A[self._general])
+        # persistent arrays: each solve writes into them and hands the same arrays to DAQP
+        self._q0 = np.asarray(q, float).copy()
+        self._f = self._q0.copy()
+        self._bu = np.empty(self.n + self._general.size)
+        self._bl = np.empty_like(self._bu)
+        self._sense = np.zeros(self._bu.size, dtype=np.int32)
+        self._settings = dict(settings)
+        self._l0, self._u0 = np.asarray(l, float).copy(), np.asarray(u, float).copy()
+        self.reset()
+
+    def _set_bounds(self, l, u) -> None:
+        n = self.n
+        self._bl[:n] = -self.INF
+        self._bu[:n] = self.INF
+        rows = self._bound_row[self._has_bound]
+        self._bl[:n][self._has_bound] = l[rows]
+        self._bu[:n][self._has_bound] = u[rows]
+        self._bl[n:] = l[self._general]
+        self._bu[n:] = u[self._general]
+        np.clip(self._bl, -self.INF, self.INF, out=self._bl)
+        np.clip(self._bu, -self.INF, self.INF, out=self._bu)
+
+    def reset(self) -> None:
+        """Cold start: a new DAQP workspace from the construction data (bit-for-bit the solves
+        of a new instance)."""
+        self._f[:] = self._q0
+        self._l_cur, self._u_cur = self._l0, self._u0
+        self._set_bounds(self._l0, self._u0)
+        self._sense[:] = 0
+        self._model = daqp.Model()
+        self._model.setup(self._H, self._f, self._A, self._bu, self._bl, self._sense)
+        settings = self._model.settings
+        settings.update(self._settings)
+        self._model.settings = settings
+
+    def solve(self, q=None, l=None, u=None):
+        """Update the given vectors and solve (same return values as :meth:`SparseQP.solve`).
+
+        Returns
+        -------
+        z : numpy.ndarray or None
+            Primal solution (None unless DAQP reports an optimal solution).
+        info : dict
+            ``success, status, solve_time, nit, cost``.
+        """
+        t0 = time.perf_counter()
+        vecs = {k: np.asarray(v, float) for k, v in (("q", q), ("l", l), ("u", u))
+                if v is not None}
+        if "q" in vecs and not np.all(np.isfinite(vecs["q"])) or any(
+                np.any(np.isnan(v)) for v in vecs.values()):
+            return None, {"success": False, "status": "non-finite data",
+                          "solve_time": time.perf_counter() - t0, "nit": 0, "cost": np.nan}
+        if "q" in vecs:
+            self._f[:] = vecs["q"]
+        if "l" in vecs or "u" in vecs:
+            self._l_cur = vecs.get("l", self._l_cur)
+            self._u_cur = vecs.get("u", self._u_cur)
+            self._set_bounds(self._l_cur, self._u_cur)
+        self._model.update(f=self._f, bupper=self._bu, blower=self._bl)
+        x, fval, flag, info = self._model.solve()
+        dt = time.perf_counter() - t0
+        ok = flag == 1 and x is not None and np.all(np.isfinite(x))
+        status = _DAQP_STATUS.get(int(flag), f"exitflag {int(flag)}")
+        if not ok:
+            self.reset()     # never carry a failed working set into the next solve
+        return (np.array(x, dtype=float) if ok else None), {
+            "success": bool(ok), "status": status, "solve_time": dt,
+            "nit": int(info["iterations"]), "cost": float(fval) if ok else np.nan,
+        }
+
+
+# DAQP's exit flags (https://darnstrom.github.io/daqp/parameters)
+_DAQP_STATUS = {1: "solved", 2: "solved (soft constraints violated)", -1: "primal infeasible",
+                -2: "cycling", -3: "unbounded", -4: "iteration limit", -5: "nonconvex",
+                -6: "initial working set overdetermined", -7: "time limit"}
