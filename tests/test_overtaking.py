@@ -91,6 +91,32 @@ def test_planner_returns_n_plus_one_candidates_on_their_sides(planner_all):
                                                       if c["feasible"])
 
 
+@pytest.mark.parametrize("opps", [
+    [[5.0, 0.55, 0.5], [6.5, -0.55, 0.6]],                     # the middle corridor feasible
+    [[5.0, 0.6, 0.4], [5.6, -0.6, 0.5], [7.0, 0.0, 0.9]],      # three: two feasible, two not
+    [[4.2, 0.3, 0.5], [5.5, -0.5, 0.6]],                       # none feasible (slack needed)
+])
+def test_planner_qps_agree_with_ipopt_on_the_rebuilt_problem(track, planner_all, opps):
+    """DAQP (default), OSQP and IPOPT on the problem rebuilt from scratch give the same
+    candidates: the built-once condensed QPs are eq. (7)."""
+    from racepaper.planning.trajectory import plan_rebuilt_ipopt
+    opps = np.array(opps)
+    x = planner_all.time_optimal.state_at(3.0)
+    planner_all.reset()
+    res = planner_all.plan(x, opps)
+    ref = plan_rebuilt_ipopt(planner_all, x, opps)
+    osqp = TrajectoryPlanner(track, planner_all.model, planner_all.time_optimal,
+                             replace(planner_all.params, qp_solver="osqp", eps=1e-6))
+    res_o = osqp.plan(x, opps)
+    assert len(res.candidates) == len(opps) + 1 == len(ref["x"])
+    for c, c_o, X in zip(res.candidates, res_o.candidates, ref["x"]):
+        assert c["success"] and c_o["success"] and X is not None
+        np.testing.assert_allclose(c["x"], X, atol=5e-4)       # measured: <= 8e-5
+        np.testing.assert_allclose(c["x"], c_o["x"], atol=2e-3)
+        assert c["feasible"] == c_o["feasible"]
+        assert c["J_s"] == pytest.approx(c_o["J_s"], abs=0.05)  # K_s x OSQP's tolerance in s
+
+
 def test_closed_corridors_are_skipped_without_changing_the_selection(track, planner, planner_all):
     x = planner.time_optimal.state_at(3.0)
     # the corridor between the two opponents (0.45 m apart laterally) is closed
@@ -109,6 +135,23 @@ def test_closed_corridors_are_skipped_without_changing_the_selection(track, plan
     c = planner.plan(x, wall)
     assert c.success and not c.usable and c.status == "no open corridor"
     assert c.n_skipped == 4 and c.selected == -1 and c.qp_ms == 0.0
+
+
+@pytest.mark.parametrize("s0, ey0, region", [(3.0, 0.6, 0), (3.0, -0.7, 1), (12.0, 0.6, 0),
+                                              (12.0, -0.65, 1)])
+def test_tied_candidates_keep_the_ego_on_its_side(planner_all, s0, ey0, region):
+    """Before any overlap both sides promise the same progress: the tie goes to the corridor
+    the ego is in, not to whichever side round-off favours (in these four cases round-off
+    favours the other side: J_s differs by ~1e-13)."""
+    x = planner_all.time_optimal.state_at(s0)
+    x[5], x[3] = ey0, 0.0
+    opps = np.array([[s0 + 3.5, 0.0 if s0 == 3.0 else 0.1, 0.1]])
+    planner_all.reset()
+    res = planner_all.plan(x, opps)
+    J = [c["J_s"] for c in res.candidates]
+    assert all(c["feasible"] for c in res.candidates)
+    assert abs(J[0] - J[1]) <= planner_all.params.tie_tol         # a tie
+    assert res.region == region
 
 
 def test_progress_weight_drives_farther(track, data, planner):

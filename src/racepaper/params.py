@@ -303,10 +303,16 @@ class PlannerParams:
     states: every matrix stays constant, only vectors change).  False: the sparse form with
     the states as variables and the model as equality rows; same solutions, measured slower
     with OSQP (the equality rows slow ADMM down)."""
+    qp_solver: str = "daqp"
+    """Solver of the region QPs: ``"daqp"`` (default; a dual active-set method, exact and
+    hot-started from each region's last active set; needs ``condensed``) or ``"osqp"``
+    (ADMM to ``eps``).  Measured on recorded planner QPs: DAQP 0.12 / 0.30 ms per QP with 1 /
+    3 opponents, OSQP 0.45 / 0.91 ms; ``make bench`` compares both
+    (``planner_ms_n3`` against ``planner_ms_n3_osqp``)."""
     eps: float = 1e-3
-    """OSQP tolerance of the region QPs."""
+    """OSQP tolerance of the region QPs (``qp_solver="osqp"``)."""
     max_iter: int = 4000
-    """OSQP iteration cap of the region QPs."""
+    """Iteration cap of the region QPs (either solver)."""
     parallel: str = "sequential"
     """How the n+1 region QPs are solved: ``"sequential"`` or ``"threads"`` (a persistent
     thread pool).  Measured in ``make bench`` (``planner_ms_n3`` vs ``planner_ms_n3_threads``):
@@ -319,6 +325,12 @@ class PlannerParams:
     ellipse ``ds^2 + de_y^2 < l^2 + d^2`` (the authors' form of the separation term)."""
     switch_penalty: float = 100.0
     """b: added when a candidate's region differs from the region selected at the last step."""
+    tie_tol: float = 0.5
+    """Candidates whose ``J_s`` is within this of the minimum are ties (0.5: 5 cm of progress
+    at ``K_s = 10``); the one whose corridor is nearest the ego's ``e_y`` is selected.  Before
+    any overlap the regions' progress is equal to round-off, and picking by round-off sent
+    the ego across the front of a near-stopped opponent it could no longer pass (measured:
+    a collision in the smoke Table III, case 9, which exact QP solutions exposed)."""
 
 
 @dataclass(frozen=True)

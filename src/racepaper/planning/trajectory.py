@@ -18,14 +18,17 @@ one QP, eq. (7), over the planner horizon ``N_p``:
   (``|s_ck - s_i(t + k dt)| < l + epsilon``, ``s`` differences on the lap circle), the ego
   stays on *the region's side* of that opponent, ``e_y,k >= e_y,i + d + epsilon`` for the
   opponents below the region and ``e_y,k <= e_y,i - d - epsilon`` for those above (soft,
-  with a heavy slack penalty; a candidate that needs slack is flagged infeasible).
+  with a heavy slack penalty on each step's worst violation -- one slack per step, shared by
+  the opponents' rows, so the QP's size does not grow with their number; a candidate that
+  needs slack is flagged infeasible).
 
-All regions share one sparsity pattern and the same matrices; each region has its own OSQP
-instance, warm-started from its last solution, and a step only updates the vectors
-``q, l, u``.  The instances are built once, in one bank per opponent count ``n = 1 ..
-max_opponents`` (a step with ``n`` in range solves ``n + 1`` QPs sized for ``n``).  With the
-states eliminated (``condensed``, the model is LTI so every matrix stays constant) OSQP needs
-about half the iterations of the sparse form.
+All regions share the same matrices; each region has its own QP instance, hot-started from
+its last solution, and a step only updates the vectors ``q, l, u``.  The instances are built
+once, in one bank per count ``M = 1 .. max_opponents`` of opponents with separation rows (a
+step uses the bank sized for the opponents it overlaps within the horizon).  The states are
+eliminated (``condensed``: the model is LTI so every matrix stays constant) and the QPs are
+solved by DAQP, a dual active-set method (:class:`racepaper.qp.DenseQP`; exact, and faster
+than OSQP on these small dense QPs, ``make bench``: ``planner_ms_n3_osqp``).
 
 Selection, eq. (6): among the candidates whose solve succeeded (a failed one is never
 chosen), preferring those that are feasible (no separation slack) and whose corridor is open
@@ -33,7 +36,8 @@ chosen), preferring those that are feasible (no separation slack) and whose corr
 planner's lateral bound; a closed corridor leads into the opponent, or a deadlock, even while
 its QP is feasible because no overlap falls inside the horizon yet), the minimum of
 ``J_s = -K_s (s_N - s_0) + K_h * #{(k, i): h_ik < 0} + b [region != last region]`` with
-``h_ik = ds_ik^2 + de_y,ik^2 - l^2 - d^2``.  The paper writes the separation term as
+``h_ik = ds_ik^2 + de_y,ik^2 - l^2 - d^2``; candidates within ``tie_tol`` of the minimum
+are ties, decided for the corridor nearest the ego's ``e_y``.  The paper writes the separation term as
 ``- sum h``, a reward for distance that is unbounded; we use the authors' code's penalty on
 the steps inside the ellipse, which keeps the meaning (safety) without rewarding detours.
 A region is identified across steps by the opponents bounding it, so ``b`` is charged when
@@ -50,7 +54,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..params import NU, NX, Limits, PlannerParams, VehicleParams
-from ..qp import SparseQP
+from ..qp import DenseQP, SparseQP
 from ..results import SolveResult
 from ..sysid import CurvatureLTI, identify_curvature_lti
 from .geometry import in_overtaking_range, region_references
@@ -202,9 +206,9 @@ class PlannerResult(SolveResult):
 
 @dataclass
 class _Region:
-    """Per-region solver state: its OSQP instance (built once)."""
+    """Per-region solver state: its QP instance (built once)."""
 
-    qp: SparseQP
+    qp: "SparseQP | DenseQP"
 
 
 class TrajectoryPlanner:
@@ -235,6 +239,12 @@ class TrajectoryPlanner:
         self.params = p = params or PlannerParams()
         self.limits = limits or Limits()
         self.vehicle = vehicle or VehicleParams()
+        if p.qp_solver not in ("daqp", "osqp"):
+            raise ValueError(f"PlannerParams.qp_solver must be 'daqp' or 'osqp', "
+                             f"got {p.qp_solver!r}")
+        if p.qp_solver == "daqp" and not p.condensed:
+            raise ValueError("PlannerParams.qp_solver='daqp' needs condensed=True (DAQP is a "
+                             "dense solver); use qp_solver='osqp' for the sparse form")
         if p.parallel not in ("sequential", "threads"):
             raise ValueError(f"PlannerParams.parallel must be 'sequential' or 'threads', "
                              f"got {p.parallel!r}")
@@ -269,7 +279,10 @@ class TrajectoryPlanner:
         nxv, nuv = NX * N, NU * N
         self._iu = nxv
         self._isg = nxv + nuv
-        self._ie = self._isg + N * M
+        # one separation slack per step, shared by that step's rows of every opponent: the
+        # penalty is on the step's worst violation (exact whenever the hard problem is
+        # feasible), and the variable count does not grow with M
+        self._ie = self._isg + N
         nz = self._ie + N
         self.nz = nz
         # cost: quadratic part (constant)
@@ -281,27 +294,27 @@ class TrajectoryPlanner:
         D = sp.eye(N) - sp.eye(N, k=-1)
         H_x = sp.kron(D.T @ D, R1) + sp.kron(sp.eye(N), np.diag([0, 0, 0, 0, 0, W_ey]))
         H_u = sp.kron(D.T @ D, R2) + sp.kron(sp.eye(N), Ru)   # includes u_0 - u_prev
-        H = sp.block_diag([H_x, H_u, p.separation_slack_weight * sp.eye(N * M),
+        H = sp.block_diag([H_x, H_u, p.separation_slack_weight * sp.eye(N),
                            p.track_slack_weight * sp.eye(N)], format="csc")
         self._P = 2.0 * H + 1e-6 * sp.eye(nz, format="csc")
         # constraints
         Ax_ = sp.eye(nxv) - sp.kron(sp.eye(N, k=-1), A)
         Bu_ = -sp.kron(sp.eye(N), B)
-        dyn = sp.hstack([Ax_, Bu_, sp.csc_matrix((nxv, N * M + N))])
-        ubnd = sp.hstack([sp.csc_matrix((nuv, nxv)), sp.eye(nuv), sp.csc_matrix((nuv, N * M + N))])
+        dyn = sp.hstack([Ax_, Bu_, sp.csc_matrix((nxv, 2 * N))])
+        ubnd = sp.hstack([sp.csc_matrix((nuv, nxv)), sp.eye(nuv), sp.csc_matrix((nuv, 2 * N))])
         sel_vx = sp.kron(sp.eye(N), sp.csr_matrix(([1.0], ([0], [0])), shape=(1, NX)))
         sel_ey = sp.kron(sp.eye(N), sp.csr_matrix(([1.0], ([0], [5])), shape=(1, NX)))
-        vxb = sp.hstack([sel_vx, sp.csc_matrix((N, nuv + N * M + N))])
-        Z_NM = sp.csc_matrix((N, N * M))
+        vxb = sp.hstack([sel_vx, sp.csc_matrix((N, nuv + 2 * N))])
+        Z_N = sp.csc_matrix((N, N))
         # soft track bounds: ey + e >= -lim ; ey - e <= lim
-        tr_lo = sp.hstack([sel_ey, sp.csc_matrix((N, nuv)), Z_NM, sp.eye(N)])
-        tr_hi = sp.hstack([sel_ey, sp.csc_matrix((N, nuv)), Z_NM, -sp.eye(N)])
+        tr_lo = sp.hstack([sel_ey, sp.csc_matrix((N, nuv)), Z_N, sp.eye(N)])
+        tr_hi = sp.hstack([sel_ey, sp.csc_matrix((N, nuv)), Z_N, -sp.eye(N)])
         # separation rows, slot-major within each step: row (k, i) -> k * M + i
         sel_ey_rep = sp.kron(sel_ey, np.ones((M, 1)))          # (N M, nxv)
-        S = sp.eye(N * M)
+        S = sp.kron(sp.eye(N), np.ones((M, 1)))               # row (k, i) -> slack k
         sep_lo = sp.hstack([sel_ey_rep, sp.csc_matrix((N * M, nuv)), S, sp.csc_matrix((N * M, N))])
         sep_hi = sp.hstack([sel_ey_rep, sp.csc_matrix((N * M, nuv)), -S, sp.csc_matrix((N * M, N))])
-        pos = sp.hstack([sp.csc_matrix((N * M + N, nxv + nuv)), sp.eye(N * M + N)])
+        pos = sp.hstack([sp.csc_matrix((2 * N, nxv + nuv)), sp.eye(2 * N)])
         self._A = sp.vstack([dyn, ubnd, vxb, tr_lo, tr_hi, sep_lo, sep_hi, pos], format="csc")
         self._rows = {"dyn": 0, "u": nxv, "vx": nxv + nuv, "tr_lo": nxv + nuv + N,
                       "tr_hi": nxv + nuv + 2 * N, "sep_lo": nxv + nuv + 3 * N,
@@ -310,7 +323,7 @@ class TrajectoryPlanner:
         lim = self.limits
         self._u_lo = np.tile(lim.u_min, N)
         self._u_hi = np.tile(lim.u_max, N)
-        self._q_slack = np.concatenate([np.full(N * M, 10.0 * p.separation_slack_weight),
+        self._q_slack = np.concatenate([np.full(N, 10.0 * p.separation_slack_weight),
                                         np.full(N, 10.0 * p.track_slack_weight)])
         if p.condensed:
             # eliminate the states: X = T beq + Su U (T = the dynamics rows' inverse), so
@@ -333,6 +346,10 @@ class TrajectoryPlanner:
     def _new_region(self) -> _Region:
         if self.params.condensed:
             mc = self.m - NX * self.N
+            if self.params.qp_solver == "daqp":
+                return _Region(DenseQP(self._Pc, np.zeros(self._Pc.shape[0]), self._Ac,
+                                       np.full(mc, -np.inf), np.full(mc, np.inf),
+                                       iter_limit=self.params.max_iter))
             qp = SparseQP(sp.csc_matrix(self._Pc), np.zeros(self._Pc.shape[0]),
                           sp.csc_matrix(self._Ac), np.full(mc, -np.inf), np.full(mc, np.inf),
                           eps_abs=self.params.eps, eps_rel=self.params.eps,
@@ -467,10 +484,9 @@ class TrajectoryPlanner:
             hi_c = p.ey_limit if ref["above"] is None else o[ref["above"], 1] - sep
             ref["corridor"] = (float(lo_c), float(hi_c))
             ref["open"] = bool(hi_c >= lo_c)
+        ey0 = float(x[5])
         if p.single_region and len(refs) > 1:
-            ey0 = float(x[5])
-            dist = [max(r_["corridor"][0] - ey0, ey0 - r_["corridor"][1], 0.0)
-                    + (0.0 if r_["open"] else 10.0) for r_ in refs]
+            dist = [_corridor_distance(r_, ey0) + (0.0 if r_["open"] else 10.0) for r_ in refs]
             refs = [refs[int(np.argmin(dist))]]
         shared = None
         if p.condensed:
@@ -551,6 +567,10 @@ class TrajectoryPlanner:
         qp_ms = float(sum(c_["qp_ms"] for c_ in cands))
         if pool_:
             best = min(pool_, key=lambda i: cands[i]["J_s"])
+            # ties (within tie_tol): the corridor nearest the ego's e_y, so the ego does not
+            # cross in front of an opponent for nothing
+            ties = [i for i in pool_ if cands[i]["J_s"] <= cands[best]["J_s"] + p.tie_tol]
+            best = min(ties, key=lambda i: (_corridor_distance(cands[i], ey0), cands[i]["J_s"]))
             chosen = cands[best]
             self.last_key = chosen["key"]
             res = PlannerResult(success=True, status="solved" if feas else "no feasible region",
@@ -584,13 +604,20 @@ class TrajectoryPlanner:
         return in_overtaking_range(x[4], x[0], o[:, 0], o[:, 2], self.track, self.params)
 
 
+def _corridor_distance(ref: dict, ey: float) -> float:
+    """Lateral distance [m] from ``ey`` to a region's corridor (0 inside it)."""
+    lo, hi = ref["corridor"]
+    return float(max(lo - ey, ey - hi, 0.0))
+
+
 def plan_rebuilt_ipopt(planner: TrajectoryPlanner, x, opps, ids=None, u_prev=None) -> dict:
     """The same planner step, the paper's way: every region's problem rebuilt and solved by IPOPT.
 
     Builds eq. (7) for each region as a new CasADi ``Opti`` problem (same model, cost,
     bounds, soft lateral bound and separation rows as :class:`TrajectoryPlanner`) and solves
-    it with IPOPT, then selects with the same rule.  Only for measuring what building once
-    and OSQP buy (``make bench``: ``planner_ms_n3_rebuild_ipopt``); not used in the loop.
+    it with IPOPT, then selects by the progress term of eq. (6).  Only for measuring what
+    building once and a QP solver buy (``make bench``: ``planner_ms_n3_rebuild_ipopt``); not
+    used in the loop.
 
     Returns
     -------
@@ -620,7 +647,7 @@ def plan_rebuilt_ipopt(planner: TrajectoryPlanner, x, opps, ids=None, u_prev=Non
         X = opti.variable(NX, N + 1)
         U = opti.variable(NU, N)
         e = opti.variable(N)
-        sg = opti.variable(N, max(len(o), 1))
+        sg = opti.variable(N)          # one separation slack per step, as the planner's QPs
         opti.subject_to(X[:, 0] == xr)
         J = -p.K_d * X[4, N]
         for kk in range(N):
@@ -637,12 +664,12 @@ def plan_rebuilt_ipopt(planner: TrajectoryPlanner, x, opps, ids=None, u_prev=Non
             for i in range(len(o)):
                 if overlap[kk, i]:
                     if i in set(order[:j].tolist()):
-                        opti.subject_to(X[5, kk + 1] - sg[kk, i] <= o[i, 1] - sep)
+                        opti.subject_to(X[5, kk + 1] - sg[kk] <= o[i, 1] - sep)
                     else:
-                        opti.subject_to(X[5, kk + 1] + sg[kk, i] >= o[i, 1] + sep)
+                        opti.subject_to(X[5, kk + 1] + sg[kk] >= o[i, 1] + sep)
         opti.subject_to(e >= 0)
-        opti.subject_to(ca.vec(sg) >= 0)
-        J += p.separation_slack_weight * (ca.sumsqr(sg) + 10 * ca.sum1(ca.vec(sg)))
+        opti.subject_to(sg >= 0)
+        J += p.separation_slack_weight * (ca.sumsqr(sg) + 10 * ca.sum1(sg))
         opti.minimize(J)
         opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "sb": "yes"})
         try:
