@@ -40,8 +40,11 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["BENCHMARKS", "TARGETS_MS", "DESCRIPTIONS", "PROFILES", "REPS", "reps",
-           "bench_sim_period", "bench_mpc_tracking", "bench_lmpc", "bench_safety_set",
-           "bench_planner_n1", "bench_planner_n2", "bench_planner_n3", "bench_mpc_cbf_n3",
+           "bench_sim_period", "bench_mpc_tracking", "bench_lmpc", "bench_safety_set", "bench_cluster_set",
+           "bench_planner_n1", "bench_planner_n2", "bench_planner_n3", "bench_planner_n1_osqp",
+           "bench_planner_n3_osqp", "bench_planner_n1_all_regions", "bench_planner_n3_all_regions",
+           "bench_planner_n1_threads", "bench_planner_n3_threads",
+           "bench_mpc_cbf_n3",
            "bench_planner_n3_rebuild_ipopt", "EXTRAS", "summarize", "machine_info", "run", "main"]
 
 #: Accepted values of ``--profile``.
@@ -60,6 +63,10 @@ REPS: dict[str, dict[str, dict[str, int]]] = {
     # the safety set: `per_count` seeded scenarios for each of 1, 2, 3 opponents on l_shape;
     # its overtaking steps are replayed by the planner benchmarks
     "safety_set": {"full": {"per_count": 10}, "smoke": {"per_count": 2}},
+    # the cluster set: `per_count` seeded races with three opponents starting 5-8 m ahead
+    # (scenario seed `seed`); its planner steps are replayed too
+    "cluster_set": {"full": {"per_count": 10, "seed": 2023},
+                    "smoke": {"per_count": 2, "seed": 2023}},
     # planner steps with each problem rebuilt and solved by IPOPT: the first `steps` of
     # the recorded 3-opponent steps (every one is also timed the built-once way)
     "planner_ms_n3_rebuild_ipopt": {"full": {"steps": 30}, "smoke": {"steps": 3}},
@@ -210,21 +217,29 @@ def bench_lmpc(profile: str = "full") -> list[float]:
 _RACES: dict[str, list] = {}
 
 
-def _safety_races(profile: str) -> list:
-    """Run the safety set once per profile (recorded): list of (scenario, metrics, records)."""
-    if profile in _RACES:
-        return _RACES[profile]
-    from .experiments import run_scenario, safety_scenarios
-    from .offline import load_offline
-    from .strategy import make_racer
-    from .track import Track
+def _racer():
+    """The racer of every recorded race (built once; its planner is the replays' base)."""
+    if "racer" not in _RACES:
+        from .offline import load_offline
+        from .strategy import make_racer
+        from .track import Track
 
-    track = Track.from_name(_TRACK)
-    data = load_offline(Path(__file__).resolve().parents[2] / "data", _TRACK)
-    racer = make_racer(track, data)
-    racer.record = True
+        track = Track.from_name(_TRACK)
+        data = load_offline(Path(__file__).resolve().parents[2] / "data", _TRACK)
+        racer = make_racer(track, data)
+        racer.record = True
+        _RACES["racer"] = (racer, data)
+    return _RACES["racer"]
+
+
+def _record(key: str, scenarios) -> list:
+    """Run and record the races of ``scenarios`` once: list of (scenario, metrics, records)."""
+    if key in _RACES:
+        return _RACES[key]
+    from .experiments import run_scenario
+    racer, data = _racer()
     out = []
-    for j, sc in enumerate(safety_scenarios(reps("safety_set", profile)["per_count"])):
+    for j, sc in enumerate(scenarios):
         t0 = time.perf_counter()
         res, m = run_scenario(racer, sc, data, case=j)
         m["wall_s"] = time.perf_counter() - t0
@@ -233,21 +248,30 @@ def _safety_races(profile: str) -> list:
         m["planner_failures"] = int(racer.n_planner_failures)
         m["follow_steps"] = int(racer.n_follow)
         out.append((sc, m, list(racer.records)))
-    _RACES[profile] = out
-    _RACES[profile + "_racer"] = racer
+    _RACES[key] = out
     return out
 
 
-def bench_safety_set(profile: str = "full") -> list[float]:
-    """Wall time [s] per race of the safety set; its outcome goes to ``EXTRAS["safety_set"]``.
+def _safety_races(profile: str) -> list:
+    """The safety set's races (recorded once per profile)."""
+    from .experiments import safety_scenarios
+    return _record("safety_" + profile,
+                   safety_scenarios(reps("safety_set", profile)["per_count"]))
 
-    The set: :func:`racepaper.experiments.safety_scenarios` (1, 2 and 3 opponents, speeds
-    0.2-1.4 m/s, starts 5-15 m ahead) on ``l_shape``, one lap each from the origin with the
-    stored LMPC data (``make data``).
-    """
-    races = _safety_races(profile)
+
+def _cluster_races(profile: str) -> list:
+    """Races with three opponents starting close together (recorded once per profile)."""
+    from .experiments import safety_scenarios
+    r = reps("cluster_set", profile)
+    return _record("cluster_" + profile,
+                   safety_scenarios(r["per_count"], counts=(3,), seed=r["seed"],
+                                    start=(5.0, 8.0)))
+
+
+def _outcome(races) -> dict:
+    """Collisions, departures, overtakes and solver counts of recorded races."""
     ms = [m for _, m, _ in races]
-    EXTRAS["safety_set"] = {
+    return {
         "races": len(ms),
         "complete": sum(m["complete"] for m in ms),
         "collision_steps": sum(m["collisions"] for m in ms),
@@ -262,11 +286,33 @@ def bench_safety_set(profile: str = "full") -> list[float]:
         "planner_failures": sum(m["planner_failures"] for m in ms),
         "follow_steps": sum(m["follow_steps"] for m in ms),
     }
-    return [m["wall_s"] for m in ms]
+
+
+def bench_safety_set(profile: str = "full") -> list[float]:
+    """Wall time [s] per race of the safety set; its outcome goes to ``EXTRAS["safety_set"]``.
+
+    The set: :func:`racepaper.experiments.safety_scenarios` (1, 2 and 3 opponents, speeds
+    0.2-1.4 m/s, starts 5-15 m ahead) on ``l_shape``, one lap each from the origin with the
+    stored LMPC data (``make data``).
+    """
+    races = _safety_races(profile)
+    EXTRAS["safety_set"] = _outcome(races)
+    return [m["wall_s"] for _, m, _ in races]
+
+
+def bench_cluster_set(profile: str = "full") -> list[float]:
+    """Wall time [s] per race of the cluster set: three opponents starting 5-8 m ahead (so
+    that all three are in range together, which the safety set gives in one race only);
+    its outcome goes to ``EXTRAS["cluster_set"]`` and its planner steps join the replays."""
+    races = _cluster_races(profile)
+    EXTRAS["cluster_set"] = _outcome(races)
+    return [m["wall_s"] for _, m, _ in races]
 
 
 def _planner_steps(profile: str, n: int) -> list[dict]:
-    return [r for _, _, recs in _safety_races(profile) for r in recs if len(r["in_range"]) == n]
+    """The recorded planner steps with ``n`` opponents in range (safety and cluster sets)."""
+    return [r for _, _, recs in _safety_races(profile) + _cluster_races(profile) for r in recs
+            if len(r["in_range"]) == n]
 
 
 def _replay_planner(profile: str, n: int, name: str, **changes) -> list[float]:
@@ -276,8 +322,7 @@ def _replay_planner(profile: str, n: int, name: str, **changes) -> list[float]:
     from dataclasses import replace
 
     from .planning.trajectory import TrajectoryPlanner
-    _safety_races(profile)
-    base = _RACES[profile + "_racer"].planner
+    base = _racer()[0].planner
     pl = TrajectoryPlanner(base.track, base.model, base.time_optimal,
                            replace(base.params, **changes), base.limits, base.vehicle)
     times, solved = [], []
@@ -290,9 +335,13 @@ def _replay_planner(profile: str, n: int, name: str, **changes) -> list[float]:
             times.append(time.perf_counter() - t0)
             solved.append(len(res.candidates) - res.n_skipped)
     pl.close()
-    EXTRAS[name] = {"steps": len(solved), "region_qps_per_step": float(np.mean(solved))}
     if not times:
         raise RuntimeError(f"the safety set recorded no planner step with {n} opponents in range")
+    solving = [t for t, k in zip(times, solved) if k > 0]
+    EXTRAS[name] = {"steps": len(solved), "region_qps_per_step": float(np.mean(solved)),
+                    # the steps that solve at least one QP (not every corridor closed)
+                    "steps_solving": len(solving),
+                    "median_ms_solving": 1e3 * float(np.median(solving)) if solving else np.nan}
     return times
 
 
@@ -311,10 +360,31 @@ def bench_planner_n3(profile: str = "full") -> list[float]:
     return _replay_planner(profile, 3, "planner_ms_n3")
 
 
+def bench_planner_n1_osqp(profile: str = "full") -> list[float]:
+    """As ``planner_ms_n1`` with the region QPs solved by OSQP (``qp_solver="osqp"``)."""
+    return _replay_planner(profile, 1, "planner_ms_n1_osqp", qp_solver="osqp")
+
+
+def bench_planner_n3_osqp(profile: str = "full") -> list[float]:
+    """As ``planner_ms_n3`` with the region QPs solved by OSQP (``qp_solver="osqp"``)."""
+    return _replay_planner(profile, 3, "planner_ms_n3_osqp", qp_solver="osqp")
+
+
+def bench_planner_n1_all_regions(profile: str = "full") -> list[float]:
+    """As ``planner_ms_n1`` with the QPs of closed corridors solved too (both regions)."""
+    return _replay_planner(profile, 1, "planner_ms_n1_all_regions", skip_closed=False)
+
+
 def bench_planner_n3_all_regions(profile: str = "full") -> list[float]:
     """As ``planner_ms_n3`` with the QPs of closed corridors solved too (all 4, one after
     another): what skipping them saves."""
     return _replay_planner(profile, 3, "planner_ms_n3_all_regions", skip_closed=False)
+
+
+def bench_planner_n1_threads(profile: str = "full") -> list[float]:
+    """As ``planner_ms_n1_all_regions`` with the 2 region QPs on a persistent 2-thread pool."""
+    return _replay_planner(profile, 1, "planner_ms_n1_threads", skip_closed=False,
+                           parallel="threads")
 
 
 def bench_planner_n3_threads(profile: str = "full") -> list[float]:
@@ -344,8 +414,7 @@ def bench_planner_n3_rebuild_ipopt(profile: str = "full") -> list[float]:
     from dataclasses import replace
 
     from .planning.trajectory import TrajectoryPlanner
-    racer = _RACES[profile + "_racer"]
-    base = racer.planner
+    base = _racer()[0].planner
     every = TrajectoryPlanner(base.track, base.model, base.time_optimal,
                               replace(base.params, skip_closed=False), base.limits, base.vehicle)
     rebuilt, once, once_all = [], [], []
@@ -376,10 +445,15 @@ BENCHMARKS: dict[str, Callable[[str], list[float]]] = {
     "mpc_tracking_ms": bench_mpc_tracking,
     "lmpc_ms": bench_lmpc,
     "safety_set": bench_safety_set,
+    "cluster_set": bench_cluster_set,
     "planner_ms_n1": bench_planner_n1,
     "planner_ms_n2": bench_planner_n2,
     "planner_ms_n3": bench_planner_n3,
+    "planner_ms_n1_osqp": bench_planner_n1_osqp,
+    "planner_ms_n3_osqp": bench_planner_n3_osqp,
+    "planner_ms_n1_all_regions": bench_planner_n1_all_regions,
     "planner_ms_n3_all_regions": bench_planner_n3_all_regions,
+    "planner_ms_n1_threads": bench_planner_n1_threads,
     "planner_ms_n3_threads": bench_planner_n3_threads,
     "mpc_cbf_ms_n3": bench_mpc_cbf_n3,
     "planner_ms_n3_rebuild_ipopt": bench_planner_n3_rebuild_ipopt,
@@ -402,10 +476,15 @@ DESCRIPTIONS: dict[str, str] = {
     "mpc_tracking_ms": "TrackingMPC.solve(x) over closed-loop MPC laps on l_shape",
     "lmpc_ms": "LMPC.solve(x) (LTV model, safe set, QP) over closed-loop LMPC laps on l_shape",
     "safety_set": "one lap of a safety-set race (1-3 opponents), whole closed loop [per race]",
+    "cluster_set": "one lap of a cluster-set race (3 opponents 5-8 m ahead) [per race]",
     "planner_ms_n1": "TrajectoryPlanner.plan, 1 opponent in range (open corridors' QPs), replayed",
     "planner_ms_n2": "TrajectoryPlanner.plan, 2 opponents in range, replayed",
     "planner_ms_n3": "TrajectoryPlanner.plan, 3 opponents in range, replayed",
+    "planner_ms_n1_osqp": "as planner_ms_n1, region QPs solved by OSQP instead of DAQP",
+    "planner_ms_n3_osqp": "as planner_ms_n3, region QPs solved by OSQP instead of DAQP",
+    "planner_ms_n1_all_regions": "as planner_ms_n1, both region QPs solved (closed corridors too)",
     "planner_ms_n3_all_regions": "as planner_ms_n3, all 4 region QPs solved (closed corridors too)",
+    "planner_ms_n1_threads": "as planner_ms_n1_all_regions, on a persistent 2-thread pool",
     "planner_ms_n3_threads": "as planner_ms_n3_all_regions, on a persistent 2-thread pool",
     "mpc_cbf_ms_n3": "MPCCBF.solve (SQP on OSQP), 3 opponents in range, closed loop",
     "planner_ms_n3_rebuild_ipopt": "planner step, each region problem rebuilt (Opti) + IPOPT",
@@ -466,6 +545,14 @@ def _git(*args: str) -> str | None:
     return out.stdout.strip() if out.returncode == 0 else None
 
 
+def _dist_version(name: str) -> str | None:
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        return version(name)
+    except PackageNotFoundError:
+        return None
+
+
 def machine_info() -> dict:
     """Platform, CPU, Python and solver versions of this machine (for the JSON)."""
     import casadi
@@ -490,6 +577,7 @@ def machine_info() -> dict:
         "scipy": scipy.__version__,
         "casadi": casadi.__version__,
         "osqp": getattr(osqp, "__version__", None),
+        "daqp": _dist_version("daqp"),
         "racepaper": __version__,
         "git_commit": _git("rev-parse", "HEAD") or None,
         # True when the working tree differs from that commit (untracked files included).
@@ -503,12 +591,12 @@ def _fmt(x: float | None) -> str:
 
 def format_table(results: dict[str, dict]) -> str:
     """Fixed-width table of :func:`summarize` outputs, one row per benchmark."""
-    head = f"{'benchmark':<17} {'n':>6} {'median ms':>10} {'p90 ms':>10} {'target ms':>10}  ok"
+    head = f"{'benchmark':<27} {'n':>6} {'median ms':>10} {'p90 ms':>10} {'target ms':>10}  ok"
     lines = [head, "-" * len(head)]
     for name, r in results.items():
         ok = "-" if r["within_target"] is None else ("yes" if r["within_target"] else "NO")
         target = "-" if r["target_ms"] is None else f"<= {r['target_ms']:g}"
-        lines.append(f"{name:<17} {r['n']:>6} {_fmt(r['median_ms']):>10} {_fmt(r['p90_ms']):>10} "
+        lines.append(f"{name:<27} {r['n']:>6} {_fmt(r['median_ms']):>10} {_fmt(r['p90_ms']):>10} "
                      f"{target:>10}  {ok}")
     return "\n".join(lines)
 
@@ -553,9 +641,15 @@ def run(names=None, profile: str = "full", echo: Callable[[str], None] | None = 
                          "description": DESCRIPTIONS.get(name, "")}
         if name in EXTRAS:
             results[name]["extra"] = EXTRAS[name]
-    if "planner_ms_n1" in results and "planner_ms_n3" in results:
-        results["planner_ms_n3"].setdefault("extra", {})["ratio_to_n1"] = (
-            results["planner_ms_n3"]["median_ms"] / results["planner_ms_n1"]["median_ms"])
+    for a, b in (("planner_ms_n3", "planner_ms_n1"),
+                 ("planner_ms_n3_all_regions", "planner_ms_n1_all_regions"),
+                 ("planner_ms_n3_threads", "planner_ms_n1_threads"),
+                 ("planner_ms_n3_osqp", "planner_ms_n1_osqp")):
+        if a in results and b in results:
+            ea, eb = results[a].setdefault("extra", {}), results[b].get("extra", {})
+            ea["ratio_to_n1"] = results[a]["median_ms"] / results[b]["median_ms"]
+            if "median_ms_solving" in ea and "median_ms_solving" in eb:
+                ea["ratio_to_n1_solving"] = ea["median_ms_solving"] / eb["median_ms_solving"]
     report: dict = {name: r["median_ms"] for name, r in results.items()}
     report.update({
         "benchmarks": results,
@@ -580,7 +674,8 @@ def main(argv=None) -> int:
     report = run(args.only, args.profile)
     m = report["machine"]
     print(f"\nprofile {report['profile']}, {m['cpu_model']} ({m['cpu_count']} cpus), "
-          f"python {m['python']}, casadi {m['casadi']}, osqp {m['osqp']}")
+          f"python {m['python']}, casadi {m['casadi']}, osqp {m['osqp']}, "
+          f"daqp {m['daqp']}")
     print(format_table(report["benchmarks"]))
     for name, r in report["benchmarks"].items():
         if "extra" in r:

@@ -1,0 +1,46 @@
+"""`make bench` machinery on the smoke profile: every row runs and reports (timings are not
+asserted, only their presence and the non-timing outcomes)."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from racepaper import bench
+
+DATA = Path(__file__).resolve().parent.parent / "data"
+
+
+def test_bench_rejects_unknown_names_and_profiles():
+    with pytest.raises(ValueError, match="unknown benchmark"):
+        bench.run(["no_such_bench"], profile="smoke", echo=None)
+    with pytest.raises(ValueError, match="profile"):
+        bench.run(["sim_period_ms"], profile="huge", echo=None)
+
+
+def test_bench_smoke_planner_rows(tmp_path):
+    if not (DATA / "l_shape" / "laps.csv").is_file():
+        pytest.skip("no LMPC data: run `make data`")
+    names = ["sim_period_ms", "safety_set", "cluster_set", "planner_ms_n1", "planner_ms_n3",
+             "planner_ms_n1_osqp", "planner_ms_n3_osqp", "planner_ms_n1_all_regions",
+             "planner_ms_n3_all_regions", "planner_ms_n3_rebuild_ipopt"]
+    out = tmp_path / "bench.json"
+    assert bench.main(["--profile", "smoke", "--out", str(out)]
+                      + [a for n in names for a in ("--only", n)]) == 0
+    rep = json.loads(out.read_text())
+    assert list(rep["benchmarks"]) == names
+    for n in names:
+        assert rep[n] > 0 and rep["benchmarks"][n]["n"] > 0
+    b = rep["benchmarks"]
+    safety = b["safety_set"]["extra"]
+    assert safety["races"] == 6 and safety["complete"] == 6 and safety["collision_steps"] == 0
+    assert b["cluster_set"]["extra"]["races"] == 2
+    for n in ("planner_ms_n3", "planner_ms_n3_osqp", "planner_ms_n3_all_regions"):
+        assert b[n]["extra"]["ratio_to_n1"] > 0
+    # the same recorded steps for both solvers; skipping closed corridors solves fewer QPs
+    for key in ("steps", "region_qps_per_step"):
+        assert b["planner_ms_n1"]["extra"][key] == b["planner_ms_n1_osqp"]["extra"][key]
+    assert (b["planner_ms_n3_all_regions"]["extra"]["region_qps_per_step"] == 4.0
+            >= b["planner_ms_n3"]["extra"]["region_qps_per_step"])
+    assert b["planner_ms_n3_rebuild_ipopt"]["extra"]["ratio"] > 1.0
+    assert rep["machine"]["daqp"] is not None
