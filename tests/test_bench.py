@@ -31,6 +31,7 @@ def test_bench_smoke_planner_rows(tmp_path):
     assert list(rep["benchmarks"]) == names
     for n in names:
         assert rep[n] > 0 and rep["benchmarks"][n]["n"] > 0
+        assert rep["benchmarks"][n]["probe_ms_before"] > 0 < rep["benchmarks"][n]["probe_ms_after"]
     b = rep["benchmarks"]
     safety = b["safety_set"]["extra"]
     assert safety["races"] == 6 and safety["complete"] == 6 and safety["collision_steps"] == 0

@@ -45,7 +45,7 @@ __all__ = ["BENCHMARKS", "TARGETS_MS", "DESCRIPTIONS", "PROFILES", "REPS", "reps
            "bench_planner_n3_osqp", "bench_planner_n1_all_regions", "bench_planner_n3_all_regions",
            "bench_planner_n1_threads", "bench_planner_n3_threads",
            "bench_mpc_cbf_n3",
-           "bench_planner_n3_rebuild_ipopt", "EXTRAS", "summarize", "machine_info", "run", "main"]
+           "bench_planner_n3_rebuild_ipopt", "EXTRAS", "speed_probe", "summarize", "machine_info", "run", "main"]
 
 #: Accepted values of ``--profile``.
 PROFILES: tuple[str, ...] = ("full", "smoke")
@@ -492,6 +492,23 @@ DESCRIPTIONS: dict[str, str] = {
 
 
 # --------------------------------------------------------------------------- reporting
+def speed_probe(repeat: int = 7) -> float:
+    """Median wall time [ms] of a fixed small workload (numpy and interpreter, like our solve
+    loops): recorded next to every benchmark, so a row measured while the machine ran slow
+    (it varied by 2x on this project's machine) can be recognised."""
+    a = np.linspace(0.0, 1.0, 64)
+    M = np.eye(24) + 0.01
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        for _ in range(200):
+            b = np.sin(a) @ np.cos(a)
+            np.linalg.solve(M, M[:, 0] * b)
+            sum(i * 0.5 for i in range(20))
+        times.append(time.perf_counter() - t0)
+    return 1e3 * float(np.median(times))
+
+
 def summarize(seconds, target_ms: float | None = None) -> dict:
     """Statistics of a list of wall times.
 
@@ -591,13 +608,16 @@ def _fmt(x: float | None) -> str:
 
 def format_table(results: dict[str, dict]) -> str:
     """Fixed-width table of :func:`summarize` outputs, one row per benchmark."""
-    head = f"{'benchmark':<27} {'n':>6} {'median ms':>10} {'p90 ms':>10} {'target ms':>10}  ok"
+    head = (f"{'benchmark':<27} {'n':>6} {'median ms':>10} {'p90 ms':>10} {'target ms':>10}  ok"
+            f"  {'probe ms':>8}")
     lines = [head, "-" * len(head)]
     for name, r in results.items():
         ok = "-" if r["within_target"] is None else ("yes" if r["within_target"] else "NO")
         target = "-" if r["target_ms"] is None else f"<= {r['target_ms']:g}"
+        probe = "-" if "probe_ms_before" not in r else (
+            f"{0.5 * (r['probe_ms_before'] + r['probe_ms_after']):.2f}")
         lines.append(f"{name:<27} {r['n']:>6} {_fmt(r['median_ms']):>10} {_fmt(r['p90_ms']):>10} "
-                     f"{target:>10}  {ok}")
+                     f"{target:>10}  {ok:<3}  {probe:>8}")
     return "\n".join(lines)
 
 
@@ -629,6 +649,7 @@ def run(names=None, profile: str = "full", echo: Callable[[str], None] | None = 
     for name in names:
         if echo:
             echo(f"running {name} ({profile}) ...")
+        probe = speed_probe()
         gc_was_enabled = gc.isenabled()
         gc.collect()
         gc.disable()  # as timeit does: no collector pauses inside the timed calls
@@ -638,7 +659,8 @@ def run(names=None, profile: str = "full", echo: Callable[[str], None] | None = 
             if gc_was_enabled:
                 gc.enable()
         results[name] = {**summarize(seconds, TARGETS_MS.get(name)),
-                         "description": DESCRIPTIONS.get(name, "")}
+                         "description": DESCRIPTIONS.get(name, ""),
+                         "probe_ms_before": probe, "probe_ms_after": speed_probe()}
         if name in EXTRAS:
             results[name]["extra"] = EXTRAS[name]
     for a, b in (("planner_ms_n3", "planner_ms_n1"),
@@ -681,7 +703,8 @@ def main(argv=None) -> int:
         if "extra" in r:
             print(f"{name}: " + ", ".join(f"{k} {_fmt(v) if isinstance(v, float) else v}"
                                         for k, v in r["extra"].items()))
-    print("(targets are informative, not asserted)")
+    print("(targets are informative, not asserted; probe ms: a fixed workload timed before and "
+          "after each row, larger when the machine runs slow)")
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
