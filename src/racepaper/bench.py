@@ -70,7 +70,8 @@ REPS: dict[str, dict[str, dict[str, int]]] = {
     # planner steps with each problem rebuilt and solved by IPOPT: the first `steps` of
     # the recorded 3-opponent steps (every one is also timed the built-once way)
     "planner_ms_n3_rebuild_ipopt": {"full": {"steps": 30}, "smoke": {"steps": 3}},
-    # the planner benchmarks replay the recorded steps `repeat` times (reset in between)
+    # the planner benchmarks replay the recorded steps `repeat` times, interleaving the steps
+    # with 1, 2 and 3 opponents in range (reset before each)
     "planner_replay": {"full": {"repeat": 5}, "smoke": {"repeat": 1}},
 }
 
@@ -315,28 +316,47 @@ def _planner_steps(profile: str, n: int) -> list[dict]:
             if len(r["in_range"]) == n]
 
 
-def _replay_planner(profile: str, n: int, name: str, **changes) -> list[float]:
-    """Re-time the recorded planner steps with ``n`` opponents in range on a fresh planner
-    (``PlannerParams`` changed by ``changes``), ``planner_replay["repeat"]`` times over; the
-    mean number of region QPs solved per step goes to ``EXTRAS[name]``."""
+_REPLAYS: dict = {}
+
+
+def _replay_all(profile: str, **changes) -> dict:
+    """Re-time the recorded planner steps on a fresh planner (``PlannerParams`` changed by
+    ``changes``): ``planner_replay["repeat"]`` rounds, each replaying the steps with 1, 2 and
+    3 opponents in range one after another (reset before each), so the rows compared by
+    ``ratio_to_n1`` are measured interleaved, under the same machine conditions.  Cached
+    per ``(profile, changes)``: ``{n: (times, qps_solved)}``."""
+    key = (profile, tuple(sorted(changes.items())))
+    if key in _REPLAYS:
+        return _REPLAYS[key]
     from dataclasses import replace
 
     from .planning.trajectory import TrajectoryPlanner
     base = _racer()[0].planner
     pl = TrajectoryPlanner(base.track, base.model, base.time_optimal,
                            replace(base.params, **changes), base.limits, base.vehicle)
-    times, solved = [], []
+    steps = {n: _planner_steps(profile, n) for n in (1, 2, 3)}
+    out = {n: ([], []) for n in steps}
     for _ in range(reps("planner_replay", profile)["repeat"]):
-        pl.reset()
-        for r in _planner_steps(profile, n):
-            near = r["opponents"][r["in_range"]]
-            t0 = time.perf_counter()
-            res = pl.plan(r["x"], near, ids=r["in_range"], u_prev=r["u_prev"])
-            times.append(time.perf_counter() - t0)
-            solved.append(len(res.candidates) - res.n_skipped)
+        for n, recs in steps.items():
+            pl.reset()
+            times, solved = out[n]
+            for r in recs:
+                near = r["opponents"][r["in_range"]]
+                t0 = time.perf_counter()
+                res = pl.plan(r["x"], near, ids=r["in_range"], u_prev=r["u_prev"])
+                times.append(time.perf_counter() - t0)
+                solved.append(len(res.candidates) - res.n_skipped)
     pl.close()
+    _REPLAYS[key] = out
+    return out
+
+
+def _replay_planner(profile: str, n: int, name: str, **changes) -> list[float]:
+    """The replayed planner step times with ``n`` opponents in range (:func:`_replay_all`);
+    the mean number of region QPs solved per step goes to ``EXTRAS[name]``."""
+    times, solved = _replay_all(profile, **changes)[n]
     if not times:
-        raise RuntimeError(f"the safety set recorded no planner step with {n} opponents in range")
+        raise RuntimeError(f"the recorded races have no planner step with {n} opponents in range")
     solving = [t for t, k in zip(times, solved) if k > 0]
     EXTRAS[name] = {"steps": len(solved), "region_qps_per_step": float(np.mean(solved)),
                     # the steps that solve at least one QP (not every corridor closed)
