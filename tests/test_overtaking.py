@@ -286,3 +286,21 @@ def test_a_case_does_not_depend_on_what_ran_before(track, data):
     after, _ = run_scenario(racer, sc[3], data)
     cols = ["t", "vx", "vy", "wz", "epsi", "s", "ey", "a", "delta", "mode", "region"]
     assert alone.ego[cols].equals(after.ego[cols])
+
+
+@pytest.mark.slow
+def test_the_ego_commits_to_a_pass_it_can_no_longer_brake_out_of(track, data):
+    """Table III case 587: the ego arrives at 3 m/s, 2.6 m behind two opponents whose only open
+    corridor needs 0.045 m of slack.  Following (braking at 1 m/s^2 needs 4.4 m) drives into
+    them; committing to the nearly feasible pass does not."""
+    from racepaper.campaign import table3_cases
+    case = table3_cases(100, 2023)[587]
+    racer = make_racer(track, data)
+    outcome = {}
+    for commit in (0.15, None):
+        racer.commit_slack = commit
+        res, m = run_scenario(racer, case.scenario(), data, t_max=case.t_max, case=case.index,
+                              stop=case.stop)
+        outcome[commit] = m
+    assert outcome[0.15]["collisions"] == 0 and outcome[0.15]["complete"]
+    assert outcome[None]["collisions"] > 0          # the stored data make this case a collision

@@ -74,6 +74,12 @@ class RacingStrategy:
         """[rad] See :attr:`rejoin_ey`."""
         self.rejoin_max_steps = 30
         """Hand over to the LMPC after this many rejoining steps in any case."""
+        self.commit_slack = 0.15
+        """[m] When the ego cannot stop behind the opponent ahead in its lane any more (its
+        braking distance ``v^2 / (2 |a_min|)`` exceeds the gap), following means driving into
+        it: the selected candidate is then tracked instead, if its corridor is open and its
+        separation slack is at most this (a pass that is nearly feasible).  None: always
+        follow."""
         self.record = False
         """When True, every overtaking step appends a dict ``t, x, opponents, in_range,
         u_prev, mode, planner, controller`` (the :class:`PlannerResult` with every candidate, and the MPC-CBF's
@@ -110,6 +116,21 @@ class RacingStrategy:
         xr[:, 4] = x[4] + x[0] * self.controller.dt * k
         xr[:, [1, 2, 3]] = 0.0
         return xr, np.zeros((N, NU))
+
+    def _must_commit(self, x, near, pr) -> bool:
+        """Following cannot stop in time and the selected pass is open and nearly feasible."""
+        if self.commit_slack is None or pr.selected < 0 or not pr.open:
+            return False
+        if pr.candidates[pr.selected]["max_slack"] > self.commit_slack:
+            return False
+        veh = self.controller.vehicle
+        ds = np.asarray(self.track.signed_ds(near[:, 0], x[4]), dtype=float)
+        lane = (ds > 0) & (np.abs(near[:, 1] - x[5]) < veh.width + self.planner.params.separation_margin)
+        if not lane.any():
+            return False
+        gap = float(np.min(ds[lane])) - veh.length
+        v_rel = max(float(x[0]) - float(near[lane][np.argmin(ds[lane]), 2]), 0.0)
+        return v_rel ** 2 / (2.0 * abs(self.planner.limits.a_min)) > gap
 
     def _follow_reference(self, x, near):
         """Stay in the lane behind the opponents ahead: their speed, gap closing gently."""
@@ -188,7 +209,7 @@ class RacingStrategy:
             return self._control_without_planner(state, x, guarded, ids, u_prev)
         pr = self.planner.plan(x, near, ids=ids, u_prev=u_prev)
         mode = "overtake"
-        if pr.success and pr.usable:
+        if pr.success and (pr.usable or self._must_commit(x, near, pr)):
             self._plan = (pr.x, pr.u)
             xr, ur = pr.x, pr.u
         elif pr.success:
