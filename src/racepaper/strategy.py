@@ -10,7 +10,11 @@ the last one has left the range the LMPC takes over again from the stored lap ne
 When no candidate is both feasible and in an open corridor (the opponents leave no gap the
 car fits through), the ego *follows* (mode ``"follow"``): the controller tracks the lane it is
 in at the speed of the opponent ahead, closing the gap gently, under its barriers, until the
-planner finds an open corridor.  After the last opponent has left the range the planner keeps
+planner finds an open corridor.  Unless following can no longer stop in time: when the ego's
+braking distance to the opponent ahead in its lane exceeds the gap, it commits to the
+selected candidate if that corridor is open and nearly feasible
+(:attr:`RacingStrategy.commit_slack`; measured on Table III: collision races 3 -> 2 of 1,200,
+success 0.674 -> 0.686).  After the last opponent has left the range the planner keeps
 driving (mode ``"overtake"``, no opponent: one reference back to the time-optimal lap) until the
 car is near the racing line again (:attr:`RacingStrategy.rejoin_ey`), then the LMPC takes
 over; the paper has no such case because it never met it, but
