@@ -315,8 +315,9 @@ class PlannerParams:
     """Iteration cap of the region QPs (either solver)."""
     parallel: str = "sequential"
     """How the n+1 region QPs are solved: ``"sequential"`` or ``"threads"`` (a persistent
-    thread pool).  Measured in ``make bench`` (``planner_ms_n3`` vs ``planner_ms_n3_threads``):
-    sequential is faster for these ~0.1 ms QPs, hence the default."""
+    thread pool).  Measured in ``make bench`` (``planner_ms_n3_all_regions`` against
+    ``planner_ms_n3_threads``, all 4 QPs: 1.47 against 2.54 ms): DAQP releases the GIL, but
+    the pool's hand-off costs more than these ~0.1 ms QPs, hence the default."""
     # --- selection, eq. (6)
     K_s: float = 10.0
     """Selection progress weight: ``J_s = -K_s (s_N - s_0) + ...``."""

@@ -37,9 +37,10 @@ planner's lateral bound; a closed corridor leads into the opponent, or a deadloc
 its QP is feasible because no overlap falls inside the horizon yet), the minimum of
 ``J_s = -K_s (s_N - s_0) + K_h * #{(k, i): h_ik < 0} + b [region != last region]`` with
 ``h_ik = ds_ik^2 + de_y,ik^2 - l^2 - d^2``; candidates within ``tie_tol`` of the minimum
-are ties, decided for the corridor nearest the ego's ``e_y``.  The paper writes the separation term as
-``- sum h``, a reward for distance that is unbounded; we use the authors' code's penalty on
-the steps inside the ellipse, which keeps the meaning (safety) without rewarding detours.
+are ties, decided for the corridor nearest the ego's ``e_y``.  The paper writes the
+separation term as ``- sum h``, a reward for distance that is unbounded; we use the authors'
+code's penalty on the steps inside the ellipse, which keeps the meaning (safety) without
+rewarding detours.
 A region is identified across steps by the opponents bounding it, so ``b`` is charged when
 the ego changes the side it passes on, not when the numbering changes.
 """
