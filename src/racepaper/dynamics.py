@@ -214,11 +214,10 @@ class VehicleModel:
             return cached[0]
         base = self._sim_steps.get(("lin", id(track)))
         if base is None or base[1] is not track:
+            # the simulator's own step (global pose appended at zero: it does not feed back)
             x = ca.SX.sym("x", NX)
             u = ca.SX.sym("u", NU)
-            xk = x
-            for _ in range(int(self.sim.substeps)):
-                xk = xk + self.h * frenet_rhs(xk, u, _curvature_expr(xk[4], track), self.vehicle)
+            xk = self.sim_step_function(track)(ca.vertcat(x, ca.SX.zeros(NXG - NX)), u)[:NX]
             lin = ca.Function("lin_track", [x, u], [xk, ca.jacobian(xk, x), ca.jacobian(xk, u)])
             self._sim_steps[("lin", id(track))] = base = (lin, track)
         fn = base[0].map(N)
