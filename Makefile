@@ -83,9 +83,10 @@ $(STAMP): environment.txt pyproject.toml
 	$(PY) -m ipykernel install --sys-prefix --name racepaper --display-name "racepaper (.venv)"
 	touch $@
 
-# The overtaking tests race on the stored l_shape laps, and the suite checks the smoke tables
-# (every cell, rates in [0, 1], zero collisions, same seed -> same bytes): both are made first.
-test: $(STAMP) data/l_shape/laps.csv smoke-tables ## run the test suite (extra pytest flags: PYTEST_ARGS=...)
+# The overtaking tests race on the stored l_shape laps, the LMPC tests check every track's
+# stored laps against its limit, and the suite checks the smoke tables (every cell, rates in
+# [0, 1], zero collisions, same seed -> same bytes): all are made first.
+test: $(STAMP) $(DATA_FILES) smoke-tables ## run the test suite (extra pytest flags: PYTEST_ARGS=...)
 	$(VENV)/bin/pytest -q $(PYTEST_ARGS)
 
 bench: $(STAMP) data/l_shape/laps.csv ## print benchmark medians (+ the safety set) into build/bench.json

@@ -85,6 +85,48 @@ def test_track_linearization_predicts_the_simulator_across_a_segment_boundary(tr
 
 
 @pytest.mark.parametrize("name", ["l_shape", "m_shape", "goggle", "ellipse"])
+def test_boundary_aware_derivatives_predict_moving_the_crossing(tracks, model, name):
+    """With ``boundary_width`` the derivatives see that shifting ``s`` (or any state) moves the
+    crossing of a curvature jump inside the step; the plain ones do not.  Checked against the
+    simulator's step for finite shifts at every boundary with a jump; the value at the point
+    and the derivatives away from boundaries are unchanged."""
+    track = tracks[name]
+    step = model.sim_step_function(track)
+
+    def sim(x, u):
+        return np.asarray(step(np.r_[x, 0.0, 0.0, 0.0], u)).ravel()[:6]
+
+    jumps = [b for b, dk in zip(track.s_start[1:], np.diff(track.curvatures)) if dk != 0.0]
+    assert jumps
+    u = np.array([0.5, 0.1])
+    x = np.array([[2.5, -0.2, 0.8, 0.1, b - 0.12, 0.3] for b in jumps])
+    U = np.tile(u, (len(jumps), 1))
+    plain = model.linearize_on_track(track, x, U)
+    aware = model.linearize_on_track(track, x, U, boundary_width=0.005)
+    np.testing.assert_allclose(np.einsum("nij,nj->ni", aware.A, x)
+                               + np.einsum("nij,nj->ni", aware.B, U) + aware.C,
+                               np.array([sim(xi, u) for xi in x]), atol=1e-9)
+    err_plain, err_aware = [], []
+    for k, xk in enumerate(x):
+        for j, h in [(4, 0.03), (0, 0.1), (5, 0.03), (3, 0.03)]:
+            dx = np.zeros(6)
+            dx[j] = h
+            true = sim(xk + dx, u) - sim(xk, u)
+            err_plain.append(np.abs(plain.A[k] @ dx - true)[3:].max())
+            err_aware.append(np.abs(aware.A[k] @ dx - true)[3:].max())
+    err_plain, err_aware = np.array(err_plain), np.array(err_aware)
+    # the plain derivatives are off by ~ the jump times the shift; the aware ones by its square
+    assert np.median(err_plain) > 5 * np.median(err_aware), (err_plain, err_aware)
+    assert err_aware.max() < 0.15 * err_plain.max()
+    # inside a segment (no jump within reach of the step) both are the exact derivatives
+    mid = [0.5 * (a + b) for a, b in zip(track.s_start[:-1], track.s_start[1:]) if b - a > 2.0]
+    xm = np.array([[2.0, 0.1, -0.3, 0.05, s_mid, -0.2] for s_mid in mid])
+    Um = np.tile(u, (len(mid), 1))
+    np.testing.assert_allclose(model.linearize_on_track(track, xm, Um, boundary_width=0.005).A,
+                               model.linearize_on_track(track, xm, Um).A, atol=1e-6)
+
+
+@pytest.mark.parametrize("name", ["l_shape", "m_shape", "goggle", "ellipse"])
 def test_frenet_and_global_pose_stay_consistent_over_a_lap(tracks, model, name):
     from racepaper.controllers.tracking import TrackingMPC
     from racepaper.params import TrackingMPCParams

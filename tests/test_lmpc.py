@@ -165,12 +165,14 @@ def test_data_identified_rows_solve(offline, tracks, model):
     assert lm.n_data_fallback < lm.N          # most points found data near them
 
 
-def test_stored_l_shape_laps_reach_the_limit():
-    """The issue's lap-time criteria on the stored l_shape data (`make data`, 15 LMPC laps):
-    within 3 % of the minimum-lap-time OCP, and no lap more than 0.1 s slower than the best
-    before it (measured: 4.85 s against 4.80 s, worst slow-down 0.05 s)."""
+@pytest.mark.parametrize("name", ["l_shape", "m_shape", "goggle", "ellipse"])
+def test_stored_laps_reach_the_limit(name):
+    """The issue's lap-time criteria on each track's stored data (`make data`, 15 LMPC laps,
+    seed 0): no lap more than 0.1 s slower than the best before it, and within 3 % of the
+    minimum-lap-time OCP (the issue asks it of l_shape; measured on every track: l_shape
+    4.87 s against 4.80 s, m_shape 10.28 / 10.09, goggle 4.92 / 4.84, ellipse 5.87 / 5.74)."""
     from pathlib import Path
-    folder = Path(__file__).resolve().parent.parent / "data" / "l_shape"
+    folder = Path(__file__).resolve().parent.parent / "data" / name
     if not (folder / "lap_times.csv").is_file():
         pytest.skip("no LMPC data: run `make data`")
     lt = pd.read_csv(folder / "lap_times.csv")

@@ -109,6 +109,28 @@ def _curvature_expr(s, track):
     return ca.pw_const(s_w, ca.DM(starts), ca.DM(kappas))
 
 
+def _smooth_curvature_expr(s, track, width: float):
+    """kappa(s) with the jump at the nearest segment boundary replaced by a logistic ramp of
+    scale ``width`` [m]: the same heading change across the boundary, but differentiable, so
+    a Jacobian taken through the Euler sub-steps sees when the boundary is crossed."""
+    L = float(track.lap_length)
+    s_w = s - L * ca.floor(s / L)
+    kappas = np.asarray(track.curvatures, dtype=float)
+    starts = np.asarray(track.s_start, dtype=float)
+    bounds = [0.0] + list(starts[1:]) + [L]
+    jumps = ([kappas[0] - kappas[-1]] + list(np.diff(kappas)) + [kappas[0] - kappas[-1]])
+    keep = [i for i, j in enumerate(jumps) if j != 0.0]
+    if not keep:
+        return _curvature_expr(s, track)
+    b = np.asarray(bounds)[keep]
+    j = np.asarray(jumps)[keep]
+    mids = 0.5 * (b[1:] + b[:-1])
+    s_b = ca.pw_const(s_w, ca.DM(mids), ca.DM(b)) if mids.size else ca.DM(b[0])
+    d_k = ca.pw_const(s_w, ca.DM(mids), ca.DM(j)) if mids.size else ca.DM(j[0])
+    ramp = 0.5 * (1.0 + ca.tanh((s_w - s_b) / (2.0 * width))) - (s_w >= s_b)
+    return _curvature_expr(s, track) + d_k * ramp
+
+
 @dataclass(frozen=True)
 class LinearModel:
     """Affine discrete-time model ``x+ = A x + B u + C``."""
@@ -194,32 +216,58 @@ class VehicleModel:
             fmap = self._lin_maps[N] = self._lin.map(N)
         return _stacked_affine(x, u, *fmap(x.T, u.T, kap[None, :]))
 
-    def linearize_on_track(self, track, x, u) -> LinearModel:
+    def linearize_on_track(self, track, x, u, boundary_width: float | None = None) -> LinearModel:
         """As :meth:`linearize` for a sequence, but with the curvature ``kappa(s)`` of ``track``
         evaluated inside every Euler sub-step (as the simulator does) instead of frozen at the
         step's start: a step that crosses a segment boundary is predicted as it is driven.
 
-        ``x`` (N, 6) with ``s`` anywhere on the track (wrapped inside), ``u`` (N, 2); returns
-        stacked (N, 6, 6), (N, 6, 2), (N, 6).  Built once per (track, N), cached.
+        Parameters
+        ----------
+        track : racepaper.track.Track
+            The track.
+        x : numpy.ndarray
+            Linearization states, shape (N, 6), ``s`` anywhere on the track (wrapped inside).
+        u : numpy.ndarray
+            Linearization inputs, shape (N, 2).
+        boundary_width : float, optional
+            None: ``A`` and ``B`` are the exact derivatives of the simulator's step.  With the
+            piecewise-constant curvature these miss the crossing of a segment boundary: moving
+            ``s_k`` moves the crossing inside the step, which changes ``e_psi`` and ``s`` at
+            its end (``d e_psi+ / d s_k = -1.03`` against 0 at the l_shape's curvature reversal,
+            where a 3 cm shift changes ``e_psi+`` by -0.032).  A width [m] takes ``A`` and
+            ``B`` through the same sub-steps with each jump of ``kappa`` replaced by a logistic
+            ramp of that scale (same heading change across the boundary); 0.005 predicts that
+            shift as -0.030.  The value ``A x + B u + C`` at the linearization point is the
+            simulator's step either way.
+
+        Returns
+        -------
+        LinearModel
+            Stacked (N, 6, 6), (N, 6, 2), (N, 6).  Built once per (track, N, width), cached.
         """
         x = np.asarray(x, dtype=float)
         u = np.asarray(u, dtype=float)
         N = x.shape[0]
-        return _stacked_affine(x, u, *self._track_lin_function(track, N)(x.T, u.T))
+        return _stacked_affine(x, u,
+                               *self._track_lin_function(track, N, boundary_width)(x.T, u.T))
 
-    def _track_lin_function(self, track, N: int) -> ca.Function:
-        key = ("lin", id(track), N)
+    def _track_lin_function(self, track, N: int, width: float | None = None) -> ca.Function:
+        key = ("lin", id(track), N, width)
         cached = self._sim_steps.get(key)
         if cached is not None and cached[1] is track:
             return cached[0]
-        base = self._sim_steps.get(("lin", id(track)))
+        base = self._sim_steps.get(("lin", id(track), width))
         if base is None or base[1] is not track:
             # the simulator's own step (global pose appended at zero: it does not feed back)
             x = ca.SX.sym("x", NX)
             u = ca.SX.sym("u", NU)
             xk = self.sim_step_function(track)(ca.vertcat(x, ca.SX.zeros(NXG - NX)), u)[:NX]
-            lin = ca.Function("lin_track", [x, u], [xk, ca.jacobian(xk, x), ca.jacobian(xk, u)])
-            self._sim_steps[("lin", id(track))] = base = (lin, track)
+            xj = xk                       # what A and B are the derivatives of
+            if width:
+                ramped = self._euler_step(track, lambda s: _smooth_curvature_expr(s, track, width))
+                xj = ramped(ca.vertcat(x, ca.SX.zeros(NXG - NX)), u)[:NX]
+            lin = ca.Function("lin_track", [x, u], [xk, ca.jacobian(xj, x), ca.jacobian(xj, u)])
+            self._sim_steps[("lin", id(track), width)] = base = (lin, track)
         fn = base[0].map(N)
         self._sim_steps[key] = (fn, track)
         return fn
@@ -236,16 +284,19 @@ class VehicleModel:
         cached = self._sim_steps.get(key)
         if cached is not None and cached[1] is track:
             return cached[0]
+        fn = self._euler_step(track, lambda s: _curvature_expr(s, track))
+        self._sim_steps[key] = (fn, track)  # holding the track keeps its id() unique
+        return fn
+
+    def _euler_step(self, track, kappa) -> ca.Function:
+        """One control period of 1 ms Euler sub-steps with the curvature ``kappa(s)``."""
         xg = ca.SX.sym("xg", NXG)
         u = ca.SX.sym("u", NU)
-        kap = _curvature_expr(xg[4], track)
-        xdot = ca.vertcat(frenet_rhs(xg[:NX], u, kap, self.vehicle), global_rhs(xg[:NX], xg[8]))
+        xdot = ca.vertcat(frenet_rhs(xg[:NX], u, kappa(xg[4]), self.vehicle),
+                          global_rhs(xg[:NX], xg[8]))
         one = ca.Function("euler1", [xg, u], [xg + self.h * xdot])
         acc = one.mapaccum("euler", int(self.sim.substeps))
         xs = ca.MX.sym("xg", NXG)
         us = ca.MX.sym("u", NU)
         out = acc(xs, ca.repmat(us, 1, int(self.sim.substeps)))
-        fn = ca.Function("sim_step", [xs, us], [out[:, -1]], ["xg", "u"], ["xg_next"])
-        fn = fn.expand()
-        self._sim_steps[key] = (fn, track)  # holding the track keeps its id() unique
-        return fn
+        return ca.Function("sim_step", [xs, us], [out[:, -1]], ["xg", "u"], ["xg_next"]).expand()

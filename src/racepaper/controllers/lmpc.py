@@ -17,7 +17,9 @@ w ||sigma||^2`` (+ soft track bounds) is minimised under the local LTV model: th
 from the exact linearization of :class:`racepaper.dynamics.VehicleModel` with the track's
 curvature evaluated inside every 1 ms sub-step (:meth:`~racepaper.dynamics.VehicleModel.linearize_on_track`:
 a step across a segment boundary is predicted as the simulator drives it; frozen at the step's
-start, e_psi was off by up to 0.35 rad there and the laps plateaued 11 % above the OCP), the (vx, vy, wz) rows
+start, e_psi was off by up to 0.35 rad there and the laps plateaued 11 % above the OCP; its
+derivatives see when a boundary is crossed, :attr:`racepaper.params.LMPCParams.boundary_width`),
+the (vx, vy, wz) rows
 identified by weighted least squares from the stored data nearest each linearization point (the
 paper's eq. (4)); if too few data are near, the exact rows are used instead.  The inputs are kept
 in a trust region ``|u_k - ubar_k| <= u_trust`` around the linearization inputs (the shifted
@@ -308,7 +310,8 @@ class LMPC:
 
     def _ltv(self, xbar, ubar):
         """Local LTV model at each (xbar_k, ubar_k), k = 0..N-1 (lap-relative s)."""
-        lin = self.model.linearize_on_track(self.track, xbar, ubar)
+        lin = self.model.linearize_on_track(self.track, xbar, ubar,
+                                            boundary_width=self.params.boundary_width)
         A, B, C = lin.A.copy(), lin.B.copy(), lin.C.copy()
         if not self.params.data_model:
             return A, B, C
