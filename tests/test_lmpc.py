@@ -170,7 +170,8 @@ def test_stored_laps_reach_the_limit(name):
     """The issue's lap-time criteria on each track's stored data (`make data`, 15 LMPC laps,
     seed 0): no lap more than 0.1 s slower than the best before it, and within 3 % of the
     minimum-lap-time OCP (the issue asks it of l_shape; measured on every track: l_shape
-    4.87 s against 4.80 s, m_shape 10.28 / 10.09, goggle 4.92 / 4.84, ellipse 5.87 / 5.74)."""
+    4.85 s against 4.80 s, m_shape 10.30 / 10.09, goggle 4.93 / 4.84, ellipse 5.88 / 5.74; worst
+    slow-downs 0.02, 0.02, 0.06, 0.03 s)."""
     from pathlib import Path
     folder = Path(__file__).resolve().parent.parent / "data" / name
     if not (folder / "lap_times.csv").is_file():

@@ -181,14 +181,15 @@ class LMPCParams:
     R: tuple[float, float] = (0.01, 0.01)
     """Input weights on (a, delta).  The authors' (1, 0.25) with rate (4, 0) make accelerating
     cost more than the steps it saves here: measured on l_shape, laps stay at 24-31 s."""
-    R_rate: tuple[float, float] = (0.1, 2.0)
+    R_rate: tuple[float, float] = (0.5, 2.0)
     """Input-rate weights on (a, delta), including the change from the last applied input.
-    Measured with the boundary-aware LTV model (``boundary_width``) and ``u_trust`` (2, 0.15),
-    4 tracks x seeds 0-5, 15 LMPC laps, noise on: a steering-rate weight of 2 keeps every lap
-    within 0.08 s of the best before it (24 of 24 runs).  Seeds 0-2 without the trust change
-    (0.2): 1 gives 9 of 12 runs within 0.1 s, 2 gives 9 of 12, 3 gives 10 of 12, 0.5 gives 9
-    of 12 with laps 1-3 % slower.  (Before ``boundary_width``, 1 was best on l_shape: 4.85-4.88 s
-    and 0.05 s, but m_shape reached 0.21-0.54 s.)"""
+    Measured with the boundary-aware LTV model (``boundary_width``), 15 LMPC laps, noise on,
+    4 tracks x 12 seeds (0-11), with ``u_trust`` (1, 0.15): (0.5, 2) keeps every lap within
+    0.10 s of the best before it in 47 of 48 runs (worst 0.102 s); (0.1, 2) in 47 of 48 (worst
+    0.14 s, m_shape).  Seeds 0-2 with ``u_trust`` (2, 0.2): a steering-rate weight of 1 gives 9
+    of 12 runs within 0.1 s, 2 gives 9, 3 gives 10, 0.5 gives 9 with laps 1-3 % slower.
+    (Before ``boundary_width``, (0.1, 1) was best on l_shape: 4.85-4.88 s and 0.05 s, but
+    m_shape reached 0.21-0.54 s.)"""
     slack_weight: float = 1e4
     """Quadratic weight on the terminal-set slack (x_N - SS lambda)."""
     track_slack_weight: float = 1e3
@@ -203,7 +204,7 @@ class LMPCParams:
     the exact rows give steadier laps (8.1-8.8 s against 7.8-11.3 s), hence the default.  Re-measured
     with the input trust region (u_trust), 15 LMPC laps: 5.4-5.9 s against 5.5-7.2 s and 5
     track departures."""
-    u_trust: tuple[float, float] | None = (2.0, 0.15)
+    u_trust: tuple[float, float] | None = (1.0, 0.15)
     """Trust region ``|u_k - ubar_k| <= u_trust`` on (a, delta) around the inputs the LTV model
     is linearized at (the shifted previous plan); None: none.  Without it the QP exploits the
     linearization in delta (the steering drag ``Fyf sin(delta)`` is convex in delta, so flipping
@@ -213,14 +214,15 @@ class LMPCParams:
     re-solving once did not help further.  (These numbers predate evaluating the curvature
     inside the sub-steps; with it and a steering-rate
     weight of 0.1, 0.3 instead of 0.2 gave 5.09 s against 4.94 s.)  With ``boundary_width`` and
-    a steering-rate weight of 2 (4 tracks x seeds 0-2): 0.15 keeps every lap within 0.08 s of
-    the best before it (12 of 12), 0.2 reaches 0.36 s on m_shape (9 of 12), 0.3 5 of 12, 0.1 12
-    of 12 on seeds 0-2 but 11 of 12 on seeds 3-5 (ellipse 0.11 s)."""
+    rate weights (0.1, 2), runs within 0.1 s of the best lap before (4 tracks x seeds): steering
+    0.15 with a 2: 21 of 24 (ellipse 0.27 s: a flips -0.44 -> 0.75 -> -0.79 at a corner entry),
+    with a 1: 47 of 48, with a 0.5: 21 of 24; steering 0.2: 9 of 12, 0.3: 5 of 12, 0.1: 23 of
+    24."""
     boundary_width: float | None = 0.005
     """Scale [m] of the logistic ramp that replaces each curvature jump in the LTV model's
     derivatives (:meth:`racepaper.dynamics.VehicleModel.linearize_on_track`; None: the plain
     derivatives, which miss when a step crosses a segment boundary).  Measured, 15 LMPC laps,
-    seeds 0-2, the other weights unchanged (1, 0.2): the worst lap slower than the best before
+    seeds 0-2, with the tuning before it (steering-rate weight 1, trust region 0.2): the worst lap slower than the best before
     it falls from 0.22-0.54 s to 0.04-0.18 s on m_shape and from 0.12-0.16 s to 0.06-0.12 s on
     ellipse; best laps on m_shape 10.30-10.34 s (was 10.36-10.53), ellipse 5.88-5.90 s (was
     5.99-6.01).  Without it, a slow lap is typically a jump in ``delta`` and in ``a`` where the
