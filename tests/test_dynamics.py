@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from racepaper.dynamics import VehicleModel
 from racepaper.params import Config, NoiseParams
 from racepaper.sim import Simulator
 
@@ -124,6 +125,24 @@ def test_boundary_aware_derivatives_predict_moving_the_crossing(tracks, model, n
     Um = np.tile(u, (len(mid), 1))
     np.testing.assert_allclose(model.linearize_on_track(track, xm, Um, boundary_width=0.005).A,
                                model.linearize_on_track(track, xm, Um).A, atol=1e-6)
+
+
+def test_threaded_linearization_is_bit_identical(tracks):
+    """The N points of linearize_on_track on 2 threads give exactly the 1-thread result."""
+    track = tracks["m_shape"]
+    rng = np.random.default_rng(5)
+    x = np.column_stack([rng.uniform(0.5, 4.0, 12), rng.normal(0, 0.3, 12), rng.normal(0, 1, 12),
+                         rng.normal(0, 0.3, 12), rng.uniform(0, track.lap_length, 12),
+                         rng.uniform(-0.8, 0.8, 12)])
+    u = np.column_stack([rng.uniform(-1, 1, 12), rng.uniform(-0.5, 0.5, 12)])
+    one, two = VehicleModel(threads=1), VehicleModel(threads=2)
+    for width in (None, 0.005):
+        a = one.linearize_on_track(track, x, u, boundary_width=width)
+        b = two.linearize_on_track(track, x, u, boundary_width=width)
+        for m1, m2 in ((a.A, b.A), (a.B, b.B), (a.C, b.C)):
+            assert np.array_equal(m1, m2)
+    with pytest.raises(ValueError, match="threads"):
+        VehicleModel(threads=0)
 
 
 @pytest.mark.parametrize("name", ["l_shape", "m_shape", "goggle", "ellipse"])
