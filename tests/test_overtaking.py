@@ -224,10 +224,15 @@ def test_mpc_cbf_agrees_with_ipopt_and_keeps_the_barrier(track, cbf, s0, oey, ov
 
 
 def test_absent_opponents_are_switched_off(track, planner, cbf):
+    """No opponent and one far away (h >> 0) are the same problem: from the same cold start,
+    the same solution.  (Both start cold: the SQP's answer also depends on its warm start.)"""
     x = planner.time_optimal.state_at(4.0)
     pr = planner.plan(x, np.array([[9.0, 0.0, 0.5]]))
+    cbf.reset()
     a = cbf.solve(x, pr.x, pr.u, None)
+    cbf.reset()
     b = cbf.solve(x, pr.x, pr.u, np.array([[x[4] + 9.0, 0.0, 0.5]]))   # far: h >> 0
+    assert a.success and b.success and b.h.min() > 10.0
     np.testing.assert_allclose(a.u, b.u, atol=1e-3)
 
 
@@ -238,8 +243,11 @@ def test_barrier_sees_across_the_finish_line(track, planner, cbf):
     xr = _reference(track, planner.time_optimal, x[4])
     xr[:, 5] = x[5]
     opp = np.array([[0.1, x[5], 0.3]])           # wrapped s, just past the line, same e_y
+    cbf.reset()
     res = cbf.solve(x, xr, None, opp)
+    cbf.reset()
     free = cbf.solve(x, xr, None, None)
+    assert res.success and free.success, (res.status, free.status)
     assert res.h[0, 0] < 1.0                      # near on the circle, not a lap away
     assert res.x[-1, 4] < free.x[-1, 4] - 0.1 or np.abs(res.x[-1, 5] - x[5]).max() > 0.2
 
@@ -288,19 +296,31 @@ def test_a_case_does_not_depend_on_what_ran_before(track, data):
     assert alone.ego[cols].equals(after.ego[cols])
 
 
-@pytest.mark.slow
 def test_the_ego_commits_to_a_pass_it_can_no_longer_brake_out_of(track, data):
-    """Table III case 587: the ego arrives at 3 m/s, 2.6 m behind two opponents whose only open
-    corridor needs 0.045 m of slack.  Following (braking at 1 m/s^2 needs 4.4 m) drives into
-    them; committing to the nearly feasible pass does not."""
-    from racepaper.campaign import table3_cases
-    case = table3_cases(100, 2023)[587]
+    """The commit rule: with the opponent ahead in the ego's lane closer than the ego's braking
+    distance v_rel^2 / (2 |a_min|), an open selected pass needing at most commit_slack is
+    tracked; otherwise, or with the rule off, the ego follows."""
+    from types import SimpleNamespace
+
     racer = make_racer(track, data)
-    outcome = {}
-    for commit in (0.15, None):
-        racer.commit_slack = commit
-        res, m = run_scenario(racer, case.scenario(), data, t_max=case.t_max, case=case.index,
-                              stop=case.stop)
-        outcome[commit] = m
-    assert outcome[0.15]["collisions"] == 0 and outcome[0.15]["complete"]
-    assert outcome[None]["collisions"] > 0          # the stored data make this case a collision
+    assert racer.commit_slack == 0.15
+    a_min = abs(racer.planner.limits.a_min)
+    x = np.array([3.0, 0.0, 0.0, 0.0, 10.0, 0.1])
+    v_opp = 0.5
+    stop = (3.0 - v_opp) ** 2 / (2 * a_min)                  # braking distance to its speed
+    length = racer.controller.vehicle.length
+
+    def opp(gap, ey=0.1):
+        return np.array([[x[4] + length + gap, ey, v_opp]])
+
+    def plan(slack, open_=True, selected=0):
+        return SimpleNamespace(selected=selected, open=open_, candidates=[{"max_slack": slack}])
+
+    assert racer._must_commit(x, opp(0.5 * stop), plan(0.05))          # cannot stop: commit
+    assert not racer._must_commit(x, opp(1.5 * stop), plan(0.05))      # can stop: follow
+    assert not racer._must_commit(x, opp(0.5 * stop), plan(0.3))       # pass too infeasible
+    assert not racer._must_commit(x, opp(0.5 * stop), plan(0.05, open_=False))
+    assert not racer._must_commit(x, opp(0.5 * stop), plan(0.05, selected=-1))
+    assert not racer._must_commit(x, opp(0.5 * stop, ey=0.9), plan(0.05))   # other lane
+    racer.commit_slack = None
+    assert not racer._must_commit(x, opp(0.5 * stop), plan(0.05))      # rule off

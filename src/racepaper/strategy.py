@@ -13,8 +13,9 @@ in at the speed of the opponent ahead, closing the gap gently, under its barrier
 planner finds an open corridor.  Unless following can no longer stop in time: when the ego's
 braking distance to the opponent ahead in its lane exceeds the gap, it commits to the
 selected candidate if that corridor is open and nearly feasible
-(:attr:`RacingStrategy.commit_slack`; measured on Table III: collision races 3 -> 2 of 1,200,
-success 0.674 -> 0.686).  After the last opponent has left the range the planner keeps
+(:attr:`RacingStrategy.commit_slack`; measured on Table III without -> with it: collision races
+3 -> 2 of 1,200 and success 0.674 -> 0.686 on the earlier LMPC data; 1 -> 2 and 0.669 -> 0.688,
+departures 11 -> 7, deadlocks 34 -> 28 on the current data).  After the last opponent has left the range the planner keeps
 driving (mode ``"overtake"``, no opponent: one reference back to the time-optimal lap) until the
 car is near the racing line again (:attr:`RacingStrategy.rejoin_ey`), then the LMPC takes
 over; the paper has no such case because it never met it, but
