@@ -45,7 +45,8 @@ __all__ = ["BENCHMARKS", "TARGETS_MS", "DESCRIPTIONS", "PROFILES", "REPS", "reps
            "bench_planner_n3_osqp", "bench_planner_n1_all_regions", "bench_planner_n3_all_regions",
            "bench_planner_n1_threads", "bench_planner_n3_threads",
            "bench_mpc_cbf_n3",
-           "bench_planner_n3_rebuild_ipopt", "EXTRAS", "speed_probe", "summarize", "machine_info", "run", "main"]
+           "bench_planner_n3_rebuild_ipopt", "EXTRAS", "speed_probe", "summarize", "machine_info",
+           "run", "main"]
 
 #: Accepted values of ``--profile``.
 PROFILES: tuple[str, ...] = ("full", "smoke")

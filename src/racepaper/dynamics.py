@@ -274,7 +274,7 @@ class VehicleModel:
             xk = self.sim_step_function(track)(ca.vertcat(x, ca.SX.zeros(NXG - NX)), u)[:NX]
             xj = xk                       # what A and B are the derivatives of
             if width:
-                ramped = self._euler_step(track, lambda s: _smooth_curvature_expr(s, track, width))
+                ramped = self._euler_step(lambda s: _smooth_curvature_expr(s, track, width))
                 xj = ramped(ca.vertcat(x, ca.SX.zeros(NXG - NX)), u)[:NX]
             lin = ca.Function("lin_track", [x, u], [xk, ca.jacobian(xj, x), ca.jacobian(xj, u)])
             self._sim_steps[("lin", id(track), width)] = base = (lin, track)
@@ -294,11 +294,11 @@ class VehicleModel:
         cached = self._sim_steps.get(key)
         if cached is not None and cached[1] is track:
             return cached[0]
-        fn = self._euler_step(track, lambda s: _curvature_expr(s, track))
+        fn = self._euler_step(lambda s: _curvature_expr(s, track))
         self._sim_steps[key] = (fn, track)  # holding the track keeps its id() unique
         return fn
 
-    def _euler_step(self, track, kappa) -> ca.Function:
+    def _euler_step(self, kappa) -> ca.Function:
         """One control period of 1 ms Euler sub-steps with the curvature ``kappa(s)``."""
         xg = ca.SX.sym("xg", NXG)
         u = ca.SX.sym("u", NU)

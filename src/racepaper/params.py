@@ -222,12 +222,14 @@ class LMPCParams:
     """Scale [m] of the logistic ramp that replaces each curvature jump in the LTV model's
     derivatives (:meth:`racepaper.dynamics.VehicleModel.linearize_on_track`; None: the plain
     derivatives, which miss when a step crosses a segment boundary).  Measured, 15 LMPC laps,
-    seeds 0-2, with the tuning before it (steering-rate weight 1, trust region 0.2): the worst lap slower than the best before
-    it falls from 0.22-0.54 s to 0.04-0.18 s on m_shape and from 0.12-0.16 s to 0.06-0.12 s on
-    ellipse; best laps on m_shape 10.30-10.34 s (was 10.36-10.53), ellipse 5.88-5.90 s (was
-    5.99-6.01).  Without it, a slow lap is typically a jump in ``delta`` and in ``a`` where the
-    curvature jumps (on l_shape, delta -0.11 -> 0.50 rad and a -1 -> 1 -> -1 at the reversal
-    from -0.70 to +0.70 1/m, losing 0.43 s in that corner).  Costs about 1 ms per solve."""
+    seeds 0-2, with the tuning before it (steering-rate weight 1, trust region 0.2): the worst
+    lap slower than the best before it falls from 0.22-0.54 s to 0.04-0.18 s on m_shape and
+    from 0.12-0.16 s to 0.06-0.12 s on ellipse; best laps on m_shape 10.30-10.34 s (was
+    10.36-10.53), ellipse 5.88-5.90 s (was 5.99-6.01).  Without it, a slow lap is typically a
+    jump in ``delta`` and in ``a`` where the curvature jumps (on l_shape, delta -0.11 -> 0.50
+    rad and a -1 -> 1 -> -1 at the reversal from -0.70 to +0.70 1/m, losing 0.43 s in that
+    corner).  Costs about 1 ms per solve on one thread (:class:`racepaper.dynamics.VehicleModel`
+    uses 2)."""
     eps: float = 1e-3
     """OSQP tolerance."""
     max_iter: int = 4000

@@ -15,12 +15,12 @@ braking distance to the opponent ahead in its lane exceeds the gap, it commits t
 selected candidate if that corridor is open and nearly feasible
 (:attr:`RacingStrategy.commit_slack`; measured on Table III without -> with it: collision races
 3 -> 2 of 1,200 and success 0.674 -> 0.686 on the earlier LMPC data; 1 -> 2 and 0.669 -> 0.688,
-departures 11 -> 7, deadlocks 34 -> 28 on the current data).  After the last opponent has left the range the planner keeps
-driving (mode ``"overtake"``, no opponent: one reference back to the time-optimal lap) until the
-car is near the racing line again (:attr:`RacingStrategy.rejoin_ey`), then the LMPC takes
-over; the paper has no such case because it never met it, but
-without it the ego weaves between closed corridors (measured: collisions on 2 of 30
-safety scenarios).
+departures 11 -> 7, deadlocks 34 -> 28 on the current data).  After the last opponent has left
+the range the planner keeps driving (mode ``"overtake"``, no opponent: one reference back to
+the time-optimal lap) until the car is near the racing line again
+(:attr:`RacingStrategy.rejoin_ey`), then the LMPC takes over; the paper has no such case
+because it never met it, but without it the ego weaves between closed corridors (measured:
+collisions on 2 of 30 safety scenarios).
 
 Failures are handled, never hidden: if every region's solve fails, the controller tracks the
 last selected plan shifted by one step (or, with none, a constant-speed straight-ahead
@@ -130,7 +130,8 @@ class RacingStrategy:
             return False
         veh = self.controller.vehicle
         ds = np.asarray(self.track.signed_ds(near[:, 0], x[4]), dtype=float)
-        lane = (ds > 0) & (np.abs(near[:, 1] - x[5]) < veh.width + self.planner.params.separation_margin)
+        beside = veh.width + self.planner.params.separation_margin
+        lane = (ds > 0) & (np.abs(near[:, 1] - x[5]) < beside)
         if not lane.any():
             return False
         gap = float(np.min(ds[lane])) - veh.length
