@@ -26,9 +26,16 @@ LAYOUTS_DEG: dict[str, list[tuple[float, float | None]]] = {
         (3.0, None), (2.3562, -90.0), (2.0, None), (2.3562, -90.0),
         (6.0, None), (2.3562, -90.0), (2.0, None), (2.3562, -90.0),
     ],
+    # m_shape as when the paper was written: the first straight 7.0 m (DESIGN.md section 1)
+    "m_shape_icra2022": [
+        (7.0, None), (2.3562, 90.0), (2.5, None), (9.1630, 150.0), (2.0, None),
+        (3.1416, -120.0), (2.0, None), (9.1630, 150.0), (2.5, None), (2.3562, 90.0),
+    ],
 }
-DOC_LAP_2DP = {"l_shape": 19.23, "m_shape": 49.84, "goggle": 19.13, "ellipse": 25.42}
-BRIEF_LAP_4DP = {"l_shape": 19.2296, "m_shape": 49.8403, "goggle": 19.1313, "ellipse": 25.4248}
+DOC_LAP_2DP = {"l_shape": 19.23, "m_shape": 49.84, "goggle": 19.13, "ellipse": 25.42,
+               "m_shape_icra2022": 49.84}
+BRIEF_LAP_4DP = {"l_shape": 19.2296, "m_shape": 49.8403, "goggle": 19.1313, "ellipse": 25.4248,
+                 "m_shape_icra2022": 49.8403}
 
 
 def _chain_end(layout: list[tuple[float, float | None]]) -> tuple[complex, float]:
@@ -75,6 +82,21 @@ def test_lap_length(tracks: dict[str, Track], name: str) -> None:
     assert abs(track.segments[-1][0] - (-z.real)) < 1e-9
     assert abs(th / (2 * math.pi) - round(th / (2 * math.pi))) < 1e-9
     assert abs(track.s_start[-1] + track.segments[-1][0] - track.lap_length) < 1e-12
+
+
+def test_m_shape_icra2022_is_m_shape_with_the_line_4_m_further(tracks) -> None:
+    """The same loop with the line 4 m further along: the point of m_shape_icra2022 at s is
+    the point of m_shape at s - 4 m, its frame shifted by 4 m along the first straight."""
+    old, new = tracks["m_shape"], tracks["m_shape_icra2022"]
+    assert new.segments[-1][0] == pytest.approx(7.6603, abs=1e-4)
+    assert old.segments[-1][0] == pytest.approx(11.6603, abs=1e-4)
+    assert new.lap_length == pytest.approx(old.lap_length, abs=1e-9)
+    s = np.linspace(0.0, new.lap_length, 97)
+    Xn, Yn, psin = new.to_global(s, 0.3)
+    Xo, Yo, psio = old.to_global(s - 4.0, 0.3)
+    np.testing.assert_allclose(Xn, Xo + 4.0, atol=1e-6)
+    np.testing.assert_allclose(Yn, Yo, atol=1e-6)
+    np.testing.assert_allclose(np.cos(psin - psio), 1.0, atol=1e-9)
 
 
 def test_l_shape_end_point_offset() -> None:

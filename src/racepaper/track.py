@@ -12,8 +12,15 @@ offset ``e_y``, positive to the LEFT of the direction of travel::
 All queries are vectorised over points (numpy loops run over segments only); a scalar input
 gives a Python scalar back, an array input an array (with numpy broadcasting).
 
-The four layouts of the project are available by name, see :data:`TRACK_NAMES` and
-:meth:`Track.from_name`.
+The project's layouts are available by name, see :data:`TRACK_NAMES` and
+:meth:`Track.from_name`: ``l_shape``, ``m_shape``, ``goggle``, ``ellipse`` (the authors' public
+code) and ``m_shape_icra2022``, ``m_shape`` as it was in the authors' code when the paper was
+written (their commit 1733ad2: the first straight 7.0 m instead of 3.0 m, the closing straight
+7.66 m instead of 11.66 m; the same loop, 49.84 m, with its start/finish line 4 m further
+along).  The paper's Monte Carlo tables almost certainly ran on ``m_shape_icra2022``: its
+overtaking zone at s = 17.44-27.59 m is longer than an ``l_shape`` lap, Table II's 10-30 m
+start range exceeds one ``l_shape`` lap, and the straight of its Fig. 7 at s = 10.5-11.5 m
+exists on that layout only.
 """
 
 from __future__ import annotations
@@ -28,7 +35,11 @@ import numpy as np
 Segment = tuple[float, float]
 
 #: Names of the built-in layouts, accepted by :meth:`Track.from_name` and :func:`make_track`.
-TRACK_NAMES: tuple[str, ...] = ("l_shape", "m_shape", "goggle", "ellipse")
+TRACK_NAMES: tuple[str, ...] = ("l_shape", "m_shape", "goggle", "ellipse", "m_shape_icra2022")
+
+#: The track the paper's Monte Carlo tables (II, III) ran on, as far as can be established
+#: (see the module docstring); the default of the tables and figures.
+PAPER_TRACK: str = "m_shape_icra2022"
 
 _PI = math.pi
 
@@ -78,6 +89,10 @@ _LAYOUTS: dict[str, tuple[tuple[float, float | None], ...]] = {
         (2.3562, -_PI / 2),
     ),
 }
+
+# m_shape as in the authors' code when the paper was written (commit 1733ad2): the same
+# segments but a first straight of 7.0 m (their later "Code for ICRA 2022" has 3.0 m)
+_LAYOUTS["m_shape_icra2022"] = ((7.0, None), *_LAYOUTS["m_shape"][1:])
 
 _HEADING_TOL = 1e-6
 """Largest |remainder| [rad] of the heading after the given segments modulo 2 pi (close=True)."""
