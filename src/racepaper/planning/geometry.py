@@ -71,10 +71,11 @@ def in_overtaking_range(s_ego, vx_ego, s_opp, vx_opp, track, params: PlannerPara
 
     Parameters
     ----------
-    s_ego : float
-        Ego arc length [m] (wrapped or cumulative).
-    vx_ego : float
-        Ego longitudinal speed [m/s].
+    s_ego : float or array_like
+        Ego arc length [m] (wrapped or cumulative); an array (one per step) is broadcast
+        against ``s_opp``.
+    vx_ego : float or array_like
+        Ego longitudinal speed [m/s], as ``s_ego``.
     s_opp, vx_opp : array_like, shape (n,)
         Opponents' arc lengths [m] and speeds [m/s].
     track : racepaper.track.Track
@@ -84,14 +85,14 @@ def in_overtaking_range(s_ego, vx_ego, s_opp, vx_opp, track, params: PlannerPara
 
     Returns
     -------
-    numpy.ndarray of bool, shape (n,)
+    numpy.ndarray of bool, shape (n,) (or the broadcast shape)
         True where the opponent is in range (bounds included).
     """
     p = params or PlannerParams()
     s_opp = np.atleast_1d(np.asarray(s_opp, dtype=float))
     vx_opp = np.broadcast_to(np.asarray(vx_opp, dtype=float), s_opp.shape)
-    ds = np.asarray(track.signed_ds(s_opp, float(s_ego)), dtype=float)
-    ahead = p.range_ahead_base + p.range_gamma * np.abs(float(vx_ego) - vx_opp)
+    ds = np.asarray(track.signed_ds(s_opp, np.asarray(s_ego, dtype=float)), dtype=float)
+    ahead = p.range_ahead_base + p.range_gamma * np.abs(np.asarray(vx_ego, dtype=float) - vx_opp)
     return (ds >= -p.range_behind) & (ds <= ahead)
 
 
