@@ -124,3 +124,69 @@ def test_bad_arguments(tracks, model):
     sim = Simulator(tracks["l_shape"], _quiet(), model=model)
     with pytest.raises(ValueError, match="n_laps"):
         run_closed_loop(sim, PIDController(), np.zeros(6), n_laps=0)
+
+
+# --------------------------------------------------------------------------- opponents checked
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(s0=float("nan"), ey=0.0, vx=0.5), "field s0"),
+    (dict(s0=5.0, ey=float("inf"), vx=0.5), "field ey"),
+    (dict(s0=5.0, ey=0.0, vx=-0.1), "field vx .* >= 0"),
+    (dict(s0="far", ey=0.0, vx=0.5), "field s0"),
+])
+def test_an_opponent_with_a_bad_field_is_refused(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        Opponent(**kwargs)
+
+
+@pytest.mark.parametrize("opps, match", [
+    ([Opponent(5.0, 0.95, 0.5)], r"opponent 0: field ey = 0.95 .* off the track"),
+    ([Opponent(5.0, 0.0, 0.5), Opponent(8.0, -0.91, 0.5)], "opponent 1: field ey"),
+    ([Opponent(0.2, 0.05, 0.5)], "opponent 0: field s0 .* on top of the ego"),
+    ([Opponent(5.0, 0.0, 0.5), Opponent(5.3, 0.1, 0.2)], "opponent 1: .* overlaps opponent 0"),
+])
+def test_a_race_refuses_impossible_opponents_before_it_starts(tracks, model, opps, match):
+    sim = Simulator(tracks["l_shape"], _quiet(), model=model)
+    calls = []
+
+    class Spy(PIDController):
+        def control(self, state):
+            calls.append(state.t)
+            return super().control(state)
+
+    with pytest.raises(ValueError, match=match):
+        run_closed_loop(sim, Spy(), np.zeros(6), opps, n_laps=1)
+    assert calls == []                      # nothing raced
+
+
+def test_a_race_refuses_more_opponents_than_the_controller_handles(tracks, model):
+    sim = Simulator(tracks["l_shape"], _quiet(), model=model)
+    ctrl = PIDController()
+    ctrl.max_opponents = 2
+    opps = [Opponent(3.0 + 2 * i, 0.0, 0.5) for i in range(3)]
+    with pytest.raises(ValueError, match="3 opponents, but the controller handles at most 2"):
+        run_closed_loop(sim, ctrl, np.zeros(6), opps, n_laps=1)
+
+
+@pytest.mark.parametrize("ego, cause", [
+    ((-0.35, 0.02, 0.0), "ego_into_opponent"),      # the ego's nose in the opponent's tail
+    ((0.35, -0.03, 0.1), "opponent_from_behind"),   # the opponent's nose in the ego's tail
+    ((0.05, 0.17, 0.0), "side_contact"),            # side by side
+    ((-0.2, 0.16, 0.3), "side_contact"),            # a swerve into the opponent's flank
+])
+def test_collision_cause_from_the_contact_geometry(ego, cause):
+    from racepaper.sim import collision_cause
+    assert rectangles_overlap(ego, (0.0, 0.0, 0.0), L, W)[0]
+    assert collision_cause(ego, (0.0, 0.0, 0.0), L, W) == cause
+    # the same contact anywhere, in any direction
+    th = -2.1
+    R = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
+    p = R @ np.array(ego[:2]) + [1.0, 4.0]
+    assert collision_cause((*p, ego[2] + th), (1.0, 4.0, th), L, W) == cause
+
+
+def test_the_log_names_the_cause_of_every_contact(tracks, model):
+    sim = Simulator(tracks["l_shape"], _quiet(), model=model)
+    res = run_closed_loop(sim, PIDController(), np.zeros(6), [Opponent(0.8, 0.0, 0.0)],
+                          n_laps=1, t_max=5.0)
+    assert list(res.collisions.columns) == ["t", "opponent", "cause"]
+    assert res.collisions["cause"].iloc[0] == "ego_into_opponent"

@@ -5,33 +5,42 @@ starts at the track's origin (``s = 0``) on the time-optimal lap of the offline 
 that lap's state there (a flying start: the LMPC's safe set is the racing laps), and races
 one lap with :class:`racepaper.strategy.RacingStrategy`.
 
-Definitions used in every result:
+Every result uses the definitions of :mod:`racepaper.passing`, written there once: every gap
+between two cars is taken on the circle of the lap (an opponent drawn more than one lap ahead
+is where it physically is); an overtake *starts* at the first step the opponent is in the
+overtaking range (eq. (5)) and *ends* at the first later step the ego's rear is ahead of the
+opponent's front; a race *succeeds* after one lap when the lap is complete, with no collision
+(oriented rectangles) and no departure (the footprint beyond the track edge), and every
+opponent overtaken, and still behind, at the ego's finish line.
 
-* an overtake of opponent ``i`` *starts* at the first step the opponent is in the overtaking
-  range (eq. (5)) and *ends* at the first step the ego's rear is ahead of the opponent's
-  front, ``s_ego - l/2 > s_i + l/2`` (cumulative ``s``);
-* a race is *complete* when the ego crosses the finish line once without error;
-* it is *safe* when the oriented-rectangle check finds no collision and the footprint never
-  leaves the track;
-* it *succeeds* when it is complete and safe and every opponent has been overtaken by the end
-  of the lap.
+Drawn scenarios are physically possible (:func:`sample_scenario`), hand-built ones are checked
+before racing (:func:`racepaper.sim.check_opponents`).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import math
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
 
-from .sim import Opponent, Simulator, run_closed_loop
+from .passing import DEADLOCK_S, OvertakeMonitor, overtakes
+from .sim import Opponent, Simulator, opponent_poses, rectangles_overlap, run_closed_loop
 
-__all__ = ["Scenario", "sample_scenario", "safety_scenarios", "run_scenario", "race_metrics"]
+__all__ = ["Scenario", "sample_scenario", "safety_scenarios", "run_scenario", "race_metrics",
+           "first_overlap"]
 
 
 @dataclass(frozen=True)
 class Scenario:
-    """Opponents placed ahead of an ego that starts at ``s = 0``."""
+    """Opponents placed ahead of an ego that starts at ``s = 0``.
+
+    Raises
+    ------
+    ValueError
+        When ``opponents`` holds anything but :class:`racepaper.sim.Opponent` (naming it).
+    """
 
     seed: int
     """Seed of the case (the scenario draw and the race's noise come from it)."""
@@ -39,6 +48,15 @@ class Scenario:
     """The opponents (``s0`` relative to the ego's start)."""
     label: str = ""
     """Free text (e.g. the campaign cell)."""
+    redraws: int = 0
+    """How many draws :func:`sample_scenario` rejected before this one (0 for a hand-built
+    scenario)."""
+
+    def __post_init__(self):
+        for i, o in enumerate(self.opponents):
+            if not isinstance(o, Opponent):
+                raise ValueError(f"Scenario: opponent {i} must be an Opponent(s0, ey, vx), "
+                                 f"got {o!r}")
 
     @property
     def n_opponents(self) -> int:
@@ -46,24 +64,99 @@ class Scenario:
         return len(self.opponents)
 
 
-def sample_scenario(rng: np.random.Generator, n_opponents: int, speed=(0.2, 1.4),
-                    start=(5.0, 15.0), ey=(-0.7, 0.7), length: float = 0.4,
-                    width: float = 0.2, seed: int = 0, label: str = "",
-                    max_tries: int = 1000, lap_length: float | None = None,
-                    clear_ahead: float = 5.0, clear_behind: float = 1.0) -> Scenario:
-    """Draw ``n_opponents`` opponents: start ``U(start)`` ahead, ``e_y ~ U(ey)``, speed ``U(speed)``.
+def first_overlap(opponents, track, horizon: float, length: float = 0.4, width: float = 0.2,
+                  dt: float = 0.1, ego_pose=None):
+    """The first step at which two cars' rectangles overlap, driving as drawn, or None.
 
-    No two opponents overlap at the start: their footprints (plus 0.1 m) are disjoint, i.e.
-    ``|ds| >= length + 0.1`` or ``|de_y| >= width + 0.1``.  With ``lap_length``, a start that
-    wraps around the lap to less than ``clear_ahead`` ahead of the ego's start, or less than
-    ``clear_behind`` behind it, is drawn again: Table II's 10-30 m on the 19.23 m ``l_shape``
-    would otherwise put a car right in front of an ego that starts at racing speed (measured:
-    8 of 400 cases collided within the first second, all with starts of 18.9-20.5 m).
+    Parameters
+    ----------
+    opponents : sequence of Opponent
+        Constant-speed opponents.
+    track : racepaper.track.Track
+        The track (rectangles in the global frame, headings of the centre line).
+    horizon : float
+        Checked at ``t = 0, dt, ...`` up to ``horizon`` [s].
+    length, width : float
+        Car size [m].
+    dt : float
+        Step [s].
+    ego_pose : array_like, shape (3,), optional
+        The ego's start pose ``(X, Y, psi)``: checked against every opponent at ``t = 0``.
+
+    Returns
+    -------
+    tuple or None
+        ``(t, i, j)`` (``j = -1`` for the ego), None when no two cars ever overlap.
+    """
+    opp = list(opponents)
+    if ego_pose is not None and opp:
+        hit = rectangles_overlap(np.asarray(ego_pose, dtype=float),
+                                 opponent_poses(opp, track, 0.0), length, width)
+        if hit.any():
+            return 0.0, int(np.argmax(hit)), -1
+    if len(opp) < 2:
+        return None
+    t = np.arange(int(math.floor(horizon / dt + 1e-9)) + 1) * dt
+    poses = opponent_poses(opp, track, t)                        # (K, n, 3)
+    for i in range(len(opp)):
+        for j in range(i):
+            hit = rectangles_overlap(poses[:, i], poses[:, j], length, width)
+            if hit.any():
+                return float(t[int(np.argmax(hit))]), i, j
+    return None
+
+
+def sample_scenario(rng: np.random.Generator, n_opponents: int, track, horizon: float,
+                    speed=(0.2, 1.4), start=(5.0, 15.0), ey=(-0.7, 0.7), length: float = 0.4,
+                    width: float = 0.2, seed: int = 0, label: str = "",
+                    max_tries: int = 1000, clear_ahead: float = 5.0, clear_behind: float = 1.0,
+                    ego_pose=None, dt: float = 0.1) -> Scenario:
+    """Draw a physically possible scenario: start ``U(start)`` ahead, ``e_y ~ U(ey)``, speed
+    ``U(speed)``.
+
+    A draw is rejected and drawn again (the count goes to :attr:`Scenario.redraws`) when
+
+    * two cars' real rectangles (global frame, :func:`first_overlap`) overlap at the start or
+      at any ``dt`` step up to ``horizon``, driving as drawn (constant speed and offset).  The
+      horizon is the time in which the ego races them, 1.5 x the track's minimum lap time for
+      the campaigns (:func:`racepaper.campaign.table3_cases`); later the opponents may drive
+      into each other (they do not react);
+    * an opponent starts, after wrapping around the lap, less than ``clear_ahead`` ahead of the
+      ego's start or less than ``clear_behind`` behind it: Table II's 10-30 m on the 19.23 m
+      ``l_shape`` would otherwise put a car right in front of an ego that starts at racing
+      speed (measured: 8 of 400 cases collided within the first second);
+    * with ``ego_pose``, an opponent overlaps the ego at the start.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        Source of the draws.
+    n_opponents : int
+        Number of opponents (>= 0).
+    track : racepaper.track.Track
+        The track: its lap length and its geometry (the rectangles' overlap).
+    horizon : float
+        [s] See above.
+    speed, start, ey : (float, float)
+        Uniform ranges of speed [m/s], start [m] and lateral offset [m].
+    length, width : float
+        Car size [m].
+    seed, label
+        Stored in the scenario.
+    max_tries : int
+        Draws before giving up.
+    clear_ahead, clear_behind : float
+        [m] See above.
+    ego_pose : array_like, shape (3,), optional
+        The ego's start pose.
+    dt : float
+        Step of the overlap check [s].
 
     Raises
     ------
     ValueError
-        For an empty or inverted range, a negative count, or when ``max_tries`` draws fail.
+        For an empty or inverted range, a negative count or horizon, or when ``max_tries``
+        draws fail.
     """
     if int(n_opponents) < 0:
         raise ValueError(f"n_opponents must be >= 0, got {n_opponents}")
@@ -72,32 +165,32 @@ def sample_scenario(rng: np.random.Generator, n_opponents: int, speed=(0.2, 1.4)
             raise ValueError(f"{name} range {lo}..{hi} is inverted")
     if speed[0] < 0:
         raise ValueError(f"speed range {speed} must be non-negative")
-    for _ in range(max_tries):
+    if not (math.isfinite(float(horizon)) and float(horizon) >= 0.0):
+        raise ValueError(f"horizon = {horizon!r} s must be finite and >= 0")
+    lap = float(track.lap_length)
+    for tries in range(max_tries):
         s0 = rng.uniform(*start, size=n_opponents)
         e = rng.uniform(*ey, size=n_opponents)
         v = rng.uniform(*speed, size=n_opponents)
-        ok = True
-        if lap_length is not None:
-            w = np.mod(s0, float(lap_length))
-            ok = bool(np.all((w >= clear_ahead) & (w <= float(lap_length) - clear_behind)))
-        for i in range(n_opponents):
-            for j in range(i):
-                if abs(s0[i] - s0[j]) < length + 0.1 and abs(e[i] - e[j]) < width + 0.1:
-                    ok = False
-        if ok:
-            opp = tuple(Opponent(float(a), float(b), float(c)) for a, b, c in zip(s0, e, v))
-            return Scenario(seed=int(seed), opponents=opp, label=label)
-    raise ValueError(f"could not place {n_opponents} non-overlapping opponents in {max_tries} draws")
+        w = np.mod(s0, lap)
+        if not np.all((w >= clear_ahead) & (w <= lap - clear_behind)):
+            continue
+        opp = tuple(Opponent(float(a), float(b), float(c)) for a, b, c in zip(s0, e, v))
+        if first_overlap(opp, track, horizon, length, width, dt, ego_pose) is None:
+            return Scenario(seed=int(seed), opponents=opp, label=label, redraws=tries)
+    raise ValueError(f"could not place {n_opponents} opponents without overlap within "
+                     f"{horizon:g} s in {max_tries} draws")
 
 
-def safety_scenarios(n_per_count: int = 10, counts=(1, 2, 3), seed: int = 2022, speed=(0.2, 1.4),
-                     start=(5.0, 15.0)) -> list[Scenario]:
+def safety_scenarios(track, horizon: float, n_per_count: int = 10, counts=(1, 2, 3),
+                     seed: int = 2022, speed=(0.2, 1.4), start=(5.0, 15.0)) -> list[Scenario]:
     """The fixed safety set: ``n_per_count`` scenarios for each number of opponents.
 
-    Scenario ``i`` with ``n`` opponents is drawn from ``numpy.random.default_rng([seed, n, i])``
-    and gets the seed ``1000 n + i``, so a case depends on nothing else and the set with
-    ``n_per_count = 2`` (``make test``) is the first two of each count of the full set
-    (``n_per_count = 10``, ``make bench``).
+    Scenario ``i`` with ``n`` opponents is drawn (:func:`sample_scenario` on ``track`` with
+    ``horizon``) from ``numpy.random.default_rng([seed, n, i])`` and gets the seed
+    ``1000 n + i``, so a case depends on nothing else and the set with ``n_per_count = 2``
+    (``make test``) is the first two of each count of the full set (``n_per_count = 10``,
+    ``make bench``).
     """
     if int(n_per_count) < 0:
         raise ValueError(f"n_per_count must be >= 0, got {n_per_count}")
@@ -105,34 +198,41 @@ def safety_scenarios(n_per_count: int = 10, counts=(1, 2, 3), seed: int = 2022, 
     for n in counts:
         for i in range(int(n_per_count)):
             rng = np.random.default_rng([seed, int(n), i])
-            out.append(sample_scenario(rng, int(n), speed, start, seed=1000 * int(n) + i,
-                                       label=f"n={n}"))
+            out.append(sample_scenario(rng, int(n), track, horizon, speed, start,
+                                       seed=1000 * int(n) + i, label=f"n={n}"))
     return out
 
 
 def race_metrics(res, scenario: Scenario, track, length: float = 0.4, racer=None,
-                 planner_params=None, dt: float = 0.1) -> dict:
-    """Outcome of one race, one flat dict (see the module docstring for the definitions).
+                 planner_params=None, dt: float = 0.1, stop: str = "lap") -> dict:
+    """Outcome of one race, one flat dict (definitions: :mod:`racepaper.passing`).
 
-    Keys: ``seed, label, n_opponents, status, message, complete, collisions, departures,
-    failures`` (ego steps whose solver failed), ``lap_time`` (first lap, NaN if none),
-    ``overtaken``, ``all_overtaken``, ``success``, ``overtake_time_<i>`` (per opponent: end
-    minus start of its overtake [s], NaN if it did not end), ``overtake_start_<i>``,
-    ``overtake_end_<i>``, ``pass_times`` (the list of the ends), ``overtake_time_max``, ``min_distance`` (smallest centre distance to
-    any opponent [m]), ``deadlock`` (the ego stayed behind an opponent in range for more than
-    10 s), ``mode_switches``, ``overtake_steps``, ``follow_steps``, the solve-time statistics
-    ``planner_ms_{mean,median,max}``, ``controller_ms_{mean,median,max}`` (the MPC-CBF),
-    ``lmpc_ms_median``, ``steps`` (per overtaking step: ``[opponents in range, planner_ms,
-controller_ms]``), and with ``racer`` its failure and fallback counters by solver.
+    Keys: ``seed, label, n_opponents, redraws, status, message, complete, collisions``
+    (steps in contact), ``collision_cause`` (:func:`racepaper.sim.collision_cause` at the
+    first contact; ``""`` with none), ``departures, failures`` (ego steps whose solver
+    failed), ``lap_time`` (first lap, NaN if none), ``overtaken``, ``all_overtaken``,
+    ``success``, ``overtake_time_<i>`` (per opponent: end minus start of its overtake [s], NaN
+    if it did not end), ``overtake_start_<i>``, ``overtake_end_<i>``, ``pass_times`` (the
+    list of the ends), ``overtake_time_max``, ``min_distance`` (smallest centre distance to
+    any opponent [m]), ``deadlock`` (more than 10 s in a row in range of an opponent and not
+    ahead of it), ``mode_switches``, ``overtake_steps``, ``follow_steps``, the solve-time
+    statistics ``planner_ms_{mean,median,max}``, ``controller_ms_{mean,median,max}`` (the
+    MPC-CBF), ``lmpc_ms_median``, ``steps`` (per overtaking step: ``[opponents in range,
+    planner_ms, controller_ms]``), and with ``racer`` its failure and fallback counters by
+    solver.
+
+    ``stop="lap"`` (Table III): an opponent is overtaken when it is at the finish line (the
+    first step with the lap complete); ``stop="overtake"`` (Table II): when its overtake ended.
     """
     from .planning.geometry import in_overtaking_range
 
     ego_all = res.ego
     ego = ego_all[~ego_all["mode"].isin(["done", "timeout"])] if len(ego_all) > 1 else ego_all
+    t_all = ego_all["t"].to_numpy()
+    s_all = ego_all["s"].to_numpy()
     t = ego["t"].to_numpy()
     s = ego["s"].to_numpy()
     vx = ego["vx"].to_numpy()
-    final = ego_all.iloc[-1]
 
     def stat(col, mask, fn):
         v = ego.loc[mask, col].to_numpy(float)
@@ -140,9 +240,11 @@ controller_ms]``), and with ``racer`` its failure and fallback counters by solve
         return float(fn(v)) if v.size else np.nan
 
     ot = ego["mode"].isin(["overtake", "follow"]).to_numpy()
+    cause = str(res.collisions["cause"].iloc[0]) if len(res.collisions) else ""
     out = {"seed": scenario.seed, "label": scenario.label, "n_opponents": scenario.n_opponents,
-           "status": res.status, "message": res.message,
+           "redraws": int(scenario.redraws), "status": res.status, "message": res.message,
            "complete": res.status == "ok", "collisions": res.n_collisions,
+           "collision_cause": cause,
            "departures": res.n_departures, "failures": res.n_failures,
            "lap_time": float(res.laps["lap_time"].iloc[0]) if len(res.laps) else np.nan,
            "overtake_steps": int((ego["mode"] == "overtake").sum()),
@@ -151,36 +253,29 @@ controller_ms]``), and with ``racer`` its failure and fallback counters by solve
         out[f"planner_ms_{name}"] = stat("planner_ms", ot, fn)
         out[f"controller_ms_{name}"] = stat("controller_ms", ot, fn)
     out["lmpc_ms_median"] = stat("controller_ms", (ego["mode"] == "lmpc").to_numpy(), np.median)
-    # per opponent: overtake start (first step in range), end (ego's rear ahead of its front)
-    overtaken, durations, dead = [], [], False
+    # the definitions of racepaper.passing over every logged step, the final one included
+    # a complete race's last row is the step at which the lap was done: the finish line
+    finish = len(s_all) - 1 if stop == "lap" else None
+    opp = scenario.opponents
+    s_opp = np.stack([o.s_at(t_all) for o in opp], axis=1) if opp else np.zeros((len(t_all), 0))
+    res_o = overtakes(t_all, s_all, ego_all["vx"].to_numpy(), s_opp, [o.vx for o in opp],
+                      track, length, planner_params, finish=finish)
+    if stop == "lap" and res.status != "ok":
+        res_o = [r.__class__(r.start, r.end, False, r.behind_s) for r in res_o]
     n_in_range = np.zeros(len(t), dtype=int)
-    dmin = np.inf
+    for o in opp:
+        n_in_range += np.asarray(in_overtaking_range(s, vx, o.s_at(t), o.vx, track,
+                                                     planner_params), dtype=int)
+    for i, r in enumerate(res_o):
+        out[f"overtake_start_{i}"] = r.start
+        out[f"overtake_end_{i}"] = r.end
+        out[f"overtake_time_{i}"] = r.time
+    durations = [r.time for r in res_o]
+    # centre distance to every opponent over the race
     log = res.log
-    exy = ego[["X", "Y"]].to_numpy()
-    for i, o in enumerate(scenario.opponents):
-        so = o.s_at(t)
-        inr = np.array([bool(in_overtaking_range(s[k], vx[k], so[k], o.vx, track,
-                                                 planner_params)[0]) for k in range(len(t))])
-        n_in_range += inr
-        ahead = s - length / 2 > so + length / 2
-        passed = bool(final["s"] - length / 2 > o.s_at(final["t"]) + length / 2)
-        overtaken.append(passed)
-        k0 = int(np.argmax(inr)) if inr.any() else None
-        k1 = int(np.argmax(ahead)) if ahead.any() else None
-        start = float(t[k0]) if k0 is not None else np.nan
-        end = float(t[k1]) if k1 is not None else (float(final["t"]) if passed else np.nan)
-        out[f"overtake_start_{i}"] = start
-        out[f"overtake_end_{i}"] = end
-        dur = end - start if np.isfinite(start) and np.isfinite(end) and end >= start else np.nan
-        out[f"overtake_time_{i}"] = dur
-        durations.append(dur)
-        # deadlock: behind and in range for more than 10 s in a row
-        behind = inr & ~ahead
-        run = best = 0
-        for b in behind:
-            run = run + 1 if b else 0
-            best = max(best, run)
-        dead |= best * dt > 10.0
+    exy = ego_all[["X", "Y"]].to_numpy()
+    dmin = np.inf
+    for i in range(len(opp)):
         oxy = log.loc[log["vehicle"] == f"opp{i}", ["X", "Y"]].to_numpy()[:len(exy)]
         if len(oxy):
             dmin = min(dmin, float(np.min(np.hypot(*(exy[:len(oxy)] - oxy).T))))
@@ -188,12 +283,13 @@ controller_ms]``), and with ``racer`` its failure and fallback counters by solve
     pm = ego["planner_ms"].to_numpy(float)
     cm = ego["controller_ms"].to_numpy(float)
     out["steps"] = [[int(n_in_range[k]), float(pm[k]), float(cm[k])] for k in np.flatnonzero(ot)]
-    out["overtaken"] = int(sum(overtaken))
-    out["all_overtaken"] = bool(all(overtaken))
-    out["pass_times"] = [out[f"overtake_end_{i}"] for i in range(len(scenario.opponents))]
-    out["overtake_time_max"] = float(np.max(durations)) if durations and np.all(np.isfinite(durations)) else np.nan
+    out["overtaken"] = int(sum(r.passed for r in res_o))
+    out["all_overtaken"] = bool(all(r.passed for r in res_o))
+    out["pass_times"] = [r.end for r in res_o]
+    out["overtake_time_max"] = (float(np.max(durations)) if durations
+                                and np.all(np.isfinite(durations)) else np.nan)
     out["min_distance"] = dmin if np.isfinite(dmin) else np.nan
-    out["deadlock"] = bool(dead)
+    out["deadlock"] = bool(any(r.behind_s > DEADLOCK_S for r in res_o))
     out["success"] = bool(out["complete"] and out["collisions"] == 0 and out["departures"] == 0
                           and out["all_overtaken"])
     if racer is not None:
@@ -235,19 +331,19 @@ def run_scenario(racer, scenario: Scenario, data, config=None, t_max: float = 60
         raise ValueError(f"stop must be 'lap' or 'overtake', got {stop!r}")
     track = racer.track
     sim = Simulator(track, config, rng=np.random.default_rng([scenario.seed, 1]), model=model)
-    length = config.vehicle.length if config else 0.4
+    length = sim.config.vehicle.length
     stop_fn, n_laps = None, 1
     if stop == "overtake":
         n_laps = 10 ** 6
         passed_at = [None]
+        monitor = OvertakeMonitor(scenario.opponents, track, length, racer.planner.params)
 
         def stop_fn(t, x):
-            done = all(x[4] - length / 2 > o.s_at(t) + length / 2 for o in scenario.opponents)
-            if done and passed_at[0] is None:
+            if passed_at[0] is None and monitor.update(t, x):
                 passed_at[0] = t
             return passed_at[0] is not None and t >= passed_at[0] + 1.0
 
     res = run_closed_loop(sim, racer, flying_start(data), scenario.opponents, n_laps=n_laps,
                           t_max=t_max, case=case, stop=stop_fn)
     return res, race_metrics(res, scenario, track, length, racer=racer,
-                             planner_params=racer.planner.params, dt=sim.dt)
+                             planner_params=racer.planner.params, dt=sim.dt, stop=stop)

@@ -29,6 +29,7 @@ from .params import Config, NX, STATE_NAMES
 __all__ = [
     "Opponent", "RaceState", "ControlAction", "Controller", "Simulator", "SimulationError",
     "ClosedLoopResult", "run_closed_loop", "rectangles_overlap", "LOG_COLUMNS",
+    "check_opponents", "opponent_poses", "collision_cause", "COLLISION_CAUSES",
 ]
 
 #: Columns of the closed-loop log, one row per vehicle per control step.
@@ -42,18 +43,121 @@ class SimulationError(RuntimeError):
 
 @dataclass(frozen=True)
 class Opponent:
-    """A vehicle driving at constant speed ``vx`` along the constant lateral offset ``ey``."""
+    """A vehicle driving at constant speed ``vx`` along the constant lateral offset ``ey``.
+
+    Raises
+    ------
+    ValueError
+        When a field is not a finite number or ``vx < 0`` (the message names the field).
+        What depends on the track (``e_y`` on it, no overlap at the start) is checked by
+        :func:`check_opponents` before every race.
+    """
 
     s0: float
-    """Start position along the centre line [m] (cumulative, may exceed one lap)."""
+    """Start position along the centre line [m] (cumulative, may exceed one lap: the car is
+    where ``s0`` is on the lap circle)."""
     ey: float
     """Constant lateral offset [m]."""
     vx: float
-    """Constant speed [m/s]."""
+    """Constant speed [m/s], >= 0."""
+
+    def __post_init__(self):
+        for name in ("s0", "ey", "vx"):
+            v = getattr(self, name)
+            try:
+                ok = not isinstance(v, bool) and math.isfinite(float(v))
+            except (TypeError, ValueError):
+                ok = False
+            if not ok:
+                raise ValueError(f"Opponent: field {name} = {v!r} must be a finite number")
+        if float(self.vx) < 0.0:
+            raise ValueError(f"Opponent: field vx = {self.vx!r} m/s must be >= 0")
 
     def s_at(self, t):
         """Cumulative ``s`` at time(s) ``t``."""
         return self.s0 + self.vx * np.asarray(t, dtype=float)
+
+
+def opponent_poses(opponents: Sequence[Opponent], track, t) -> np.ndarray:
+    """Global poses ``(X, Y, psi)`` of the opponents at time(s) ``t``, shape ``t.shape + (n, 3)``.
+
+    An opponent drives along its constant offset with the centre line's heading.
+    """
+    t = np.asarray(t, dtype=float)
+    s = np.stack([o.s_at(t) for o in opponents], axis=-1) if opponents else \
+        np.zeros(t.shape + (0,))
+    ey = np.broadcast_to(np.array([o.ey for o in opponents], dtype=float), s.shape)
+    X, Y, psi = track.to_global(s, ey)
+    return np.stack([np.asarray(X), np.asarray(Y), np.asarray(psi)], axis=-1)
+
+
+def check_opponents(opponents: Sequence[Opponent], track, vehicle=None, ego_pose=None) -> None:
+    """Check hand-built or drawn opponents before a race.
+
+    Parameters
+    ----------
+    opponents : sequence of Opponent
+        The opponents.
+    track : racepaper.track.Track
+        The track.
+    vehicle : racepaper.params.VehicleParams, optional
+        The cars' size (every car has it).
+    ego_pose : array_like, shape (3,), optional
+        The ego's global start pose ``(X, Y, psi)``; with it, no opponent may overlap the ego.
+
+    Raises
+    ------
+    ValueError
+        Naming the opponent and the field: not an :class:`Opponent`, its footprint off the
+        track (``|e_y| > half_width - width / 2``), or its rectangle overlapping the ego's or
+        another opponent's at the start (global frame, :func:`rectangles_overlap`).
+    """
+    from .params import VehicleParams
+    veh = vehicle or VehicleParams()
+    opp = list(opponents)
+    for i, o in enumerate(opp):
+        if not isinstance(o, Opponent):
+            raise ValueError(f"opponent {i}: expected an Opponent(s0, ey, vx), got {o!r}")
+        lim = track.half_width - 0.5 * veh.width
+        if abs(o.ey) > lim + 1e-9:
+            raise ValueError(f"opponent {i}: field ey = {o.ey!r} m puts its footprint off the "
+                             f"track (|e_y| must be <= half_width - width/2 = {lim:g} m)")
+    if not opp:
+        return
+    poses = opponent_poses(opp, track, 0.0)
+    for i in range(len(opp)):
+        if ego_pose is not None and rectangles_overlap(np.asarray(ego_pose, dtype=float),
+                                                       poses[i], veh.length, veh.width)[0]:
+            raise ValueError(f"opponent {i}: field s0 = {opp[i].s0!r} m (ey = {opp[i].ey!r} m) "
+                             "puts it on top of the ego at the start")
+        for j in range(i):
+            if rectangles_overlap(poses[i], poses[j], veh.length, veh.width)[0]:
+                raise ValueError(f"opponent {i}: field s0 = {opp[i].s0!r} m (ey = "
+                                 f"{opp[i].ey!r} m) overlaps opponent {j} at the start")
+
+
+#: Values of ``collision_cause`` (:func:`collision_cause`).
+COLLISION_CAUSES = ("ego_into_opponent", "opponent_from_behind", "side_contact")
+
+
+def collision_cause(ego_pose, opp_pose, length: float, width: float) -> str:
+    """How two overlapping cars touch: the ego's front into the opponent's rear, the opponent's
+    front into the ego's rear, or side to side.
+
+    The ego's centre is expressed in the opponent's body frame, ``(dx, dy)``; the two
+    rectangles' penetration depths along its axes are ``l - |dx|`` and ``d - |dy|``.  The
+    contact is end-on when the longitudinal depth is the smaller one (the cars meet front to
+    rear): ``"ego_into_opponent"`` when the ego is behind (``dx < 0``),
+    ``"opponent_from_behind"`` when it is ahead; otherwise ``"side_contact"``.
+    """
+    ex, ey_, _ = np.asarray(ego_pose, dtype=float)
+    ox, oy, opsi = np.asarray(opp_pose, dtype=float)
+    c, s = math.cos(opsi), math.sin(opsi)
+    dx = c * (ex - ox) + s * (ey_ - oy)
+    dy = -s * (ex - ox) + c * (ey_ - oy)
+    if length - abs(dx) <= width - abs(dy):
+        return "ego_into_opponent" if dx < 0 else "opponent_from_behind"
+    return "side_contact"
 
 
 @dataclass
@@ -245,7 +349,8 @@ class ClosedLoopResult:
     laps: pd.DataFrame
     """One row per completed ego lap: ``lap, t_start, t_end, lap_time``."""
     collisions: pd.DataFrame
-    """One row per (step, opponent) in contact: ``t, opponent``."""
+    """One row per (step, opponent) in contact: ``t, opponent, cause`` (:func:`collision_cause`
+    at that step)."""
     departures: pd.DataFrame
     """One row per step with the ego's footprint beyond the track edge: ``t, s, ey``."""
     status: str
@@ -308,6 +413,13 @@ def run_closed_loop(sim: Simulator, controller: Controller, x0, opponents: Seque
     Returns
     -------
     ClosedLoopResult
+
+    Raises
+    ------
+    ValueError
+        Before racing: an opponent that fails :func:`check_opponents` (off the track, on top
+        of the ego or of another opponent at the start), or more opponents than the
+        controller's ``max_opponents`` (when it has one): no car is ever ignored.
     """
     if n_laps < 1:
         raise ValueError(f"n_laps must be >= 1, got {n_laps}")
@@ -319,6 +431,11 @@ def run_closed_loop(sim: Simulator, controller: Controller, x0, opponents: Seque
     lap0 = int(np.floor(xg[4] / L + 1e-12))   # laps are counted at the finish line s = k L
     vehicle = sim.config.vehicle
     opp = list(opponents)
+    check_opponents(opp, track, vehicle, ego_pose=xg[[6, 7, 8]])
+    cap = getattr(controller, "max_opponents", None)
+    if cap is not None and len(opp) > int(cap):
+        raise ValueError(f"{len(opp)} opponents, but the controller handles at most {int(cap)} "
+                         "(PlannerParams.max_opponents, MPCCBFParams.max_opponents)")
     controller.reset()
     rows_x, rows_u, rows_meta = [], [], []
     laps, collisions, departures = [], [], []
@@ -340,7 +457,8 @@ def run_closed_loop(sim: Simulator, controller: Controller, x0, opponents: Seque
             hit = rectangles_overlap(xg[[6, 7, 8]], np.stack([Xo, Yo, psio], 1),
                                      vehicle.length, vehicle.width)
             for j in np.flatnonzero(hit):
-                collisions.append((t, int(j)))
+                collisions.append((t, int(j), collision_cause(
+                    xg[[6, 7, 8]], (Xo[j], Yo[j], psio[j]), vehicle.length, vehicle.width)))
         if sim.departed(xg[4], xg[5], xg[3]):
             departures.append((t, xg[4], xg[5]))
         # --- lap bookkeeping
@@ -391,7 +509,7 @@ def run_closed_loop(sim: Simulator, controller: Controller, x0, opponents: Seque
     return ClosedLoopResult(
         log=log,
         laps=pd.DataFrame(laps, columns=["lap", "t_start", "t_end", "lap_time"]),
-        collisions=pd.DataFrame(collisions, columns=["t", "opponent"]),
+        collisions=pd.DataFrame(collisions, columns=["t", "opponent", "cause"]),
         departures=pd.DataFrame(departures, columns=["t", "s", "ey"]),
         status=status, message=message, wall_time=time.perf_counter() - wall0,
     )
