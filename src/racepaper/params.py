@@ -142,7 +142,9 @@ class TrackParams:
     """Which track to drive on."""
 
     name: str = "l_shape"
-    """One of ``l_shape``, ``m_shape``, ``goggle``, ``ellipse`` (l_shape is the paper's)."""
+    """One of :data:`racepaper.track.TRACK_NAMES`: ``l_shape``, ``m_shape``, ``goggle``,
+    ``ellipse``, ``m_shape_icra2022`` (the track of the paper's tables, see
+    :mod:`racepaper.track`)."""
     half_width: float = 1.0
     """Half of the track width [m] (the paper's track is 2 m wide)."""
 
@@ -282,7 +284,9 @@ class PlannerParams:
     R_input: tuple[float, float] = (0.01, 0.01)
     """Small input weight that makes the QP strictly convex in ``u``."""
     vx_max: float = 5.0
-    """The planner's speed bound [m/s] (authors' code)."""
+    """The planner's speed bound [m/s] (authors' code), relaxed like ``vx_cap_margin`` where
+    the car cannot brake down to it in time (on ``m_shape``'s straights the racing line runs
+    at 5.5 m/s: a hard bound made every region's QP infeasible there)."""
     vx_cap_margin: float = 0.3
     """Speed cap along the horizon: ``v_x,k <= v_x,T(s_ck) + vx_cap_margin`` [m/s], the
     time-optimal lap's speed at the guessed position (the LTI model's linear tyres know no
@@ -303,8 +307,10 @@ class PlannerParams:
     infeasible_tol: float = 0.02
     """A candidate whose separation slack exceeds this [m] at some step is *infeasible*: it is
     selected only if no candidate is feasible."""
-    max_opponents: int = 4
-    """The QPs are built for this many opponents in range (the nearest ones are kept)."""
+    max_opponents: int = 6
+    """Most opponents in range the planner takes (n + 1 region QPs are built for every count
+    1 .. max_opponents); more raise ``ValueError`` (no car is dropped), and a race with more
+    opponents than this is refused before it starts (:func:`racepaper.sim.run_closed_loop`)."""
     single_region: bool = False
     """Ablation: solve only one region per step, the one whose corridor is nearest the ego's
     ``e_y`` (no parallel homotopy alternatives)."""
@@ -378,35 +384,42 @@ class MPCCBFParams:
     margin: float = 0.0
     """Extra clearance [m] in the barrier, ``h = ds^2 + de_y^2 - (l + margin)^2 - (d + margin)^2``
     (0: the paper's ``h``)."""
-    max_opponents: int = 4
-    """The problem is built for this many opponents; absent ones are switched off by a
-    parameter."""
+    max_opponents: int = 6
+    """Most opponents the controller guards with a barrier: one problem is built for every
+    count 1 .. max_opponents; more raise ``ValueError`` (no car is dropped), and a race with
+    more opponents than this is refused before it starts."""
     ey_margin: float = 0.2
     """Soft lateral bound ``|e_y| <= half_width - ey_margin`` [m] (the footprint reaches
     0.10-0.16 m beyond the centre at the headings of a pass)."""
     track_slack_weight: float = 1e4
     """Quadratic (and 10x that linear) penalty on the lateral bound's slack."""
-    solver: str = "osqp-sqp"
-    """``"osqp-sqp"``: our SQP, each iteration one OSQP QP built once (the barrier linearized
-    at the iterate; default, the fastest measured); or a CasADi ``nlpsol`` plugin built once,
-    ``"sqpmethod"`` (with ``qpsol``) or ``"ipopt"``."""
+    solver: str = "sqp"
+    """``"sqp"``: our SQP, each iteration one QP built once (the barrier linearized at the
+    iterate; default, the fastest measured), solved by :attr:`qp_solver`; or a CasADi
+    ``nlpsol`` plugin built once, ``"sqpmethod"`` (with ``qpsol``) or ``"ipopt"``."""
+    qp_solver: str = "daqp"
+    """QP solver of ``"sqp"``: ``"daqp"`` (default), the condensed QP (the states
+    eliminated through the LTV model) by a dual active-set method, exact; or ``"osqp"``, the
+    sparse QP by ADMM to ``qp_eps``.  Measured on m_shape_icra2022's Table III: OSQP stopped
+    at its 4000-iteration cap (15-25 ms, then a blind fallback) in 183 of 1,200 races,
+    mostly at 4-5 m/s with three opponents; DAQP solves those QPs in 0.2-0.35 ms."""
     qpsol: str = "osqp"
     """QP sub-solver of ``sqpmethod``: ``"osqp"`` or ``"qrqp"``."""
     max_iter: int = 5
-    """Iteration cap of the SQP (``osqp-sqp``, ``sqpmethod``; 100x for ``ipopt``)."""
+    """Iteration cap of the SQP (``sqp``, ``sqpmethod``; 100x for ``ipopt``)."""
     tol: float = 1e-3
-    """Step tolerance of the SQP (``osqp-sqp``; the NLP tolerance otherwise)."""
+    """Step tolerance of the SQP (``sqp``; the NLP tolerance otherwise)."""
     qp_eps: float = 1e-4
-    """OSQP tolerance of each SQP iteration (``osqp-sqp``)."""
+    """OSQP tolerance of each SQP iteration (``sqp`` with ``qp_solver="osqp"``)."""
     polish: bool = True
     """OSQP's solution polishing in each SQP iteration (an active-set refinement of the ADMM
     iterate).  Measured: without it the first acceleration differs from IPOPT's by 0.04 at
     ``qp_eps = 1e-4``; reaching IPOPT without polishing needs ``qp_eps = 1e-6``, 10x slower."""
     barrier_tol: float = 5e-3
     """A solution whose CBF rows are violated by more than this [m^2] counts as failed (for
-    ``osqp-sqp``: as *relaxed*, see ``barrier_slack_weight``)."""
+    ``sqp``: as *relaxed*, see ``barrier_slack_weight``)."""
     barrier_slack_weight: float = 1e4
-    """``osqp-sqp`` only: the CBF rows get a slack ``nu >= 0`` with penalty
+    """``sqp`` only: the CBF rows get a slack ``nu >= 0`` with penalty
     ``w nu^2 + 10 w nu``, so the QP is always feasible; when a collision cannot be avoided
     within the model the controller then minimises the violation (brakes and steers away)
     instead of failing into a blind fallback.  A step that needed it is counted

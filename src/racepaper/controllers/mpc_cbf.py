@@ -19,18 +19,24 @@ and a penalized slack on the lateral track bound), subject to
   paper's ``h`` let the cars touch there: measured, see
   :attr:`racepaper.params.MPCCBFParams.metric_ds`).
 
-The problem is a CasADi ``nlpsol`` built once for ``max_opponents`` opponents: the initial
-state, the LTV matrices, the reference, the opponents' predictions and an on/off flag per
-opponent are parameters, so absent opponents are switched off without a rebuild.  The solver
-is configurable (:class:`racepaper.params.MPCCBFParams`): ``sqpmethod`` with an ``osqp`` or
-``qrqp`` QP sub-solver (default; the Hessian is convexified, the barrier makes the exact one
-indefinite), or ``ipopt``.  Each solve is warm-started from the previous solution shifted.  A
-failed solve applies the previous solution shifted, then braking, and is counted.
+One problem is built per number of guarded opponents ``M = 1 .. max_opponents`` (6 by
+default), all in the constructor: a step with ``n`` opponents solves the problem built for
+``max(n, 1)`` (with none, the one opponent's barrier is switched off by a parameter).  More
+opponents than ``max_opponents`` is a ``ValueError``: no car is dropped silently.  The
+initial state, the LTV matrices, the reference and the opponents' predictions are parameters
+or vectors of the built problem; nothing is rebuilt in the loop.  The solver is configurable
+(:class:`racepaper.params.MPCCBFParams`): ``sqp`` (default), our SQP whose every
+iteration is one QP (the barrier linearized at the iterate), condensed and solved by DAQP
+(default) or sparse on OSQP, or a CasADi
+``nlpsol``, ``sqpmethod`` with an ``osqp`` or ``qrqp`` QP sub-solver or ``ipopt``, each warm-
+started from its previous solution shifted.  A failed solve applies the previous solution
+shifted, then braking, and is counted.
 """
 
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
@@ -38,7 +44,7 @@ import scipy.sparse as sp
 
 from ..dynamics import LinearModel, VehicleModel
 from ..params import NU, NX, Limits, MPCCBFParams, VehicleParams
-from ..qp import SparseQP
+from ..qp import _DAQP_STATUS, SparseQP
 from ..results import SolveResult
 from .base import Fallback
 
@@ -71,29 +77,33 @@ class MPCCBF:
         self.vehicle = vehicle or self.model.vehicle
         if not 0.0 <= p.gamma < 1.0:
             raise ValueError(f"CBF gamma must be in [0, 1), got {p.gamma}")
-        if p.solver not in ("osqp-sqp", "sqpmethod", "ipopt"):
-            raise ValueError(f"MPCCBFParams.solver must be osqp-sqp, sqpmethod or ipopt, "
+        if p.solver not in ("sqp", "sqpmethod", "ipopt"):
+            raise ValueError(f"MPCCBFParams.solver must be sqp, sqpmethod or ipopt, "
                              f"got {p.solver!r}")
+        if p.qp_solver not in ("daqp", "osqp"):
+            raise ValueError(f"MPCCBFParams.qp_solver must be daqp or osqp, got {p.qp_solver!r}")
+        if int(p.max_opponents) < 1:
+            raise ValueError(f"MPCCBFParams.max_opponents must be >= 1, got {p.max_opponents}")
         self.N = int(p.N)
-        self.M = int(p.max_opponents)
+        self.max_opponents = int(p.max_opponents)
         self.dt = self.model.dt
         self._r2 = (self.vehicle.length + p.margin) ** 2 + (self.vehicle.width + p.margin) ** 2
-        if p.solver == "osqp-sqp":
-            self._build_sqp()
-        else:
-            self._build()
+        build = self._build_sqp if p.solver == "sqp" else self._build_nlp
+        self._problems = {M: build(M) for M in range(1, self.max_opponents + 1)}
         self.fallback = Fallback(self.limits, self.dt)
         self.reset()
 
     # ------------------------------------------------------------------ build once: own SQP
-    def _build_sqp(self) -> None:
-        """Sparse QP of one SQP iteration (OSQP): dynamics and barrier rows change values."""
-        p, N, M = self.params, self.N, self.M
+    def _build_sqp(self, M: int) -> "_SQPProblem":
+        """Sparse QP of one SQP iteration (OSQP) for ``M`` opponents: dynamics and barrier
+        rows change values, the pattern is fixed."""
+        p, N = self.params, self.N
+        b = _SQPProblem(M=M)
         nxv, nuv, nw = NX * N, NU * N, N * M
-        self._ix, self._iu, self._iw, self._ie = 0, nxv, nxv + nuv, nxv + nuv + nw
-        self._inu = self._ie + N       # barrier slack nu_ki >= 0 (always-feasible QP)
-        nz = self._inu + nw
-        self.nz = nz
+        b.iu, b.iw, b.ie = nxv, nxv + nuv, nxv + nuv + nw
+        b.inu = b.ie + N       # barrier slack nu_ki >= 0 (always-feasible QP)
+        nz = b.inu + nw
+        b.nz = nz
         Q = np.diag(p.Q)
         R = np.diag(p.R)
         D = sp.eye(N) - sp.eye(N, k=-1)        # u_k - u_{k-1}, u_{-1} = the last input
@@ -102,7 +112,10 @@ class MPCCBF:
                            p.p_omega * sp.eye(nw), p.track_slack_weight * sp.eye(N),
                            p.barrier_slack_weight * sp.eye(nw)],
                           format="csc")
-        self._P = 2.0 * H + 1e-6 * sp.eye(nz, format="csc")
+        b.P = 2.0 * H + 1e-6 * sp.eye(nz, format="csc")
+        if p.qp_solver == "daqp":
+            self._build_condensed(b)
+            return b
         rows, cols = [], []
         # dynamics: x_{k+1} - A_k x_k - B_k u_k = C_k
         for k in range(N):
@@ -114,8 +127,8 @@ class MPCCBF:
                         rows.append(NX * k + i); cols.append(NX * (k - 1) + j)
             for i in range(NX):
                 for j in range(NU):
-                    rows.append(NX * k + i); cols.append(self._iu + NU * k + j)
-        self._n_dyn = len(rows)
+                    rows.append(NX * k + i); cols.append(b.iu + NU * k + j)
+        b.n_dyn = len(rows)
         # barrier rows (k, i): d/d(s_{k+1}, ey_{k+1}), d/d(s_k, ey_k) (k > 0), d/d omega_ki
         rc = nxv
         for k in range(N):
@@ -124,42 +137,42 @@ class MPCCBF:
                 rows += [r, r]; cols += [NX * k + 4, NX * k + 5]
                 if k > 0:
                     rows += [r, r]; cols += [NX * (k - 1) + 4, NX * (k - 1) + 5]
-                rows.append(r); cols.append(self._iw + k * M + i)
-                rows.append(r); cols.append(self._inu + k * M + i)
-        self._n_cbf = len(rows) - self._n_dyn
+                rows.append(r); cols.append(b.iw + k * M + i)
+                rows.append(r); cols.append(b.inu + k * M + i)
+        b.n_cbf = len(rows) - b.n_dyn
         # soft track bounds, then simple bounds on u, vx, omega, eps
         rt = rc + nw
         for k in range(N):
             rows += [rt + 2 * k, rt + 2 * k, rt + 2 * k + 1, rt + 2 * k + 1]
-            cols += [NX * k + 5, self._ie + k, NX * k + 5, self._ie + k]
+            cols += [NX * k + 5, b.ie + k, NX * k + 5, b.ie + k]
         rb = rt + 2 * N
-        simple = list(range(self._iu, self._iu + nuv)) + [NX * k for k in range(N)] + \
-            list(range(self._iw, self._iw + nw)) + list(range(self._ie, self._ie + N)) + \
-            list(range(self._inu, self._inu + nw))
+        simple = list(range(b.iu, b.iu + nuv)) + [NX * k for k in range(N)] + \
+            list(range(b.iw, b.iw + nw)) + list(range(b.ie, b.ie + N)) + \
+            list(range(b.inu, b.inu + nw))
         for j, c in enumerate(simple):
             rows.append(rb + j); cols.append(c)
-        self.m = rb + len(simple)
-        self._rows = {"cbf": rc, "track": rt, "bounds": rb}
+        b.m = rb + len(simple)
+        b.rows = {"cbf": rc, "track": rt, "bounds": rb}
         nnz = len(rows)
-        coo = sp.coo_matrix((np.arange(1, nnz + 1, dtype=float), (rows, cols)), shape=(self.m, nz))
+        coo = sp.coo_matrix((np.arange(1, nnz + 1, dtype=float), (rows, cols)), shape=(b.m, nz))
         csc = coo.tocsc()
         csc.sort_indices()
-        self._perm = csc.data.astype(int) - 1
+        b.perm = csc.data.astype(int) - 1
         v = np.zeros(nnz)
         idx = 0
         for k in range(N):
             v[idx:idx + NX] = 1.0
             idx += NX + (NX * NX if k > 0 else 0) + NX * NU
-        self._vals = v
-        tb = self._n_dyn + self._n_cbf
+        b.vals = v
+        tb = b.n_dyn + b.n_cbf
         v[tb:tb + 4 * N] = np.tile([1.0, 1.0, 1.0, -1.0], N)
         v[tb + 4 * N:] = 1.0
         A0 = csc.copy()
-        A0.data = v[self._perm]
+        A0.data = v[b.perm]
         lim = self.limits
         ey_lim = self.track.half_width - p.ey_margin
-        lo = np.zeros(self.m)
-        hi = np.zeros(self.m)
+        lo = np.zeros(b.m)
+        hi = np.zeros(b.m)
         lo[rc:rt], hi[rc:rt] = -np.inf, np.inf
         lo[rt:rb] = np.tile([-ey_lim, -np.inf], N)
         hi[rt:rb] = np.tile([np.inf, ey_lim], N)
@@ -167,18 +180,59 @@ class MPCCBF:
                                   np.zeros(N), np.zeros(nw)])
         hi[rb:] = np.concatenate([np.tile(lim.u_max, N), np.full(N, lim.vx_max), np.ones(nw),
                                   np.full(N, np.inf), np.full(nw, np.inf)])
-        self._lo0, self._hi0 = lo, hi
+        b.lo0, b.hi0 = lo, hi
         q = np.zeros(nz)
-        self.qp = SparseQP(self._P, q, A0, lo, hi, eps_abs=p.qp_eps, eps_rel=p.qp_eps,
+        b.qp = SparseQP(b.P, q, A0, lo, hi, eps_abs=p.qp_eps, eps_rel=p.qp_eps,
                             max_iter=4000, polishing=p.polish)
+        return b
 
-    def _solve_sqp(self, x0, lin, ref, ods, oey, oc, actv, ur, u_prev):
-        """SQP on OSQP: the barrier linearized at the iterate, the exact-cost Hessian (convex).
+    def _build_condensed(self, b) -> None:
+        """The condensed QP of one SQP iteration for DAQP: the states are eliminated through
+        the LTV model (``X = X0 + S U``, once per step), the variables are ``w = [U, omega,
+        eps, nu]`` (simple bounds on all of them), the general rows the barrier (``N M``),
+        the soft track bound (``2 N``) and the speed bound (``N``) rows.  The cost and rows
+        are those of the sparse form (:meth:`_build_sqp`), only the states are gone."""
+        p, N, M = self.params, self.N, b.M
+        nuv, nw = NU * N, N * M
+        b.n_w = nuv + nw + N + nw
+        b.P_dense = b.P.toarray()
+        b.n_gen = nw + 2 * N + N
+        lim = self.limits
+        lo = np.concatenate([np.tile(lim.u_min, N), np.zeros(nw), np.zeros(N), np.zeros(nw)])
+        hi = np.concatenate([np.tile(lim.u_max, N), np.ones(nw), np.full(N, np.inf),
+                             np.full(nw, np.inf)])
+        b.w_lo, b.w_hi = lo, hi
+        # persistent DAQP arrays: simple bounds first, then the general rows
+        b.A_c = np.zeros((b.n_gen, b.n_w))
+        b.bl = np.empty(b.n_w + b.n_gen)
+        b.bu = np.empty(b.n_w + b.n_gen)
+        b.model = None
+
+    def _condense(self, lin, x0):
+        """Free response ``X0`` (N, 6) and input sensitivity ``S`` (6 N, 2 N) of the LTV
+        model: ``x_{k+1} = X0_k + sum_j S_kj u_j``."""
+        N = self.N
+        X0 = np.empty((N, NX))
+        S = np.zeros((N, NX, N, NU))
+        x = x0
+        for k in range(N):
+            x = lin.A[k] @ x + lin.C[k]
+            X0[k] = x
+            if k > 0:
+                S[k, :, :k] = np.einsum("ij,jab->iab", lin.A[k], S[k - 1, :, :k])
+            S[k, :, k] = lin.B[k]
+        return X0, S.reshape(N * NX, N * NU)
+
+    def _solve_sqp(self, b, x0, lin, ref, ods, oey, oc, actv, ur, u_prev):
+        """SQP on OSQP (problem ``b``): the barrier linearized at the iterate, the exact-cost
+        Hessian (convex).
 
         Iterates until the step is below ``tol`` or ``max_iter``; returns (u, omega, X, info).
         """
-        p, N, M = self.params, self.N, self.M
-        v = self._vals
+        p, N, M = self.params, self.N, b.M
+        if p.qp_solver == "daqp":
+            return self._solve_sqp_condensed(b, x0, lin, ref, ods, oey, oc, actv, u_prev)
+        v = b.vals
         idx = 0
         for k in range(N):
             idx += NX
@@ -189,58 +243,42 @@ class MPCCBF:
             idx += NX * NU
         beq = lin.C.reshape(-1).copy()
         beq[:NX] += lin.A[0] @ x0
-        lo, hi = self._lo0.copy(), self._hi0.copy()
+        lo, hi = b.lo0.copy(), b.hi0.copy()
         lo[:NX * N] = hi[:NX * N] = beq
         Q = np.asarray(p.Q)
-        q = np.zeros(self.nz)
+        q = np.zeros(b.nz)
         q[:NX * N] = -2.0 * (ref * Q).ravel()
-        q[self._iu:self._iu + NU] = -2.0 * np.asarray(p.R_rate) * u_prev
-        q[self._iw:self._ie] = -2.0 * p.p_omega
-        q[self._ie:self._inu] = 10.0 * p.track_slack_weight
-        q[self._inu:] = 10.0 * p.barrier_slack_weight
+        q[b.iu:b.iu + NU] = -2.0 * np.asarray(p.R_rate) * u_prev
+        q[b.iw:b.ie] = -2.0 * p.p_omega
+        q[b.ie:b.inu] = 10.0 * p.track_slack_weight
+        q[b.inu:] = 10.0 * p.barrier_slack_weight
         # iterate: states from the reference, omega = 1
         Xb = ref.copy()
         Wb = np.ones((N, M))
-        rc = self._rows["cbf"]
+        rc = b.rows["cbf"]
         act_rows = np.flatnonzero(np.tile(actv > 0, N))
         t_total, nit, info = 0.0, 0, {"success": False, "status": "not solved", "nit": 0}
         z = None
-        cb = self._n_dyn
+        cb = b.n_dyn
         for it in range(max(1, int(p.max_iter))):
-            Xprev = np.vstack([x0, Xb])               # x_0..x_N at the iterate
-            ds = Xprev[:, 4][None, :] - ods           # (M, N+1): ego - opponent
-            de = Xprev[:, 5][None, :] - oey
-            hval = (oc * ds) ** 2 + de ** 2 - self._r2  # (M, N+1)
-            dhs = 2 * oc ** 2 * ds                     # dh/ds
-            # gradients of g_ki = h_i(x_{k+1}) - gamma w_ki h_i(x_k), k = 0..N-1, (N, M) each
-            g1s, g1e = dhs[:, 1:].T, 2 * de[:, 1:].T
-            gW = p.gamma * Wb
-            g0s, g0e = -gW * dhs[:, :-1].T, -gW * 2 * de[:, :-1].T
-            gw = -p.gamma * hval[:, :-1].T
-            gval = hval[:, 1:].T - gW * hval[:, :-1].T
-            rhs = (g1s * Xprev[1:, 4:5] + g1e * Xprev[1:, 5:6] + gw * Wb - gval
-                   + g0s * Xprev[:-1, 4:5] + g0e * Xprev[:-1, 5:6])   # k = 0: x_0 is fixed
-            rhs[0] -= g0s[0] * Xprev[0, 4] + g0e[0] * Xprev[0, 5]   # x_0 is not a variable
+            g1s, g1e, g0s, g0e, gw, rhs = self._barrier_rows(x0, Xb, Wb, ods, oey, oc, actv)
             lin_lo = rhs.ravel()
-            off = actv <= 0          # absent opponents: free rows with zero coefficients
-            for g_ in (g1s, g1e, g0s, g0e, gw):
-                g_[:, off] = 0.0
             ones = np.ones_like(g1s)                                     # barrier slack
             first = np.column_stack([g1s[0], g1e[0], gw[0], ones[0]])    # (M, 4)
             rest = np.stack([g1s[1:], g1e[1:], g0s[1:], g0e[1:], gw[1:], ones[1:]],
                             axis=-1)                                     # (N-1, M, 6)
             vals = np.concatenate([first.ravel(), rest.ravel()])
-            v[cb:cb + self._n_cbf] = vals
+            v[cb:cb + b.n_cbf] = vals
             lo_i = lo.copy()
             lo_i[rc + act_rows] = lin_lo[act_rows]
-            zn, info = self.qp.solve(q=q, l=lo_i, u=hi, Ax=v[self._perm], accept_inaccurate=True)
+            zn, info = b.qp.solve(q=q, l=lo_i, u=hi, Ax=v[b.perm], accept_inaccurate=True)
             t_total += info["solve_time"]
             nit += 1
             if zn is None:
                 z = None
                 break
             Xn = zn[:NX * N].reshape(N, NX)
-            Wn = zn[self._iw:self._ie].reshape(N, M)
+            Wn = zn[b.iw:b.ie].reshape(N, M)
             step = max(np.max(np.abs(Xn[:, [4, 5]] - Xb[:, [4, 5]])), np.max(np.abs(Wn - Wb)))
             z, Xb, Wb = zn, Xn, Wn
             if step < p.tol:
@@ -250,12 +288,134 @@ class MPCCBF:
         info["nit"] = nit
         if z is None:
             return None, None, None, info
-        u = z[self._iu:self._iw].reshape(N, NU)
+        u = z[b.iu:b.iw].reshape(N, NU)
         return u, Wb, Xb, info
 
+    def _barrier_rows(self, x0, Xb, Wb, ods, oey, oc, actv):
+        """The barrier rows ``h_i(x_{k+1}) - gamma w_ki h_i(x_k) >= 0`` linearized at the
+        iterate ``(Xb, Wb)``: gradients on ``s_{k+1}, e_y,k+1, s_k, e_y,k, w_ki`` (each
+        (N, M); absent opponents get zeros) and the right-hand side (the row is
+        ``g . (vars) + nu_ki >= rhs_ki``, ``x_0`` moved to the right)."""
+        p = self.params
+        Xprev = np.vstack([x0, Xb])               # x_0..x_N at the iterate
+        ds = Xprev[:, 4][None, :] - ods           # (M, N+1): ego - opponent
+        de = Xprev[:, 5][None, :] - oey
+        hval = (oc * ds) ** 2 + de ** 2 - self._r2  # (M, N+1)
+        dhs = 2 * oc ** 2 * ds                     # dh/ds
+        # gradients of g_ki = h_i(x_{k+1}) - gamma w_ki h_i(x_k), k = 0..N-1, (N, M) each
+        g1s, g1e = dhs[:, 1:].T, 2 * de[:, 1:].T
+        gW = p.gamma * Wb
+        g0s, g0e = -gW * dhs[:, :-1].T, -gW * 2 * de[:, :-1].T
+        gw = -p.gamma * hval[:, :-1].T
+        gval = hval[:, 1:].T - gW * hval[:, :-1].T
+        rhs = (g1s * Xprev[1:, 4:5] + g1e * Xprev[1:, 5:6] + gw * Wb - gval
+               + g0s * Xprev[:-1, 4:5] + g0e * Xprev[:-1, 5:6])   # k = 0: x_0 is fixed
+        rhs[0] -= g0s[0] * Xprev[0, 4] + g0e[0] * Xprev[0, 5]   # x_0 is not a variable
+        off = actv <= 0          # absent opponents: free rows with zero coefficients
+        for g_ in (g1s, g1e, g0s, g0e, gw):
+            g_[:, off] = 0.0
+        rhs[:, off] = -np.inf
+        return g1s, g1e, g0s, g0e, gw, rhs
+
+    def _solve_sqp_condensed(self, b, x0, lin, ref, ods, oey, oc, actv, u_prev):
+        """The SQP of :meth:`_solve_sqp` on the condensed QP (:meth:`_build_condensed`),
+        solved by DAQP (a dual active-set method: exact, hot-started from its last working
+        set).  Measured on the QPs where OSQP stopped at its 4000-iteration cap (m_shape,
+        three opponents at 4-5 m/s; 15-25 ms each): DAQP solves them in 0.2-0.35 ms."""
+        import daqp
+
+        p, N, M = self.params, self.N, b.M
+        nuv, nw = NU * N, N * M
+        iw, ie, inu = nuv, nuv + nw, nuv + nw + N
+        X0, S = self._condense(lin, x0)
+        X0f = X0.reshape(-1)
+        Px = b.P_dense[:NX * N, :NX * N]
+        Pw = b.P_dense[NX * N:, NX * N:]
+        qx = -2.0 * (ref * np.asarray(p.Q)).ravel()
+        H = Pw.copy()
+        H[:nuv, :nuv] += S.T @ Px @ S
+        f = np.zeros(b.n_w)
+        f[:nuv] = S.T @ (Px @ X0f + qx)
+        f[:NU] += -2.0 * np.asarray(p.R_rate) * u_prev
+        f[iw:ie] = -2.0 * p.p_omega
+        f[ie:inu] = 10.0 * p.track_slack_weight
+        f[inu:] = 10.0 * p.barrier_slack_weight
+        Ss, Se, Sv = S[4::NX], S[5::NX], S[0::NX]          # (N, 2N): rows of s, e_y, v_x
+        A = b.A_c
+        A[:] = 0.0
+        lim = self.limits
+        ey_lim = self.track.half_width - p.ey_margin
+        r_t, r_v = nw, nw + 2 * N                           # track rows, speed rows
+        A[r_t:r_v:2, :nuv] = Se
+        A[r_t:r_v:2, ie:inu] = np.eye(N)                   # e_y + eps >= -lim
+        A[r_t + 1:r_v:2, :nuv] = Se
+        A[r_t + 1:r_v:2, ie:inu] = -np.eye(N)              # e_y - eps <= lim
+        A[r_v:, :nuv] = Sv
+        lo_g = np.empty(b.n_gen)
+        hi_g = np.empty(b.n_gen)
+        lo_g[r_t:r_v:2], hi_g[r_t:r_v:2] = -ey_lim - X0[:, 5], np.inf
+        lo_g[r_t + 1:r_v:2], hi_g[r_t + 1:r_v:2] = -np.inf, ey_lim - X0[:, 5]
+        lo_g[r_v:], hi_g[r_v:] = lim.vx_min - X0[:, 0], lim.vx_max - X0[:, 0]
+        hi_g[:nw] = np.inf
+        rows = np.arange(nw).reshape(N, M)
+        A[rows.ravel(), inu + np.arange(nw)] = 1.0          # + nu_ki
+        INF = 1e30
+        b.bl[:b.n_w], b.bu[:b.n_w] = b.w_lo, np.minimum(b.w_hi, INF)
+        Xb = ref.copy()
+        Wb = np.ones((N, M))
+        t_total, nit = 0.0, 0
+        info = {"success": False, "status": "not solved", "nit": 0, "cost": np.nan}
+        U = None
+        for it in range(max(1, int(p.max_iter))):
+            g1s, g1e, g0s, g0e, gw, rhs = self._barrier_rows(x0, Xb, Wb, ods, oey, oc, actv)
+            # row (k, i) on U: g1 . S_{k+1} + g0 . S_k (x_0 fixed); on w_ki: gw; on nu_ki: 1
+            cu = g1s[:, :, None] * Ss[:, None, :] + g1e[:, :, None] * Se[:, None, :]
+            cu[1:] += g0s[1:, :, None] * Ss[:-1, None, :] + g0e[1:, :, None] * Se[:-1, None, :]
+            A[:nw, :nuv] = cu.reshape(nw, nuv)
+            A[rows.ravel(), iw + np.arange(nw)] = gw.ravel()
+            off = (g1s * X0[:, 4:5] + g1e * X0[:, 5:6])
+            off[1:] += g0s[1:] * X0[:-1, 4:5] + g0e[1:] * X0[:-1, 5:6]
+            lo_g[:nw] = (rhs - off).ravel()
+            b.bl[b.n_w:] = np.clip(lo_g, -INF, INF)
+            b.bu[b.n_w:] = np.clip(hi_g, -INF, INF)
+            t0 = time.perf_counter()
+            if b.model is None:
+                b.model = daqp.Model()
+                b.model.setup(H, f, A, b.bu, b.bl, np.zeros(b.bu.size, dtype=np.int32))
+                settings = b.model.settings
+                settings["iter_limit"] = 2000
+                b.model.settings = settings
+            elif it == 0:
+                b.model.update(H=H, f=f, A=A, bupper=b.bu, blower=b.bl)
+            else:
+                b.model.update(A=A, bupper=b.bu, blower=b.bl)
+            wsol, fval, flag, dinfo = b.model.solve()
+            t_total += time.perf_counter() - t0
+            nit += 1
+            ok = flag == 1 and wsol is not None and np.all(np.isfinite(wsol))
+            info = {"success": bool(ok), "status": _DAQP_STATUS.get(int(flag), f"exitflag {flag}"),
+                    "nit": nit, "cost": float(fval) if ok else np.nan}
+            if not ok:
+                b.model = None               # never carry a failed working set on
+                U = None
+                break
+            wsol = np.asarray(wsol, dtype=float)
+            U = wsol[:nuv]
+            Xn = (X0f + S @ U).reshape(N, NX)
+            Wn = wsol[iw:ie].reshape(N, M)
+            step = max(np.max(np.abs(Xn[:, [4, 5]] - Xb[:, [4, 5]])), np.max(np.abs(Wn - Wb)))
+            Xb, Wb = Xn, Wn
+            if step < p.tol:
+                break
+        info["solve_time"] = t_total
+        if U is None:
+            return None, None, None, info
+        return U.reshape(N, NU), Wb, Xb, info
+
     # ------------------------------------------------------------------ build once: nlpsol
-    def _build(self) -> None:
-        p, N, M = self.params, self.N, self.M
+    def _build_nlp(self, M: int) -> "_NLPProblem":
+        """The CasADi ``nlpsol`` (``sqpmethod`` or ``ipopt``) for ``M`` opponents."""
+        p, N = self.params, self.N
         veh = self.vehicle
         r2 = (veh.length + p.margin) ** 2 + (veh.width + p.margin) ** 2
         # parameters
@@ -330,52 +490,39 @@ class MPCCBF:
                          "max_iter": int(p.max_iter), "tol_pr": p.tol, "tol_du": p.tol,
                          "convexify_strategy": "regularize", "error_on_fail": False,
                          "hessian_approximation": "exact"})
-        elif p.solver == "ipopt":
+        else:
             opts.update({"ipopt": {"print_level": 0, "max_iter": 100 * int(p.max_iter),
                                    "tol": p.tol, "sb": "yes", "warm_start_init_point": "yes"},
                          "error_on_fail": False})
-        else:
-            opts.update({"structure_detection": "auto", "expand": True, "error_on_fail": False,
-                         "equality": [bool(a == b) for a, b in zip(lbg, ubg)],
-                         "fatrop": {"print_level": 0, "max_iter": 100 * int(p.max_iter),
-                                    "tol": p.tol}})
-        self.solver = ca.nlpsol("mpc_cbf", p.solver, nlp, opts)
-        self._nw = wv.numel()
-        self._lbg = np.array(lbg, dtype=float)
-        self._ubg = np.array(ubg, dtype=float)
-        stage = NU + M + 1 + NX
-        self._stage = stage
+        nb = _NLPProblem(M=M, solver=ca.nlpsol(f"mpc_cbf_{M}", p.solver, nlp, opts))
+        nb.lbg = np.array(lbg, dtype=float)
+        nb.ubg = np.array(ubg, dtype=float)
+        nb.stage = NU + M + 1 + NX
         lbw, ubw = [], []
         lim = self.limits
         for _ in range(N):
             lbw += list(lim.u_min) + [0.0] * M + [0.0] + [lim.vx_min] + [-np.inf] * (NX - 1)
             ubw += list(lim.u_max) + [1.0] * M + [np.inf] + [lim.vx_max] + [np.inf] * (NX - 1)
-        self._lbw = np.array(lbw)
-        self._ubw = np.array(ubw)
+        nb.lbw = np.array(lbw)
+        nb.ubw = np.array(ubw)
+        return nb
 
     # ------------------------------------------------------------------ online
     def reset(self) -> None:
-        """Forget the warm start and the counters."""
+        """Forget the warm starts and the counters (every problem starts cold)."""
         self.fallback.reset()
-        if hasattr(self, "qp"):
-            self.qp.reset()
-        self._w0 = None
-        self._lam_g = None
+        for b in self._problems.values():
+            b.reset()
         self.n_failures = 0
         self.n_solves = 0
         self.n_relaxed = 0
 
     def reset_warm_start(self) -> None:
-        """Forget the previous solution (keeps the counters)."""
-        self._w0 = None
-        self._lam_g = None
-
-    def _unpack(self, wv):
-        st = np.asarray(wv, dtype=float).reshape(self.N, self._stage)
-        u = st[:, :NU]
-        om = st[:, NU:NU + self.M]
-        x = st[:, NU + self.M + 1:]
-        return u, om, x
+        """Forget the previous solution of the ``nlpsol`` problems (keeps the counters)."""
+        for b in self._problems.values():
+            if isinstance(b, _NLPProblem):
+                b.w0 = None
+                b.lam_g = None
 
     def solve(self, x, x_ref, u_ref=None, opponents=None, u_prev=None) -> SolveResult:
         """Solve eq. (8) from ``x`` tracking ``x_ref``.
@@ -390,8 +537,8 @@ class MPCCBF:
         u_ref : array_like, shape (>= N, 2), optional
             Planned inputs (linearization inputs); default zeros.
         opponents : array_like, shape (n, 3), optional
-            ``(s, e_y, v_x)`` of the opponents in range at the current time (at most
-            ``max_opponents``; the nearest are kept); constant-speed predictions.
+            ``(s, e_y, v_x)`` of the opponents to guard at the current time (at most
+            ``max_opponents``, more raise ``ValueError``); constant-speed predictions.
         u_prev : array_like, shape (2,), optional
             The input applied at the last step (for the input-rate cost); default zeros.
 
@@ -401,7 +548,7 @@ class MPCCBF:
             With ``x`` ((N+1, 6), cumulative ``s``), ``u`` ((N, 2)), ``omega`` ((N, M)) and
             ``h`` ((N+1, n), the barrier along the prediction).
         """
-        p, N, M = self.params, self.N, self.M
+        p, N = self.params, self.N
         x = np.asarray(x, dtype=float)
         up = np.zeros(NU) if u_prev is None else np.asarray(u_prev, dtype=float).reshape(NU)
         s0 = float(x[4])
@@ -427,10 +574,12 @@ class MPCCBF:
         ref = xr[1:N + 1].copy()
         ref[:, 4] -= s0
         o = np.zeros((0, 3)) if opponents is None else np.asarray(opponents, float).reshape(-1, 3)
-        if len(o) > M:
-            keep = np.argsort(np.abs(self.track.signed_ds(o[:, 0], s0)))[:M]
-            o = o[keep]
         n = len(o)
+        if n > self.max_opponents:
+            raise ValueError(f"{n} opponents to guard, but the MPC-CBF is built for at most "
+                             f"{self.max_opponents} (MPCCBFParams.max_opponents)")
+        b = self._problems[max(n, 1)]
+        M = b.M
         ods = np.full((M, N + 1), 100.0)
         oey = np.zeros((M, N + 1))
         oc = np.ones((M, N + 1))
@@ -446,8 +595,8 @@ class MPCCBF:
                 kap_o = np.asarray(self.track.curvature(s0 + ods[:n]), dtype=float)
                 ey_mid = 0.5 * (oey[:n] + xr[:, 5][None, :])
                 oc[:n] = np.clip(1.0 - kap_o * ey_mid, 0.2, 2.0)
-        if p.solver == "osqp-sqp":
-            u, om, X, info = self._solve_sqp(x0, lin, ref, ods, oey, oc, actv, ur, up)
+        if p.solver == "sqp":
+            u, om, X, info = self._solve_sqp(b, x0, lin, ref, ods, oey, oc, actv, ur, up)
             ok = info["success"]
             status, dt, nit, cost = info["status"], info["solve_time"], info["nit"], info["cost"]
         else:
@@ -456,21 +605,22 @@ class MPCCBF:
                                 lin.C.T.ravel(order="F"), ref.T.ravel(order="F"),
                                 ods.ravel(order="F"), oey.ravel(order="F"),
                                 oc.ravel(order="F"), actv, up])
-            args = dict(x0=self._warm(x0, ref, ur), p=P, lbx=self._lbw, ubx=self._ubw,
-                        lbg=self._lbg, ubg=self._ubg)
-            if self._lam_g is not None:
-                args["lam_g0"] = self._lam_g
+            args = dict(x0=self._warm(b, ref, ur), p=P, lbx=b.lbw, ubx=b.ubw,
+                        lbg=b.lbg, ubg=b.ubg)
+            if b.lam_g is not None:
+                args["lam_g0"] = b.lam_g
             t0 = time.perf_counter()
-            sol = self.solver(**args)
+            sol = b.solver(**args)
             dt = time.perf_counter() - t0
-            stats = self.solver.stats()
+            stats = b.solver.stats()
             wv = np.asarray(sol["x"]).ravel()
             ok = bool(stats.get("success", False)) and bool(np.all(np.isfinite(wv)))
-            u, om, X = self._unpack(wv)
+            st = wv.reshape(N, b.stage)
+            u, om, X = st[:, :NU], st[:, NU:NU + M], st[:, NU + M + 1:]
             status, nit, cost = str(stats.get("return_status", "")), \
                 int(stats.get("iter_count", -1)), float(sol["f"])
-            self._w0 = wv if ok else None
-            self._lam_g = np.asarray(sol["lam_g"]).ravel() if ok else None
+            b.w0 = wv if ok else None
+            b.lam_g = np.asarray(sol["lam_g"]).ravel() if ok else None
         self.n_solves += 1
         res = SolveResult(success=bool(ok), status=status, solve_time=dt, nit=nit,
                           cost=cost if ok else np.nan, fallback="")
@@ -486,7 +636,7 @@ class MPCCBF:
         res.constraint_violation = viol
         res.barrier_relaxed = bool(viol > p.barrier_tol)
         if res.barrier_relaxed:
-            if p.solver == "osqp-sqp" and res.success:
+            if p.solver == "sqp" and res.success:
                 self.n_relaxed += 1          # best effort under a penalized barrier slack
                 res.status = f"{status}; barrier relaxed by {viol:.2g}"
             else:
@@ -499,14 +649,14 @@ class MPCCBF:
         res.h = hv[:n].T
         return res
 
-    def _warm(self, x0, ref, ur):
-        """Initial guess: the previous solution's inputs and ratios shifted by one stage (its
-        states were in the last step's ``s`` frame, so the states come from the reference),
-        else the planned inputs."""
-        N, M = self.N, self.M
-        st = np.zeros((N, self._stage))
-        if self._w0 is not None:
-            prev = self._w0.reshape(N, self._stage)
+    def _warm(self, b, ref, ur):
+        """Initial guess of ``nlpsol`` problem ``b``: its previous solution's inputs and
+        ratios shifted by one stage (its states were in the last step's ``s`` frame, so the
+        states come from the reference), else the planned inputs."""
+        N, M = self.N, b.M
+        st = np.zeros((N, b.stage))
+        if b.w0 is not None:
+            prev = b.w0.reshape(N, b.stage)
             st[:-1, :NU + M + 1] = prev[1:, :NU + M + 1]
             st[-1, :NU + M + 1] = prev[-1, :NU + M + 1]
         else:
@@ -524,3 +674,62 @@ class MPCCBF:
         u, kind = self.fallback.input(vx)
         res.fallback = kind
         return u, kind
+
+
+@dataclass
+class _SQPProblem:
+    """The QP of one SQP iteration, built for ``M`` opponents: the sparse form for OSQP
+    (fixed pattern, values updated) or the condensed form for DAQP (its workspace)."""
+
+    M: int
+    nz: int = 0
+    iu: int = 0
+    iw: int = 0
+    ie: int = 0
+    inu: int = 0
+    m: int = 0
+    n_dyn: int = 0
+    n_cbf: int = 0
+    P: object = None
+    rows: dict | None = None
+    perm: np.ndarray | None = None
+    vals: np.ndarray | None = None
+    lo0: np.ndarray | None = None
+    hi0: np.ndarray | None = None
+    qp: SparseQP | None = None
+    # the condensed form (qp_solver="daqp")
+    n_w: int = 0
+    n_gen: int = 0
+    P_dense: np.ndarray | None = None
+    w_lo: np.ndarray | None = None
+    w_hi: np.ndarray | None = None
+    A_c: np.ndarray | None = None
+    bl: np.ndarray | None = None
+    bu: np.ndarray | None = None
+    model: object = None
+
+    def reset(self) -> None:
+        """Cold start (the next solve sets a new workspace up)."""
+        if self.qp is not None:
+            self.qp.reset()
+        self.model = None
+
+
+@dataclass
+class _NLPProblem:
+    """A CasADi ``nlpsol`` built for ``M`` opponents, with its warm start."""
+
+    M: int
+    solver: object = None
+    lbg: np.ndarray | None = None
+    ubg: np.ndarray | None = None
+    lbw: np.ndarray | None = None
+    ubw: np.ndarray | None = None
+    stage: int = 0
+    w0: np.ndarray | None = None
+    lam_g: np.ndarray | None = None
+
+    def reset(self) -> None:
+        """Forget the warm start."""
+        self.w0 = None
+        self.lam_g = None

@@ -13,7 +13,9 @@ one QP, eq. (7), over the planner horizon ``N_p``:
   x_{k-1}||_R1^2 + ||u_k - u_{k-1}||_R2^2``;
 * constraints: the model, ``x_0`` = the measured state (never bounded), input bounds,
   ``0 <= v_x <= min(vx_max, v_x,T(s_ck) + vx_cap_margin)`` (the time-optimal lap's speed:
-  the LTI model knows no grip limit), soft ``|e_y| <= ey_limit`` and the linear separation of eq. (7):
+  the LTI model knows no grip limit), raised to the slowest speed the car can brake to by
+  step ``k`` where that is higher (so the QP is feasible whatever the measured speed), soft
+  ``|e_y| <= ey_limit`` and the linear separation of eq. (7):
   whenever the guess overlaps opponent ``i`` longitudinally at step ``k``
   (``|s_ck - s_i(t + k dt)| < l + epsilon``, ``s`` differences on the lap circle), the ego
   stays on *the region's side* of that opponent, ``e_y,k >= e_y,i + d + epsilon`` for the
@@ -180,8 +182,9 @@ class PlannerResult(SolveResult):
         :func:`racepaper.planning.geometry.region_references` plus ``key`` (the bounding
         opponents' ids), ``success``, ``status``, ``feasible``, ``max_slack`` [m], ``x``
         ((N+1, 6), cumulative ``s``), ``u`` ((N, 2)), ``qp_ms``, ``n_inside`` (steps with
-        ``h < 0``) and ``J_s``; ``max_slack`` is the largest separation or track-bound
-        slack [m], and a candidate is ``feasible`` when it is below ``infeasible_tol``.
+        ``h < 0``) and ``J_s``; ``max_slack`` is the largest separation slack or track-bound
+        slack beyond the car's current excursion past ``ey_limit`` [m], and a candidate is
+        ``feasible`` when it is below ``infeasible_tol``.
     selected : int
         Index into ``candidates`` of the chosen one (-1: none usable).
     region : int
@@ -391,12 +394,12 @@ class TrajectoryPlanner:
 
     # ------------------------------------------------------------------ one step
     def _opponents(self, x, opps, ids):
-        """The (at most M) opponents in range nearest the ego, brought next to its ``s``."""
+        """The opponents in range, brought next to the ego's ``s`` (at most ``M_max``)."""
         o = np.asarray(opps, dtype=float).reshape(-1, 3)
         ids = np.arange(len(o)) if ids is None else np.asarray(ids)
         if len(o) > self.M_max:
-            keep = np.argsort(np.abs(self.track.signed_ds(o[:, 0], x[4])))[:self.M_max]
-            o, ids = o[keep], ids[keep]
+            raise ValueError(f"{len(o)} opponents in range, but the planner is built for at most "
+                             f"{self.M_max} (PlannerParams.max_opponents)")
         o = o.copy()
         o[:, 0] = x[4] + self.track.signed_ds(o[:, 0], x[4])
         return o, ids
@@ -417,9 +420,11 @@ class TrajectoryPlanner:
                 "overlap": np.abs(s_guess[:, None] - s_opp) < veh.length + p.separation_margin,
                 "sep": veh.width + p.separation_margin,
                 "c": self.model.C[None, :] + kap[:, None] * self.model.E[None, :],   # (N, 6)
-                "vx_cap": np.minimum(np.maximum(cap, reach), min(p.vx_max, self.limits.vx_max))}
+                # never below the slowest speed the car can reach: a measured speed above
+                # vx_max (m_shape's straights: 5.5 m/s) must not make the QP infeasible
+                "vx_cap": np.maximum(np.minimum(cap, min(p.vx_max, self.limits.vx_max)), reach)}
 
-    def plan(self, x, opps, ids=None, u_prev=None) -> PlannerResult:
+    def plan(self, x, opps, ids=None, u_prev=None, others=None) -> PlannerResult:
         """Plan from ego state ``x`` around the opponents ``opps`` (rows ``s, e_y, v_x``).
 
         Parameters
@@ -427,27 +432,49 @@ class TrajectoryPlanner:
         x : array_like, shape (6,)
             Ego state (``s`` cumulative).
         opps : array_like, shape (n, 3)
-            The opponents in range at the current time (``s`` cumulative or wrapped).
+            The opponents in range at the current time (``s`` cumulative or wrapped): they
+            make the homotopy regions.
         ids : array_like of int, optional
             Stable identities of those opponents (for the switching penalty); default
             ``0..n-1``.
         u_prev : array_like, shape (2,), optional
             The input applied at the last step (for the input-rate cost).
+        others : array_like, shape (m, 3), optional
+            Cars that are not in range but near (e.g. just passed, less than the barrier
+            radius behind): they make no region, but every region's QP keeps the ego on the
+            side of each it is on now while the constant-speed guess overlaps it
+            longitudinally (the same separation rows), and the selection counts the steps
+            inside its ellipse.  Without them a region may cut across the nose of a car just
+            behind (measured on m_shape_icra2022: 4 of 14 collision races, the ego crossing
+            in front of a car 0.4 m behind at a heading of 1.1 rad).
 
         Returns
         -------
         PlannerResult
+
+        Raises
+        ------
+        ValueError
+            More than ``max_opponents`` cars (in range and others together).
         """
         t_wall = time.perf_counter()
         veh = self.vehicle
         x = np.asarray(x, dtype=float)
         o, ids = self._opponents(x, opps, ids)
         n = len(o)
+        oth = np.zeros((0, 3)) if others is None else self._opponents(x, others, None)[0]
+        if n + len(oth) > self.M_max:
+            raise ValueError(f"{n} opponents in range and {len(oth)} others near, but the "
+                             f"planner is built for at most {self.M_max} "
+                             "(PlannerParams.max_opponents)")
         p, N = self.params, self.N
         s0 = float(x[4])
         refs = region_references(s0, float(x[5]), float(x[0]), o, self.time_optimal.ey_at,
                                  self.track, p, width=veh.width)
-        hz = self._horizon(x, o)
+        o_all = np.vstack([o, oth])
+        # the side of each other car the ego is on now (True: above it)
+        above_other = x[5] >= oth[:, 1]
+        hz = self._horizon(x, o_all)
         ey_T, s_opp, overlap, sep, c = (hz[key] for key in ("ey_T", "s_opp", "overlap", "sep",
                                                               "c"))
         # separation rows exist only for the opponents the ego overlaps at some step of the
@@ -486,6 +513,7 @@ class TrajectoryPlanner:
             ref["corridor"] = (float(lo_c), float(hi_c))
             ref["open"] = bool(hi_c >= lo_c)
         ey0 = float(x[5])
+        excursion = max(abs(ey0) - p.ey_limit, 0.0)
         if p.single_region and len(refs) > 1:
             dist = [_corridor_distance(r_, ey0) + (0.0 if r_["open"] else 10.0) for r_ in refs]
             refs = [refs[int(np.argmin(dist))]]
@@ -503,13 +531,14 @@ class TrajectoryPlanner:
             lo, hi = lo_base.copy(), hi_base.copy()
             # region j lies below the opponents sorted before it, above the others
             above_set = set(order[:j].tolist())
-            for i in range(n):
+            for i in range(len(o_all)):
                 act = np.flatnonzero(overlap[:, i])
                 rows = act * M + slot[i]
-                if i in above_set:
-                    hi[r["sep_hi"] + rows] = o[i, 1] - sep
+                below = i in above_set if i < n else not above_other[i - n]
+                if below:
+                    hi[r["sep_hi"] + rows] = o_all[i, 1] - sep
                 else:
-                    lo[r["sep_lo"] + rows] = o[i, 1] + sep
+                    lo[r["sep_lo"] + rows] = o_all[i, 1] + sep
             return j, q, lo, hi
 
         def solve(idx):
@@ -542,10 +571,12 @@ class TrajectoryPlanner:
                 X = np.vstack([xr, z[:NX * N].reshape(N, NX)])
                 X[:, 4] += s0
                 U = z[self._iu:self._iu + NU * N].reshape(N, NU)
+                # separation slack, and the track-bound slack beyond the excursion the car
+                # already has (a car 5 cm past ey_limit needs 5 cm of slack on any plan)
                 slack = float(max(np.max(z[self._isg:self._ie], initial=0.0),
-                                  np.max(z[self._ie:], initial=0.0)))   # separation, track
+                                  np.max(z[self._ie:], initial=0.0) - excursion))
                 ds = s_opp - X[1:, 4:5]
-                dey = o[None, :, 1] - X[1:, 5:6]
+                dey = o_all[None, :, 1] - X[1:, 5:6]
                 n_inside = int(np.sum(ds ** 2 + dey ** 2 - r2 < 0.0))
                 J = (-p.K_s * (X[-1, 4] - s0) + p.K_h * n_inside
                      + (p.switch_penalty if (self.last_key is not None and key != self.last_key)
