@@ -1,23 +1,26 @@
 """The racing strategy of the paper (Sec. III-A, Fig. 2): LMPC alone, planner + MPC-CBF near others.
 
-At every control step the opponents in the overtaking range (eq. (5)) are found.  With none,
-the Learning MPC drives on the offline data (mode ``"lmpc"``).  With at least one, the
-overtaking planner (n+1 region QPs and the selection, :class:`racepaper.planning.trajectory.
-TrajectoryPlanner`) plans around them and the MPC-DCBF (:class:`racepaper.controllers.mpc_cbf.
-MPCCBF`) tracks the selected trajectory with a barrier for each (mode ``"overtake"``); after
-the last one has left the range the LMPC takes over again from the stored lap nearest the car.
+At every control step the opponents in the overtaking range (eq. (5)) are found, together
+with any opponent ahead that is nearer than the ego's stopping distance to it
+(:attr:`RacingStrategy.engage_at_stopping_distance`; at 5 m/s the range of eq. (5) is shorter
+than the 12.5 m the car needs to brake).  With none, the Learning MPC drives on the offline
+data (mode ``"lmpc"``).  With at least one, the overtaking planner (n+1 region QPs and the
+selection, :class:`racepaper.planning.trajectory.TrajectoryPlanner`) plans around them, keeping
+the ego on its side of the other cars near it (within :attr:`RacingStrategy.barrier_radius`,
+e.g. just passed), and the MPC-DCBF (:class:`racepaper.controllers.mpc_cbf.MPCCBF`) tracks the
+selected trajectory with a barrier for each of those cars (mode ``"overtake"``); after the last
+one has left the range the LMPC takes over again from the stored lap nearest the car.
 
 When no candidate is both feasible and in an open corridor (the opponents leave no gap the
 car fits through), the ego *follows* (mode ``"follow"``): the controller tracks the lane it is
-in at the speed of the opponent ahead, closing the gap gently, under its barriers, until the
-planner finds an open corridor.  Unless following can no longer stop in time: when the ego's
-braking distance to the opponent ahead in its lane exceeds the gap, it commits to the
-selected candidate if that corridor is open and nearly feasible
-(:attr:`RacingStrategy.commit_slack`; measured on Table III without -> with it: collision races
-3 -> 2 of 1,200 and success 0.674 -> 0.686 on the earlier LMPC data; 1 -> 2 and 0.669 -> 0.688,
-departures 11 -> 7, deadlocks 34 -> 28 on the current data).  After the last opponent has left
-the range the planner keeps driving (mode ``"overtake"``, no opponent: one reference back to
-the time-optimal lap) until the car is near the racing line again
+in behind the nearest opponent ahead in that lane, at its speed along ``s``, closing the gap
+gently and never faster than it can still brake within it, under its barriers, until the
+planner finds an open corridor.  Unless following does not help: when no car ahead is in the
+ego's lane (following would brake it beside the cars it is passing), or when its braking
+distance to the one ahead in its lane exceeds the gap, it commits to the selected candidate if
+that corridor is open and nearly feasible (:attr:`RacingStrategy.commit_slack`).  After the
+last opponent has left the range the planner keeps driving (mode ``"overtake"``, no opponent:
+one reference back to the time-optimal lap) until the car is near the racing line again
 (:attr:`RacingStrategy.rejoin_ey`), then the LMPC takes over; the paper has no such case
 because it never met it, but without it the ego weaves between closed corridors (measured:
 collisions on 2 of 30 safety scenarios).
@@ -68,9 +71,13 @@ class RacingStrategy:
         self.lmpc = lmpc
         self.planner = planner
         self.controller = controller
+        self.max_opponents = min(int(planner.M_max), int(controller.max_opponents))
+        """Most opponents a race may have: every one may be in range at once, and each one
+        is planned around and guarded (:func:`racepaper.sim.run_closed_loop` refuses more)."""
         self.barrier_radius = 1.5
         """[m] Opponents within this ``|ds|`` get a barrier in the MPC-CBF even when they are
-        not in the overtaking range (e.g. just passed, behind the ego)."""
+        not in the overtaking range (e.g. just passed, behind the ego), and the planner keeps
+        the ego on its side of them (``TrajectoryPlanner.plan(others=...)``)."""
         self.rejoin_ey = 0.25
         """[m] After the last opponent has left the range, the planner (with no opponent: one
         Bezier back to the time-optimal lap) keeps driving until ``|e_y - e_y,T| <= rejoin_ey``
@@ -85,10 +92,25 @@ class RacingStrategy:
         it: the selected candidate is then tracked instead, if its corridor is open and its
         separation slack is at most this (a pass that is nearly feasible).  None: always
         follow."""
+        self.plan_around_others = True
+        """The planner keeps the ego on its side of the cars out of range but within
+        :attr:`barrier_radius` (``TrajectoryPlanner.plan(others=...)``).  False: the paper's
+        planner, which sees only the cars in range (measured on m_shape_icra2022: it cut
+        across the nose of a car just behind in 4 of 14 collision races)."""
+        self.engage_at_stopping_distance = True
+        """Plan around an opponent ahead as soon as the ego's stopping distance to it
+        (:meth:`_within_stopping_distance`) reaches it, even before it is in the overtaking
+        range of eq. (5) (``1.8 + 0.5 |dv|`` m ahead, 4.3 m at 5 m/s against a braking
+        distance of 12.5 m at the car's 1 m/s^2).  The paper's range stays the definition of
+        an overtake's start (:mod:`racepaper.passing`).  Measured on m_shape_icra2022, where
+        the ego reaches slow cars at 5.2-5.5 m/s at the end of the start straight: without it
+        7 of 1,200 Table III races collided there, unable to stop behind cars it met too late;
+        False: the paper's strategy."""
         self.record = False
         """When True, every overtaking step appends a dict ``t, x, opponents, in_range,
-        u_prev, mode, planner, controller`` (the :class:`PlannerResult` with every candidate, and the MPC-CBF's
-        :class:`SolveResult`) to :attr:`records`, for figures."""
+        others, u_prev, mode, planner, controller`` (the :class:`PlannerResult` with every
+        candidate, and the MPC-CBF's :class:`SolveResult`) to :attr:`records`, for
+        figures."""
         self.records: list[dict] = []
         self.reset()
 
@@ -123,7 +145,12 @@ class RacingStrategy:
         return xr, np.zeros((N, NU))
 
     def _must_commit(self, x, near, pr) -> bool:
-        """Following cannot stop in time and the selected pass is open and nearly feasible."""
+        """The selected pass is open and nearly feasible, and following would not help:
+        no car ahead is in the ego's lane (following would only brake it beside the cars
+        it is passing: measured on m_shape_icra2022, Table III case 507, a pass on the
+        outside of a curve needed 0.05-0.16 m of slack at some steps, each of which braked
+        the ego alongside the car it then yawed into), or the ego cannot stop behind the one
+        ahead in its lane any more."""
         if self.commit_slack is None or pr.selected < 0 or not pr.open:
             return False
         if pr.candidates[pr.selected]["max_slack"] > self.commit_slack:
@@ -133,29 +160,68 @@ class RacingStrategy:
         beside = veh.width + self.planner.params.separation_margin
         lane = (ds > 0) & (np.abs(near[:, 1] - x[5]) < beside)
         if not lane.any():
-            return False
-        gap = float(np.min(ds[lane])) - veh.length
-        v_rel = max(float(x[0]) - float(near[lane][np.argmin(ds[lane]), 2]), 0.0)
+            return True
+        j = np.flatnonzero(lane)[int(np.argmin(ds[lane]))]
+        gap = self._metric_gap(x, near[j], ds[j]) - veh.length
+        v_rel = max(float(x[0]) - float(near[j, 2]), 0.0)
         return v_rel ** 2 / (2.0 * abs(self.planner.limits.a_min)) > gap
 
+    def _within_stopping_distance(self, x, opps) -> np.ndarray:
+        """Opponents ahead closer than the ego's stopping distance to their speed plus one
+        step and the follow gap: ``ds <= v_rel^2 / (2 |a_min|) + v_rel dt + l + margin``."""
+        ds = np.asarray(self.track.signed_ds(opps[:, 0], x[4]), dtype=float)
+        v_rel = np.maximum(float(x[0]) - opps[:, 2], 0.0)
+        need = (v_rel ** 2 / (2.0 * abs(self.planner.limits.a_min)) + v_rel * self.controller.dt
+                + self.controller.vehicle.length + self.planner.params.separation_margin)
+        return (ds > 0.0) & (ds <= need)
+
+    def _metric_gap(self, x, opp, ds: float) -> float:
+        """Centre distance [m] to an opponent ``ds`` ahead along ``s``: the arc length at the
+        cars' mean offset, ``ds (1 - kappa e_y)`` (on the inside of l_shape's hairpin 0.64 m
+        of ``s`` are 0.38 m: a follow gap in ``s`` drove into the car ahead there)."""
+        s_mid = float(x[4]) + 0.5 * float(ds)
+        ey_mid = 0.5 * (float(x[5]) + float(opp[1]))
+        return float(ds) * (1.0 - float(self.track.curvature(s_mid)) * ey_mid)
+
     def _follow_reference(self, x, near):
-        """Stay in the lane behind the opponents ahead: their speed, gap closing gently."""
+        """Stay in the lane behind the opponent ahead in it: its speed along ``s``, the gap
+        closing gently to ``l + separation_margin``.
+
+        The opponent followed is the nearest ahead *in the ego's lane* (``|de_y| < d +
+        separation_margin``); with none there the ego keeps its lane at the time-optimal
+        speed (the barriers guard the cars in the other lanes).  Following the nearest ahead
+        whatever its lane braked the ego hard beside cars it was passing (measured on
+        m_shape_icra2022, Table III cases 1089 and 507: from 4.8 to 1.2 m/s alongside a car,
+        yawing into it)."""
         N = self.controller.N
         dt = self.controller.dt
         veh = self.controller.vehicle
         ds = np.asarray(self.track.signed_ds(near[:, 0], x[4]), dtype=float)
         ahead = ds > 0
-        v_ff = float(self.planner.time_optimal.vx_at(x[4]))
+        ahead = ahead & (np.abs(near[:, 1] - x[5]) < veh.width
+                         + self.planner.params.separation_margin)
+        # speeds along s (an opponent's v_x is its ds/dt) and the body speed that gives them
+        # in the ego's lane: ds/dt = v_x / (1 - kappa e_y) (on the inside of a curve the same
+        # body speed covers more s: matching body speeds crept up on the car ahead there)
+        def body_speed(s):
+            return 1.0 - np.asarray(self.track.curvature(s), dtype=float) * x[5]
+
+        v_ff = float(self.planner.time_optimal.vx_at(x[4])) / float(body_speed(x[4]))
         if ahead.any():
             j = int(np.argmin(np.where(ahead, ds, np.inf)))
-            gap = ds[j] - veh.length - self.planner.params.separation_margin
-            v = float(np.clip(near[j, 2] + 0.8 * gap, 0.0, v_ff))
+            gap = self._metric_gap(x, near[j], ds[j]) - veh.length \
+                - self.planner.params.separation_margin
+            # close the gap gently (0.8 1/s), never faster than the ego can still brake to
+            # the opponent's speed within it (a far gap at 5 m/s asks for 4 m/s^2 otherwise)
+            closing = 0.8 * gap if gap <= 0 else min(
+                0.8 * gap, float(np.sqrt(2.0 * abs(self.planner.limits.a_min) * gap)))
+            v = float(np.clip(near[j, 2] + closing, 0.0, v_ff))
         else:
             v = v_ff
         k = np.arange(N + 1)
         xr = np.zeros((N + 1, x.size))
-        xr[:, 0] = v
         xr[:, 4] = x[4] + v * dt * k
+        xr[:, 0] = v * body_speed(xr[:, 4])
         xr[:, 5] = x[5]
         xr[0] = x
         return xr, np.zeros((N, NU))
@@ -180,6 +246,8 @@ class RacingStrategy:
         x = np.asarray(state.x, dtype=float)
         opps = state.opponents_at(0)
         in_range = self.planner.in_range(x, opps) if len(opps) else np.zeros(0, dtype=bool)
+        if len(opps) and self.engage_at_stopping_distance:
+            in_range = in_range | self._within_stopping_distance(x, opps)
         rejoining = False
         if not in_range.any() and self.mode != "lmpc":
             # back to the LMPC only once the car is near the time-optimal lap again: handing it
@@ -213,7 +281,10 @@ class RacingStrategy:
         u_prev = self._u_last.copy()
         if not self.use_planner:
             return self._control_without_planner(state, x, guarded, ids, u_prev)
-        pr = self.planner.plan(x, near, ids=ids, u_prev=u_prev)
+        # the planner keeps the ego on its side of the guarded cars out of range too
+        others = opps[~in_range & (close <= self.barrier_radius)] if self.plan_around_others \
+            else opps[:0]
+        pr = self.planner.plan(x, near, ids=ids, u_prev=u_prev, others=others)
         mode = "overtake"
         if pr.success and (pr.usable or self._must_commit(x, near, pr)):
             self._plan = (pr.x, pr.u)
@@ -232,8 +303,8 @@ class RacingStrategy:
         self._u_last = u
         if self.record:
             self.records.append({"t": state.t, "x": x.copy(), "opponents": opps.copy(),
-                                 "in_range": ids, "u_prev": u_prev, "mode": mode,
-                                 "planner": pr, "controller": res})
+                                 "in_range": ids, "others": others, "u_prev": u_prev,
+                                 "mode": mode, "planner": pr, "controller": res})
         ok = bool(res.success and pr.success)
         return ControlAction(
             u=u, mode=mode, solve_ms=pr.wall_ms + 1e3 * res.solve_time,
@@ -242,12 +313,16 @@ class RacingStrategy:
             info={"planner": pr, "controller": res, "fallback": kind, "in_range": ids})
 
 
-#: Strategy variants for the ablation table: name -> (use the planner, PlannerParams changes).
+#: Strategy variants for the ablation table: name -> (use the planner, PlannerParams changes,
+#: RacingStrategy attribute changes).  ``paper_range``: the paper's engagement, the planner
+#: started by the range of eq. (5) only and seeing only the cars in it.
 VARIANTS = {
-    "full": (True, {}),
-    "mpc_cbf_only": (False, {}),
-    "single_region": (True, {"single_region": True}),
-    "no_switch_penalty": (True, {"switch_penalty": 0.0}),
+    "full": (True, {}, {}),
+    "mpc_cbf_only": (False, {}, {}),
+    "single_region": (True, {"single_region": True}, {}),
+    "no_switch_penalty": (True, {"switch_penalty": 0.0}, {}),
+    "paper_range": (True, {}, {"engage_at_stopping_distance": False,
+                               "plan_around_others": False}),
 }
 
 
@@ -268,13 +343,14 @@ def make_racer(track, data, config=None, planner_params=None, cbf_params=None,
     model : racepaper.dynamics.VehicleModel, optional
         The one vehicle model to share.
     variant : str
-        One of :data:`VARIANTS`: ``"full"`` (the paper's strategy), ``"mpc_cbf_only"``,
-        ``"single_region"``, ``"no_switch_penalty"`` (ablations).
+        One of :data:`VARIANTS`: ``"full"`` (the paper's strategy with our safety rules),
+        ``"mpc_cbf_only"``, ``"single_region"``, ``"no_switch_penalty"``, ``"paper_range"``
+        (ablations).
     """
     from dataclasses import replace
     if variant not in VARIANTS:
         raise ValueError(f"unknown variant {variant!r}; expected one of {', '.join(VARIANTS)}")
-    use_planner, changes = VARIANTS[variant]
+    use_planner, changes, strategy_changes = VARIANTS[variant]
     from .dynamics import VehicleModel
     from .offline import lmpc_from_data
     from .params import Config, PlannerParams
@@ -287,5 +363,8 @@ def make_racer(track, data, config=None, planner_params=None, cbf_params=None,
     pp = replace(planner_params or PlannerParams(), **changes)
     planner = TrajectoryPlanner(track, lti, to, pp, config.limits, config.vehicle)
     ctrl = MPCCBF(track, cbf_params, config.limits, model, config.vehicle)
-    return RacingStrategy(track, lmpc, planner, ctrl, use_planner=use_planner)
+    racer = RacingStrategy(track, lmpc, planner, ctrl, use_planner=use_planner)
+    for name, value in strategy_changes.items():
+        setattr(racer, name, value)
+    return racer
 
