@@ -21,7 +21,7 @@ STAMP := $(VENV)/.installed
 SETUPTOOLS_PIN := $(shell grep -E '^setuptools==' environment.txt 2>/dev/null)
 
 # Stage 1, `make data`: offline LMPC laps per track, written by notebooks/00_offline_lmpc.ipynb.
-TRACKS := l_shape m_shape goggle ellipse
+TRACKS := l_shape m_shape goggle ellipse m_shape_icra2022
 N_LMPC_LAPS_full := 15
 N_LMPC_LAPS_smoke := 4
 # The LMPC data's profile; the smoke campaigns of `make test` race on the full data.
@@ -32,7 +32,14 @@ DATA_FILES := $(TRACKS:%=data/%/laps.csv)
 
 # Stage 2, `make campaigns`: the Monte Carlo campaigns of Tables II, III and the ablations, one
 # papermill run of notebooks/04_campaign.ipynb each (per-case rows; cached per case, resumable).
-CAMPAIGNS := table2 table3 ablation_mpc_cbf_only ablation_single_region ablation_no_switch_penalty
+# Tables II and III run on both configurations: the paper's track (m_shape as it was when the
+# paper was written, racepaper.track.PAPER_TRACK) and l_shape; the ablations on the paper's.
+PAPER_TRACK := m_shape_icra2022
+TABLE_TRACKS := m_shape_icra2022 l_shape
+ABLATIONS := ablation_mpc_cbf_only ablation_single_region ablation_no_switch_penalty \
+             ablation_paper_range
+# <track>/<campaign>: one per-case CSV each
+CAMPAIGN_RUNS := $(foreach t,$(TABLE_TRACKS),$(t)/table2 $(t)/table3) $(ABLATIONS:%=$(PAPER_TRACK)/%)
 PER_CELL_table2_full := 100
 PER_CELL_table2_smoke := 2
 PER_CELL_table3_full := 100
@@ -46,7 +53,7 @@ SEED_ablation := 2023
 kind = $(if $(filter ablation_%,$(1)),ablation,$(1))
 CAMPAIGN_DIR := $(BUILD)/$(PROFILE)/campaigns
 CACHE_DIR := $(BUILD)/$(PROFILE)/cache
-CAMPAIGN_FILES := $(CAMPAIGNS:%=$(CAMPAIGN_DIR)/%.csv)
+CAMPAIGN_FILES := $(CAMPAIGN_RUNS:%=$(CAMPAIGN_DIR)/%.csv)
 # Optional Dask scheduler for the campaigns (also read from RACEPAPER_DASK_SCHEDULER).
 SCHEDULER ?=
 # Stage 3, `make tables`: full tables into tables/, the smoke profile's into build/smoke/tables.
@@ -105,15 +112,20 @@ data/%/laps.csv: notebooks/00_offline_lmpc.ipynb $(STAMP) $(PACKAGE_SOURCES) $(D
 
 campaigns: $(CAMPAIGN_FILES) ## race the Monte Carlo campaigns (PROFILE=full: 100 per cell; SCHEDULER=dask address)
 
-# One recipe per campaign, each writing only its own CSV, cache folder and executed copy: -j2 safe.
-$(CAMPAIGN_DIR)/%.csv: notebooks/04_campaign.ipynb $(STAMP) $(PACKAGE_SOURCES) data/l_shape/laps.csv
-	@if [ -z "$(PER_CELL_$(call kind,$*)_$(PROFILE))" ]; then echo "unknown PROFILE=$(PROFILE) (use full or smoke)"; exit 2; fi
-	@mkdir -p $(BUILD)/$(PROFILE)/notebooks $(CAMPAIGN_DIR)
+# One recipe per <track>/<campaign>, each writing only its own CSV, cache folder and executed
+# copy: -j2 safe.  $* is "<track>/<campaign>".
+run_track = $(patsubst %/,%,$(dir $(1)))
+run_name = $(notdir $(1))
+$(CAMPAIGN_DIR)/%.csv: notebooks/04_campaign.ipynb $(STAMP) $(PACKAGE_SOURCES) $(DATA_FILES)
+	@if [ -z "$(PER_CELL_$(call kind,$(call run_name,$*))_$(PROFILE))" ]; then echo "unknown PROFILE=$(PROFILE) (use full or smoke)"; exit 2; fi
+	@mkdir -p $(BUILD)/$(PROFILE)/notebooks $(CAMPAIGN_DIR)/$(call run_track,$*)
 	$(VENV)/bin/papermill -k racepaper --cwd notebooks --execution-timeout 7200 \
-		-p campaign $* -p per_cell $(PER_CELL_$(call kind,$*)_$(PROFILE)) \
-		-p seed $(SEED_$(call kind,$*)) -p profile $(PROFILE) \
-		-p out_dir ../$(CAMPAIGN_DIR) -p cache_dir ../$(CACHE_DIR) -p scheduler "$(SCHEDULER)" \
-		$< $(BUILD)/$(PROFILE)/notebooks/04_campaign_$*.ipynb
+		-p campaign $(call run_name,$*) -p track_name $(call run_track,$*) \
+		-p per_cell $(PER_CELL_$(call kind,$(call run_name,$*))_$(PROFILE)) \
+		-p seed $(SEED_$(call kind,$(call run_name,$*))) -p profile $(PROFILE) \
+		-p out_dir ../$(CAMPAIGN_DIR)/$(call run_track,$*) \
+		-p cache_dir ../$(CACHE_DIR)/$(call run_track,$*) -p scheduler "$(SCHEDULER)" \
+		$< $(BUILD)/$(PROFILE)/notebooks/04_campaign_$(subst /,_,$*).ipynb
 
 tables: $(TABLE_STAMP) ## write Tables I-III, solve times, ablation (csv, md, tex) from the campaigns
 

@@ -23,7 +23,8 @@ needs_data = pytest.mark.skipif(not (DATA / "l_shape" / "laps.csv").is_file(),
 
 
 def _cases():
-    return table3_cases(1, seed=11, counts=(1,))          # 4 one-opponent cases, one per bin
+    # 4 one-opponent cases on l_shape, one per bin
+    return table3_cases(1, seed=11, counts=(1,), track="l_shape", data_dir=DATA)
 
 
 def _det(table):
@@ -41,23 +42,53 @@ def _det(table):
 ])
 def test_bad_input_stops_with_one_clear_message(kwargs, match):
     with pytest.raises(ValueError, match=match):
-        table3_cases(**kwargs)
+        table3_cases(**dict(dict(data_dir=DATA), **kwargs))
 
 
+@needs_data
 def test_cases_are_seeded_per_cell():
-    a, b = table3_cases(2, seed=5), table3_cases(3, seed=5)
-    assert a == table3_cases(2, seed=5)
+    a, b = (table3_cases(n, seed=5, track="l_shape", data_dir=DATA) for n in (2, 3))
+    assert a == table3_cases(2, seed=5, track="l_shape", data_dir=DATA)
     assert [c.opponents for c in a[:2]] == [c.opponents for c in b[:2]]   # first of cell 0
     assert a[2].opponents == b[3].opponents                                 # first of cell 1
     assert all(c.speed_bin[0] <= o[2] <= c.speed_bin[1] for c in b for o in c.opponents)
-    t2 = table2_cases(3, seed=5)
+    t2 = table2_cases(3, seed=5, track="l_shape", data_dir=DATA)
     assert all(10 <= o[0] <= 30 and c.stop == "overtake" for c in t2 for o in c.opponents)
+    # the paper's track is the default
+    assert {c.track for c in table3_cases(1, seed=5, data_dir=DATA)} == {"m_shape_icra2022"}
+
+
+@needs_data
+def test_drawn_cases_are_physically_possible_and_count_their_redraws():
+    """No two cars' rectangles overlap at the start or at any 0.1 s step up to 1.5 minimum lap
+    times, driving as drawn; the redraws are counted (slow, crowded cells need some)."""
+    from racepaper.experiments import first_overlap
+    from racepaper.offline import load_offline
+    from racepaper.sim import Opponent
+    from racepaper.track import Track
+
+    redraws = 0
+    for name in ("l_shape", "m_shape_icra2022"):
+        track = Track.from_name(name)
+        horizon = 1.5 * load_offline(DATA, name).min_lap_time
+        cases = table3_cases(10, seed=2024, counts=(3,), bins=[(0.0, 0.4), (0.4, 0.8)],
+                             track=name, data_dir=DATA)
+        redraws += sum(c.redraws for c in cases)
+        for c in cases:
+            opp = [Opponent(*o) for o in c.opponents]
+            assert first_overlap(opp, track, horizon) is None, c
+            assert c.scenario().redraws == c.redraws
+    assert redraws > 0
 
 
 def test_missing_data_names_make_data_and_writes_nothing(tmp_path):
     with pytest.raises(FileNotFoundError, match="make data"):
-        run_campaign(_cases(), tmp_path / "nodata", cache_dir=tmp_path / "cache", workers=1,
-                     progress=False)
+        table3_cases(1, seed=11, counts=(1,), track="l_shape", data_dir=tmp_path / "nodata")
+    cases = _cases() if (DATA / "l_shape" / "laps.csv").is_file() else []
+    if cases:
+        with pytest.raises(FileNotFoundError, match="make data"):
+            run_campaign(cases, tmp_path / "nodata", cache_dir=tmp_path / "cache", workers=1,
+                         progress=False)
     assert not (tmp_path / "cache").exists()
 
 
@@ -106,7 +137,7 @@ def test_dask_cluster_gives_the_same_table(serial):
 _SCRIPT = """
 import sys
 from racepaper.campaign import run_campaign, table3_cases
-cases = table3_cases(2, seed=11, counts=(1,))
+cases = table3_cases(2, seed=11, counts=(1,), track="l_shape", data_dir=sys.argv[1])
 run_campaign(cases, sys.argv[1], cache_dir=sys.argv[2], workers=1, progress=False)
 """
 
@@ -127,7 +158,7 @@ def test_killed_campaign_resumes_without_loss_duplicate_or_recompute(tmp_path):
         proc.wait()
     before = {p.name: p.read_bytes() for p in cache.glob("*.json")}
     assert 3 <= len(before) < 8
-    cases = table3_cases(2, seed=11, counts=(1,))
+    cases = table3_cases(2, seed=11, counts=(1,), track="l_shape", data_dir=DATA)
     res = run_campaign(cases, DATA, cache_dir=cache, workers=1, progress=False)
     assert res.n_cached == len(before) and res.n_computed == 8 - len(before)
     assert {p.name: p.read_bytes() for p in cache.glob("*.json") if p.name in before} == before
@@ -150,6 +181,7 @@ def test_campaign_notebook_rejects_bad_input_before_writing(tmp_path, params, ma
     with pytest.raises(papermill.PapermillExecutionError, match=match):
         run_notebook("04_campaign", tmp_path, timeout=300,
                      **dict(dict(campaign="table3", per_cell=1, out_dir=str(out),
+                                 track_name="l_shape",
                                  cache_dir=str(tmp_path / "cache"), profile="smoke",
                                  data_dir=str(DATA)), **params))
     assert not out.exists() and not (tmp_path / "cache").exists()

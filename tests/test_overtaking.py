@@ -212,9 +212,15 @@ def test_mpc_cbf_agrees_with_ipopt_and_keeps_the_barrier(track, cbf, s0, oey, ov
     opps = np.array([[s0 + 1.3, oey, ov]])
     ours = cbf.solve(x, xr, None, opps)
     ref = MPCCBF(track, MPCCBFParams(solver="ipopt", tol=1e-8)).solve(x, xr, None, opps)
-    assert ours.success and ref.success
+    sparse = MPCCBF(track, MPCCBFParams(qp_solver="osqp")).solve(x, xr, None, opps)
+    conv = MPCCBF(track, MPCCBFParams(max_iter=20, tol=1e-6)).solve(x, xr, None, opps)
+    assert ours.success and ref.success and sparse.success and conv.success
+    # the condensed QP on DAQP and the sparse one on OSQP (1e-4, polished): the same iterates
+    np.testing.assert_allclose(ours.u[0], sparse.u[0], atol=2e-3)
+    # 5 SQP iterations to a 1e-3 step: within 2e-2 of IPOPT; run to convergence: 2e-3
     assert abs(ours.u[0, 1] - ref.u[0, 1]) < 2e-3
-    assert abs(ours.u[0, 0] - ref.u[0, 0]) < 2e-2     # OSQP at 1e-4, polished
+    assert abs(ours.u[0, 0] - ref.u[0, 0]) < 2e-2
+    np.testing.assert_allclose(conv.u[0], ref.u[0], atol=2e-3)
     free = cbf.solve(x, xr, None, None)
     assert free.u[0, 0] > ours.u[0, 0] + 0.1            # the barrier changed the input
     assert ours.h.min() >= -5e-3                         # h >= 0 along the whole prediction
@@ -252,16 +258,79 @@ def test_barrier_sees_across_the_finish_line(track, planner, cbf):
     assert res.x[-1, 4] < free.x[-1, 4] - 0.1 or np.abs(res.x[-1, 5] - x[5]).max() > 0.2
 
 
-def test_scenarios_are_seeded_and_valid():
-    a, b = safety_scenarios(2), safety_scenarios(2)
+def _safety(track, data, n=2):
+    return safety_scenarios(track, 1.5 * data.min_lap_time, n)
+
+
+def test_scenarios_are_seeded_and_valid(track, data):
+    a, b = _safety(track, data), _safety(track, data)
     assert a == b and len(a) == 6
     for sc in a:
         for o in sc.opponents:
             assert 5 <= o.s0 <= 15 and 0.2 <= o.vx <= 1.4 and abs(o.ey) <= 0.7
     with pytest.raises(ValueError, match="inverted"):
-        sample_scenario(np.random.default_rng(0), 1, speed=(1.0, 0.5))
+        sample_scenario(np.random.default_rng(0), 1, track, 5.0, speed=(1.0, 0.5))
     with pytest.raises(ValueError, match=">= 0"):
-        sample_scenario(np.random.default_rng(0), -1)
+        sample_scenario(np.random.default_rng(0), -1, track, 5.0)
+    with pytest.raises(ValueError, match="horizon"):
+        sample_scenario(np.random.default_rng(0), 1, track, float("nan"))
+
+
+def test_drawn_opponents_never_overlap_within_the_horizon(track):
+    """Two slow cars in one lane 1 m apart at different speeds meet within 7 s: such a draw is
+    rejected, and the count of rejected draws is recorded."""
+    from racepaper.experiments import first_overlap
+    from racepaper.sim import Opponent
+    behind, ahead = Opponent(6.0, 0.1, 0.4), Opponent(7.0, 0.15, 0.2)
+    hit = first_overlap([behind, ahead], track, horizon=7.2)
+    assert hit is not None and hit[1:] == (1, 0)
+    assert hit[0] == pytest.approx(3.0, abs=0.11)          # 0.6 m closed at 0.2 m/s
+    assert first_overlap([behind, ahead], track, horizon=2.5) is None
+    n_redrawn = 0
+    for i in range(40):
+        sc = sample_scenario(np.random.default_rng([7, i]), 3, track, 7.2, speed=(0.0, 0.4))
+        assert first_overlap(sc.opponents, track, 7.2) is None
+        n_redrawn += sc.redraws
+    assert n_redrawn > 0
+
+
+@pytest.mark.parametrize("layout, n", [("wall", 5), ("wall", 6), ("staggered", 5),
+                                       ("staggered", 6)])
+def test_crowds_of_five_and_six_cars_are_all_guarded(track, data, layout, n):
+    """No car is dropped: a wall across the track (no gap the ego fits through) and a
+    staggered crowd, 5 and 6 cars, all guarded at once by the MPC-CBF and planned around,
+    0 collisions.  (The problems for up to 6 opponents are built once, in the constructor.)"""
+    from racepaper.experiments import Scenario
+    from racepaper.sim import Opponent
+    if layout == "wall":
+        opps = [Opponent(6.0, float(e), 0.3) for e in np.linspace(-0.75, 0.75, n)]
+    else:
+        opps = [Opponent(5.0 + 0.5 * i, 0.6 if i % 2 else -0.6, 0.3) for i in range(n)]
+    racer = make_racer(track, data)
+    racer.record = True
+    res, m = run_scenario(racer, Scenario(seed=3, opponents=tuple(opps)), data, t_max=12.0)
+    assert m["collisions"] == 0 and res.status in ("ok", "timeout"), res.message
+    guarded = max(r["controller"].h.shape[1] for r in racer.records if "h" in r["controller"])
+    in_range = max(len(r["in_range"]) for r in racer.records)
+    assert guarded == n and in_range >= n - 1
+    if layout == "wall":                     # nowhere to go: it follows, it never passes
+        assert m["overtaken"] == 0 and (res.ego["mode"] == "follow").any()
+
+
+def test_more_opponents_than_the_maximum_are_refused(track, data):
+    from racepaper.experiments import Scenario
+    from racepaper.sim import Opponent
+    racer = make_racer(track, data)
+    assert racer.max_opponents == 6
+    opps = tuple(Opponent(5.0 + 0.5 * i, 0.6 if i % 2 else -0.6, 0.3) for i in range(7))
+    with pytest.raises(ValueError, match="7 opponents, but the controller handles at most 6"):
+        run_scenario(racer, Scenario(seed=3, opponents=opps), data)
+    x = racer.planner.time_optimal.state_at(4.0)
+    near = np.array([[x[4] + 0.5 + 0.3 * i, (-1) ** i * 0.6, 0.3] for i in range(7)])
+    with pytest.raises(ValueError, match="7 opponents in range"):
+        racer.planner.plan(x, near)
+    with pytest.raises(ValueError, match="7 opponents to guard"):
+        racer.controller.solve(x, np.repeat(x[None], 11, axis=0), None, near)
 
 
 @pytest.mark.slow
@@ -270,7 +339,7 @@ def test_reduced_safety_set_is_safe(track, data):
 
     The full 30-scenario set runs in ``make bench`` (``safety_set``)."""
     racer = make_racer(track, data)
-    for j, sc in enumerate(safety_scenarios(2)):
+    for j, sc in enumerate(_safety(track, data)):
         res, m = run_scenario(racer, sc, data, case=j)
         assert m["complete"], (sc, res.message)
         assert m["collisions"] == 0, sc
@@ -287,7 +356,7 @@ def test_reduced_safety_set_is_safe(track, data):
 @pytest.mark.slow
 def test_a_case_does_not_depend_on_what_ran_before(track, data):
     """Resetting the racer cold-starts every solver: same case -> same log, in any order."""
-    sc = safety_scenarios(2)
+    sc = _safety(track, data)
     racer = make_racer(track, data)
     alone, _ = run_scenario(racer, sc[3], data)
     run_scenario(racer, sc[4], data)
@@ -298,8 +367,9 @@ def test_a_case_does_not_depend_on_what_ran_before(track, data):
 
 def test_the_ego_commits_to_a_pass_it_can_no_longer_brake_out_of(track, data):
     """The commit rule: with the opponent ahead in the ego's lane closer than the ego's braking
-    distance v_rel^2 / (2 |a_min|), an open selected pass needing at most commit_slack is
-    tracked; otherwise, or with the rule off, the ego follows."""
+    distance v_rel^2 / (2 |a_min|), or with no opponent ahead in its lane at all, an open
+    selected pass needing at most commit_slack is tracked; otherwise, or with the rule off,
+    the ego follows."""
     from types import SimpleNamespace
 
     racer = make_racer(track, data)
@@ -321,6 +391,56 @@ def test_the_ego_commits_to_a_pass_it_can_no_longer_brake_out_of(track, data):
     assert not racer._must_commit(x, opp(0.5 * stop), plan(0.3))       # pass too infeasible
     assert not racer._must_commit(x, opp(0.5 * stop), plan(0.05, open_=False))
     assert not racer._must_commit(x, opp(0.5 * stop), plan(0.05, selected=-1))
-    assert not racer._must_commit(x, opp(0.5 * stop, ey=0.9), plan(0.05))   # other lane
+    assert racer._must_commit(x, opp(1.5 * stop, ey=0.9), plan(0.05))   # nobody in the lane
+    assert not racer._must_commit(x, opp(1.5 * stop, ey=0.9), plan(0.3))
     racer.commit_slack = None
     assert not racer._must_commit(x, opp(0.5 * stop), plan(0.05))      # rule off
+
+
+def test_a_region_never_cuts_across_the_nose_of_a_car_just_behind(track, planner):
+    """A car 0.45 m behind (out of the range of eq. (5), inside the barrier radius) at
+    e_y = 0 and the ego at e_y = 0.55: passing the car ahead on its right means crossing in
+    front of it.  Without ``others`` that candidate is feasible; with it, it needs slack."""
+    x = planner.time_optimal.state_at(13.0)          # on the straight
+    x[0], x[3], x[5] = 1.8, 0.0, 0.55
+    ahead = np.array([[x[4] + 1.1, 0.45, 1.2]])      # in range, in the ego's lane
+    behind = np.array([[x[4] - 0.45, 0.0, 1.5]])     # just behind, faster than the ego here
+    assert not planner.in_range(x, behind)[0]
+    alone = planner.plan(x, ahead)
+    right = [c for c in alone.candidates if c["below"] is None]   # the region below it
+    guarded = planner.plan(x, ahead, others=behind)
+    right_g = [c for c in guarded.candidates if c["below"] is None]
+    assert right[0]["success"] and right[0]["feasible"]
+    assert right_g[0]["success"] and not right_g[0]["feasible"]
+    assert right_g[0]["max_slack"] > 0.1
+    with pytest.raises(ValueError, match="others near"):
+        planner.plan(x, np.repeat(ahead, 4, axis=0), others=np.repeat(behind, 3, axis=0))
+
+
+def test_following_brakes_in_time_matches_speeds_along_s_and_picks_the_lane(track, data):
+    """The follow reference: the car followed is the nearest ahead in the ego's lane; the
+    target speed never exceeds what the ego can still brake down from within the gap; speeds
+    along s become body speeds by (1 - kappa e_y)."""
+    racer = make_racer(track, data)
+    a_min = abs(racer.planner.limits.a_min)
+    lane = racer.controller.vehicle.width + racer.planner.params.separation_margin
+    x = np.array([3.0, 0.0, 0.0, 0.0, 12.3, 0.1])    # l_shape's straight, 3 m/s
+    near = np.array([[x[4] + 1.0, x[5] + 0.6, 0.4],     # alongside-ish, other lane
+                     [x[4] + 4.2, x[5] + 0.05, 0.0]])   # stopped ahead, in the lane
+    assert abs(near[0, 1] - x[5]) > lane > abs(near[1, 1] - x[5])
+    xr, _ = racer._follow_reference(x, near)
+    gap = 4.2 - racer.controller.vehicle.length - racer.planner.params.separation_margin
+    v = np.sqrt(2 * a_min * gap)
+    assert v < 0.8 * gap and v < racer.planner.time_optimal.vx_at(x[4])
+    assert xr[1, 0] == pytest.approx(v, rel=1e-9)      # the lane car, braking-limited
+    # stopping distance: the far car is planned around though out of the range of eq. (5)
+    assert not racer.planner.in_range(x, near[1:])[0]
+    assert racer._within_stopping_distance(x, near[1:])[0]
+    assert not racer._within_stopping_distance(x, near[1:] + [[3.0, 0, 0]])[0]
+    # on the l_shape hairpin (kappa = 0.70 1/m), on its inside: s-speed -> body speed
+    x = np.array([1.0, 0.0, 0.0, 0.0, 10.0, 0.5])
+    xr, _ = racer._follow_reference(x, np.array([[x[4] + 3.0, 0.5, 1.0]]))
+    v_s = (xr[-1, 4] - xr[0, 4]) / (racer.controller.dt * (len(xr) - 1))
+    kappa = track.curvature(xr[1:, 4])
+    np.testing.assert_allclose(xr[1:, 0], v_s * (1 - kappa * 0.5), rtol=1e-9)
+    assert kappa[0] == pytest.approx(1 / 1.4324, rel=1e-3)

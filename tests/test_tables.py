@@ -37,7 +37,8 @@ def cases(cells, campaign="table3"):
                    "overtake_time_0": np.nan, "overtake_steps": 10, "follow_steps": 0,
                    "planner_ms_mean": 2.0, "planner_ms_median": 2.0, "planner_ms_max": 3.0,
                    "controller_ms_mean": 1.0, "controller_ms_median": 1.0,
-                   "controller_ms_max": 2.0, "wall_s": 1.0}
+                   "controller_ms_max": 2.0, "wall_s": 1.0, "collision_cause": "",
+                   "bound_success": True, "bound_overtake_time_0": 1.0}
             for j in range(n_opp):
                 row.update({f"opp{j}_s0": 5.0 + i + j, f"opp{j}_ey": 0.1 * j,
                             f"opp{j}_vx": b[0] + 0.1})
@@ -88,6 +89,50 @@ def test_table3_counts_rates_and_wilson_bounds():
     assert bool(t.loc[(3, "1.2-1.6"), "paper_in_ci"]) is True       # 36 % inside
     assert pd.isna(t.loc[(2, "0.4-0.8"), "paper_in_ci"])
     assert not [c for c in t.columns if "_ms" in c or "wall" in c]
+    assert set(t["track"]) == {"m_shape_icra2022"}       # no track column: the paper's
+
+
+def test_table3_physical_bound_per_cell():
+    """bound = share of the cell's cases the unobstructed minimum-time ego passes, with its
+    Wilson interval; success_over_bound; paper_exceeds_bound when the paper lies above it."""
+    b3 = SPEED_BINS[3]
+    df = cases([(1, b3, [{"success": i < 4, "bound_success": i < 8} for i in range(10)]),
+                (1, SPEED_BINS[2], [{"success": i < 3, "bound_success": i < 6}
+                                    for i in range(10)]),
+                (2, b3, [{"success": False, "bound_success": False}] * 4)])
+    t = T.table3(df).set_index(["n_opponents", "speed_bin"])
+    r = t.loc[(1, "1.2-1.6")]
+    assert r["bound"] == pytest.approx(0.8) and r["success_over_bound"] == pytest.approx(0.5)
+    assert (r["bound_ci_low"], r["bound_ci_high"]) == pytest.approx(wilson(8, 10), abs=1e-9)
+    assert bool(r["paper_exceeds_bound"]) is False          # 0.84 inside [0.49, 0.94]
+    r = t.loc[(1, "0.8-1.2")]
+    assert r["bound_ci_high"] == pytest.approx(0.8318, abs=1e-4)
+    assert bool(r["paper_exceeds_bound"]) is True           # 0.96 above [0.31, 0.83]
+    r = t.loc[(2, "1.2-1.6")]
+    assert r["bound"] == 0.0 and np.isnan(r["success_over_bound"])
+    assert bool(r["paper_exceeds_bound"]) is True           # paper 0.66 > bound's [0, 0.49]
+    with pytest.raises(ValueError, match="bound_success"):
+        T.table3(df.drop(columns="bound_success"))
+
+
+def test_tables_have_one_block_per_track_paper_track_first():
+    b0 = SPEED_BINS[0]
+    a = cases([(1, b0, outcomes(1, 2))]).assign(track="l_shape")
+    b = cases([(1, b0, outcomes(2, 2))]).assign(track="m_shape_icra2022")
+    t = T.table3(pd.concat([a, b], ignore_index=True))
+    assert list(t.columns[:2]) == ["track", "n_opponents"] and len(t) == 24
+    assert list(t["track"].iloc[[0, 12]]) == ["m_shape_icra2022", "l_shape"]
+    assert t.loc[0, "successes"] == 2 and t.loc[12, "successes"] == 1
+    t = T.table3(pd.concat([a, b], ignore_index=True), tracks=["l_shape", "m_shape_icra2022"])
+    assert t.loc[0, "track"] == "l_shape"
+    with pytest.raises(ValueError, match="not among"):
+        T.table3(pd.concat([a, b], ignore_index=True), tracks=["l_shape"])
+    with pytest.raises(ValueError, match="no case on track"):
+        T.table3(a, tracks=["l_shape", "goggle"])
+    t2 = T.table2(pd.concat([a, b], ignore_index=True).assign(campaign="table2"))
+    assert len(t2) == 8 and t2["track"].tolist()[::4] == ["m_shape_icra2022", "l_shape"]
+    s = T.solve_time_table(pd.concat([a, b], ignore_index=True))
+    assert len(s) == 6 and list(s["track"])[::3] == ["m_shape_icra2022", "l_shape"]
 
 
 def test_table3_reads_booleans_written_as_text():
@@ -108,8 +153,9 @@ def test_table2_overtaking_times_over_completed_overtakes():
         (1, b[0], [{"overtake_time_0": 1.0}, {"overtake_time_0": 2.0},
                    {"overtake_time_0": 4.5, "collisions": 1}]),
         (1, b[1], [{"overtake_time_0": 3.0}, {"overtake_time_0": np.nan, "departures": 2}]),
-        (1, b[2], [{"overtake_time_0": np.nan}]),
+        (1, b[2], [{"overtake_time_0": np.nan, "bound_overtake_time_0": np.nan}]),
     ], campaign="table2")
+    df.loc[1, "bound_overtake_time_0"] = 0.5
     t = T.table2(df).set_index("speed_bin")
     assert list(t.index) == ["0.0-0.4", "0.4-0.8", "0.8-1.2", "1.2-1.6"]
     r = t.loc["0.0-0.4"]
@@ -121,6 +167,11 @@ def test_table2_overtaking_times_over_completed_overtakes():
     assert r["overtake_rate"] == 0.5 and r["overtake_time_mean_s"] == 3.0
     r = t.loc["0.8-1.2"]
     assert r["overtakes"] == 0 and np.isnan(r["overtake_time_mean_s"])
+    assert r["bound_overtakes"] == 0 and np.isnan(r["bound_time_mean_s"])
+    # the unobstructed minimum-time ego on the same cases
+    r = t.loc["0.0-0.4"]
+    assert (r["bound_overtakes"], r["bound_time_min_s"]) == (3, 0.5)
+    assert r["bound_time_mean_s"] == pytest.approx(2.5 / 3)
     assert t.loc["1.2-1.6", "cases"] == 0
     # the paper's Table II
     assert list(t["paper_mean_s"]) == [1.613, 2.312, 3.857, 13.095]
@@ -234,12 +285,22 @@ def test_ablation_rates_and_shared_scenarios():
     variant = full.copy()
     variant["success"] = [i < 3 for i in range(10)]
     variant.loc[0, "collisions"] = 1
+    variant.loc[0, "collision_cause"] = "side_contact"
+    variant.loc[2, "collisions"] = 3
+    variant.loc[2, "collision_cause"] = "ego_into_opponent"
     variant.loc[1, "deadlock"] = True
     variant.loc[:3, "opp0_vx"] += 0.05                   # 4 scenarios differ from the full's
     ab = T.ablation_table({"full": full, "mpc_cbf_only": variant}).set_index("variant")
     assert list(ab.index) == ["full", "mpc_cbf_only"]
     r = ab.loc["mpc_cbf_only"]
-    assert (r["cases"], r["successes"], r["collision_cases"], r["deadlocks"]) == (10, 3, 1, 1)
+    assert (r["cases"], r["successes"], r["collision_cases"], r["deadlocks"]) == (10, 3, 2, 1)
+    assert (r["collision_ego_into_opponent"], r["collision_opponent_from_behind"],
+            r["collision_side_contact"]) == (1, 0, 1)
+    assert ab.loc["full", "collision_cases"] == 0
+    bad = variant.copy()
+    bad.loc[0, "collision_cause"] = "bad luck"
+    with pytest.raises(ValueError, match="collision_cause"):
+        T.ablation_table({"full": full, "x": bad})
     assert r["ci_low"] == pytest.approx(wilson(3, 10)[0], abs=1e-9)
     assert r["ci_high"] == pytest.approx(wilson(3, 10)[1], abs=1e-9)
     assert r["success_rate_minus_reference"] == pytest.approx(0.3 - 0.8)
@@ -264,7 +325,7 @@ def test_write_table_is_byte_stable_and_complete(tmp_path):
         assert a[kind].read_bytes() == b[kind].read_bytes()
         assert a[kind].stat().st_size > 200
     csv = a["csv"].read_text()
-    assert csv.splitlines()[0].startswith("n_opponents,speed_bin,speed_lo,speed_hi,cases")
+    assert csv.splitlines()[0].startswith("track,n_opponents,speed_bin,speed_lo,speed_hi,cases")
     assert "-0.0000" not in csv and "0.3333" in csv and "\r" not in csv
     back = pd.read_csv(a["csv"])
     assert list(back.columns) == list(t.columns) and len(back) == 12
@@ -300,10 +361,15 @@ def _run(papermill, name, out_dir, **params):
     return run_notebook(name, out_dir, timeout=300, **params)
 
 
+TRACKS = ("m_shape_icra2022", "l_shape")
+
+
 @pytest.fixture(scope="module")
 def papermill():
     pm = pytest.importorskip("papermill")
-    if not all((SMOKE / f"{n}.csv").is_file() for n in T.CAMPAIGN_NAMES):
+    need = [SMOKE / "m_shape_icra2022" / f"{n}.csv" for n in T.CAMPAIGN_NAMES] + \
+        [SMOKE / "l_shape" / f"{n}.csv" for n in ("table2", "table3")]
+    if not all(f.is_file() for f in need):
         pytest.skip(f"no smoke campaigns in {SMOKE}: run `make campaigns PROFILE=smoke`")
     return pm
 
@@ -317,15 +383,21 @@ def test_tables_notebook_writes_every_table(papermill, tmp_path):
             f = out / f"{stem}.{ext}"
             assert f.is_file() and f.stat().st_size > 300, f
     t3 = pd.read_csv(out / "table3.csv")
-    assert len(t3) == 12 and (t3["cases"] > 0).all()
-    assert t3["success_rate"].between(0, 1).all()
-    assert len(pd.read_csv(out / "table2.csv")) == 4
+    assert len(t3) == 24 and (t3["cases"] > 0).all()
+    assert list(t3["track"].iloc[[0, 12]]) == list(TRACKS)
+    assert t3["success_rate"].between(0, 1).all() and t3["bound"].between(0, 1).all()
+    t2 = pd.read_csv(out / "table2.csv")
+    assert len(t2) == 8 and {"bound_time_mean_s", "bound_time_min_s"} <= set(t2.columns)
+    assert len(pd.read_csv(out / "solve_time.csv")) == 6
     assert len(pd.read_csv(out / "table1.csv")) == 14
+    ab = pd.read_csv(out / "ablation.csv")
+    assert {"collision_ego_into_opponent", "collision_side_contact"} <= set(ab.columns)
     # the deterministic tables are exactly what the package writes from the same inputs
-    camp = T.load_campaigns(SMOKE)
+    camp = {tr: T.load_campaigns(SMOKE / tr, ("table2", "table3")) for tr in TRACKS}
     ref = tmp_path / "ref"
-    T.write_table(T.table2(camp["table2"]), ref / "table2", T.CAPTIONS["table2"])
-    T.write_table(T.table3(camp["table3"]), ref / "table3", T.CAPTIONS["table3"])
+    for stem, fn in (("table2", T.table2), ("table3", T.table3)):
+        df = pd.concat([camp[tr][stem] for tr in TRACKS], ignore_index=True)
+        T.write_table(fn(df), ref / stem, T.CAPTIONS[stem])
     for stem in ("table2", "table3"):
         for ext in ("csv", "md", "tex"):
             assert (out / f"{stem}.{ext}").read_bytes() == (ref / f"{stem}.{ext}").read_bytes()

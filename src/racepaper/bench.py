@@ -227,7 +227,8 @@ def _racer():
         from .track import Track
 
         track = Track.from_name(_TRACK)
-        data = load_offline(Path(__file__).resolve().parents[2] / "data", _TRACK)
+        data = load_offline(Path(__file__).resolve().parents[2] / "data", _TRACK,
+                            require_ocp=True)
         racer = make_racer(track, data)
         racer.record = True
         _RACES["racer"] = (racer, data)
@@ -254,20 +255,30 @@ def _record(key: str, scenarios) -> list:
     return out
 
 
+def _horizon() -> float:
+    """Scenarios are drawn physically possible over 1.5 minimum lap times of the track."""
+    from .campaign import HORIZON_LAPS
+    racer, data = _racer()
+    return HORIZON_LAPS * data.min_lap_time
+
+
 def _safety_races(profile: str) -> list:
     """The safety set's races (recorded once per profile)."""
     from .experiments import safety_scenarios
+    racer, _ = _racer()
     return _record("safety_" + profile,
-                   safety_scenarios(reps("safety_set", profile)["per_count"]))
+                   safety_scenarios(racer.track, _horizon(),
+                                    reps("safety_set", profile)["per_count"]))
 
 
 def _cluster_races(profile: str) -> list:
     """Races with three opponents starting close together (recorded once per profile)."""
     from .experiments import safety_scenarios
     r = reps("cluster_set", profile)
+    racer, _ = _racer()
     return _record("cluster_" + profile,
-                   safety_scenarios(r["per_count"], counts=(3,), seed=r["seed"],
-                                    start=(5.0, 8.0)))
+                   safety_scenarios(racer.track, _horizon(), r["per_count"], counts=(3,),
+                                    seed=r["seed"], start=(5.0, 8.0)))
 
 
 def _outcome(races) -> dict:
@@ -344,7 +355,8 @@ def _replay_all(profile: str, **changes) -> dict:
             for r in recs:
                 near = r["opponents"][r["in_range"]]
                 t0 = time.perf_counter()
-                res = pl.plan(r["x"], near, ids=r["in_range"], u_prev=r["u_prev"])
+                res = pl.plan(r["x"], near, ids=r["in_range"], u_prev=r["u_prev"],
+                              others=r.get("others"))
                 times.append(time.perf_counter() - t0)
                 solved.append(len(res.candidates) - res.n_skipped)
     pl.close()
@@ -445,10 +457,10 @@ def bench_planner_n3_rebuild_ipopt(profile: str = "full") -> list[float]:
         plan_rebuilt_ipopt(base, r["x"], near, r["in_range"], r["u_prev"])
         rebuilt.append(time.perf_counter() - t0)
         t0 = time.perf_counter()
-        base.plan(r["x"], near, ids=r["in_range"], u_prev=r["u_prev"])
+        base.plan(r["x"], near, ids=r["in_range"], u_prev=r["u_prev"], others=r.get("others"))
         once.append(time.perf_counter() - t0)
         t0 = time.perf_counter()
-        every.plan(r["x"], near, ids=r["in_range"], u_prev=r["u_prev"])
+        every.plan(r["x"], near, ids=r["in_range"], u_prev=r["u_prev"], others=r.get("others"))
         once_all.append(time.perf_counter() - t0)
     # the rebuilt planner solves every region: the like-for-like ratio is against `every`
     EXTRAS["planner_ms_n3_rebuild_ipopt"] = {

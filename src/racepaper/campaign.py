@@ -2,16 +2,21 @@
 
 **Cases.**  :func:`table2_cases` (one opponent 10-30 m ahead, 100 per speed bin; the output is
 the overtaking time) and :func:`table3_cases` (1, 2 or 3 opponents 5-15 m ahead, 100 per
-speed bin and count; the output is the success rate after one lap).  Opponents drive at a
-constant speed, uniform in the bin, along a constant ``e_y`` uniform in ``[-0.7, 0.7]`` m, no
-two overlapping at the start, and none starting (after wrapping around the lap) less than 5 m
-ahead of or 1 m behind the ego, which starts at racing speed.  Case ``i`` of cell ``c`` draws
-its scenario from ``numpy.random.default_rng([campaign_seed, c, i])`` and races with the noise
-of the seed derived from them, so its result depends on nothing else -- not on the worker that
-ran it, nor on the order -- and the first ``k`` cases of each cell are the same whatever the
-number per cell.  The
-definitions of an overtake's start and end and of success are those of
-:mod:`racepaper.experiments`.
+speed bin and count; the output is the success rate after one lap), on any track (the paper's,
+:data:`racepaper.track.PAPER_TRACK`, by default).  Opponents drive at a constant speed,
+uniform in the bin, along a constant ``e_y`` uniform in ``[-0.7, 0.7]`` m; a draw is redrawn
+until it is physically possible (:func:`racepaper.experiments.sample_scenario`: no two cars'
+rectangles overlap at the start or at any step up to 1.5 x the track's minimum lap time,
+driving as drawn; none starting, after wrapping around the lap, less than 5 m ahead of or 1 m
+behind the ego, which starts at racing speed), and the case records how many draws were
+rejected (``redraws``).  Case ``i`` of cell ``c`` draws its scenario from
+``numpy.random.default_rng([campaign_seed, c, i])`` and races with the noise of the seed
+derived from them, so its result depends on nothing else -- not on the worker that ran it, nor
+on the order -- and the first ``k`` cases of each cell are the same whatever the number per
+cell.  The definitions of an overtake's start and end and of success are those of
+:mod:`racepaper.passing`; every case row also holds what the unobstructed ego on the
+minimum-lap-time lap achieves on the same opponents (``bound_success``,
+``bound_overtake_time_<i>``: the physical bound).
 
 **Engine.**  :func:`run_campaign` runs the cases on local processes (default: as many as there
 are cores), or, given a Dask scheduler address (argument or the environment variable
@@ -44,6 +49,7 @@ import pandas as pd
 
 from .experiments import Scenario, sample_scenario
 from .sim import Opponent
+from .track import PAPER_TRACK
 
 __all__ = ["SPEED_BINS", "Case", "table2_cases", "table3_cases", "campaign_cases",
            "run_campaign", "run_case", "CampaignResult", "code_fingerprint", "wilson_interval",
@@ -78,13 +84,15 @@ class Case:
     """Time limit of the race [s]."""
     variant: str = "full"
     """Strategy variant (:data:`racepaper.strategy.VARIANTS`)."""
-    track: str = "l_shape"
+    track: str = "m_shape_icra2022"
     """Track name."""
+    redraws: int = 0
+    """Draws rejected before this one (:func:`racepaper.experiments.sample_scenario`)."""
 
     def scenario(self) -> Scenario:
         """The :class:`racepaper.experiments.Scenario` of this case."""
         return Scenario(seed=self.seed, opponents=tuple(Opponent(*o) for o in self.opponents),
-                        label=f"{self.campaign}:{self.index}")
+                        label=f"{self.campaign}:{self.index}", redraws=self.redraws)
 
     def key(self, fingerprint: str) -> str:
         """Cache key: this case and the code/data fingerprint."""
@@ -119,15 +127,29 @@ def _check_track(track):
     return track
 
 
-def _cases(campaign, seed, cells, per_cell, start, stop, t_max, variant, track, ey=(-0.7, 0.7)):
+#: Scenarios are drawn physically possible over this many minimum lap times of the track.
+HORIZON_LAPS: float = 1.5
+
+
+def _cases(campaign, seed, cells, per_cell, start, stop, t_max, variant, track, data_dir,
+           ey=(-0.7, 0.7)):
     from .strategy import VARIANTS
     if variant not in VARIANTS:
         raise ValueError(f"unknown variant {variant!r}; expected one of {', '.join(VARIANTS)}")
+    from .experiments import flying_start
+    from .offline import load_offline
+    from .params import VehicleParams
     from .track import Track
     lo, hi = float(start[0]), float(start[1])
     if not (0 <= lo <= hi):
         raise ValueError(f"start range {start} must satisfy 0 <= low <= high [m]")
-    lap = Track.from_name(track).lap_length
+    tr = Track.from_name(track)
+    data = load_offline(data_dir, track, require_ocp=True)   # names `make data` if missing
+    horizon = HORIZON_LAPS * data.min_lap_time
+    x0 = flying_start(data)
+    X0, Y0, psi0 = tr.to_global(0.0, float(x0[5]))
+    ego_pose = (X0, Y0, psi0 + float(x0[3]))
+    veh = VehicleParams()
     out = []
     idx = 0
     for cell, (n, b) in enumerate(cells):
@@ -135,29 +157,39 @@ def _cases(campaign, seed, cells, per_cell, start, stop, t_max, variant, track, 
             # (seed, cell, i): the first k cases of a cell are the same for any per_cell, so an
             # ablation with fewer cases per cell races the first Table III scenarios of each
             cs = int(np.random.SeedSequence([int(seed), cell, i]).generate_state(1)[0])
-            sc = sample_scenario(np.random.default_rng([int(seed), cell, i]), n, speed=b,
-                                 start=(lo, hi), ey=ey, seed=cs, lap_length=lap)
+            sc = sample_scenario(np.random.default_rng([int(seed), cell, i]), n, tr, horizon,
+                                 speed=b, start=(lo, hi), ey=ey, length=veh.length,
+                                 width=veh.width, seed=cs, ego_pose=ego_pose)
             out.append(Case(campaign, idx, cs, n, b,
                             tuple((o.s0, o.ey, o.vx) for o in sc.opponents), stop, float(t_max),
-                            variant, track))
+                            variant, track, sc.redraws))
             idx += 1
     return out
 
 
 def table2_cases(n_per_bin: int = 100, seed: int = 2022, bins=SPEED_BINS, start=(10.0, 30.0),
-                 track: str = "l_shape", variant: str = "full", t_max: float = 90.0) -> list[Case]:
-    """Table II: one opponent ``U(start)`` m ahead, ``n_per_bin`` cases per speed bin."""
+                 track: str = PAPER_TRACK, variant: str = "full", t_max: float = 90.0, *,
+                 data_dir) -> list[Case]:
+    """Table II: one opponent ``U(start)`` m ahead, ``n_per_bin`` cases per speed bin.
+
+    ``data_dir`` holds the track's LMPC data and its minimum-lap-time lap (``make data``):
+    the scenarios are drawn physically possible over 1.5 of that lap time
+    (:data:`HORIZON_LAPS`), with the ego at its flying start.
+    """
     n = _check_count("n_per_bin", n_per_bin)
     bins = _check_bins(bins)
     return _cases("table2" if variant == "full" else f"table2_{variant}", seed,
                   [(1, b) for b in bins], n, start, "overtake", t_max, variant,
-                  _check_track(track))
+                  _check_track(track), data_dir)
 
 
 def table3_cases(n_per_cell: int = 100, seed: int = 2023, counts=(1, 2, 3), bins=SPEED_BINS,
-                 start=(5.0, 15.0), track: str = "l_shape", variant: str = "full",
-                 t_max: float = 60.0) -> list[Case]:
-    """Table III: 1, 2 or 3 opponents ``U(start)`` m ahead, ``n_per_cell`` cases per cell."""
+                 start=(5.0, 15.0), track: str = PAPER_TRACK, variant: str = "full",
+                 t_max: float = 60.0, *, data_dir) -> list[Case]:
+    """Table III: 1, 2 or 3 opponents ``U(start)`` m ahead, ``n_per_cell`` cases per cell.
+
+    ``data_dir`` as in :func:`table2_cases`.
+    """
     n = _check_count("n_per_cell", n_per_cell)
     bins = _check_bins(bins)
     counts = tuple(_check_count("opponent count", c) for c in counts)
@@ -165,21 +197,23 @@ def table3_cases(n_per_cell: int = 100, seed: int = 2023, counts=(1, 2, 3), bins
         raise ValueError(f"opponent counts {counts} must be >= 1")
     return _cases("table3" if variant == "full" else f"ablation_{variant}", seed,
                   [(c, b) for c in counts for b in bins], n, start, "lap", t_max, variant,
-                  _check_track(track))
+                  _check_track(track), data_dir)
 
 
-def campaign_cases(name: str, per_cell: int, seed: int, track: str = "l_shape") -> list[Case]:
+def campaign_cases(name: str, per_cell: int, seed: int, track: str = PAPER_TRACK, *,
+                   data_dir, bins=SPEED_BINS) -> list[Case]:
     """The cases of a named campaign: ``table2``, ``table3`` or ``ablation_<variant>``.
 
     An ablation runs the Table III scenarios (same seed, hence the same opponents) with
     another strategy variant.
     """
     if name == "table2":
-        return table2_cases(per_cell, seed, track=track)
+        return table2_cases(per_cell, seed, bins=bins, track=track, data_dir=data_dir)
     if name == "table3":
-        return table3_cases(per_cell, seed, track=track)
+        return table3_cases(per_cell, seed, bins=bins, track=track, data_dir=data_dir)
     if name.startswith("ablation_"):
-        return table3_cases(per_cell, seed, track=track, variant=name[len("ablation_"):])
+        return table3_cases(per_cell, seed, bins=bins, track=track, data_dir=data_dir,
+                            variant=name[len("ablation_"):])
     raise ValueError(f"unknown campaign {name!r}: use table2, table3 or ablation_<variant>")
 
 
@@ -192,7 +226,7 @@ def code_fingerprint(data_dir, track: str) -> str:
     for f in sorted(pkg.rglob("*.py")):
         parts.append(f"{f.relative_to(pkg)}:{hashlib.sha256(f.read_bytes()).hexdigest()}")
     folder = Path(data_dir) / track
-    for name in ("laps.csv", "time_optimal.csv"):
+    for name in ("laps.csv", "time_optimal.csv", "ocp.csv"):
         f = folder / name
         parts.append(hashlib.sha256(f.read_bytes()).hexdigest() if f.is_file() else "missing")
     return hashlib.sha256("\n".join(parts).encode()).hexdigest()[:16]
@@ -209,7 +243,7 @@ def _racer(track: str, variant: str, data_dir: str):
         from .strategy import make_racer
         from .track import Track
         tr = Track.from_name(track)
-        data = load_offline(data_dir, track)
+        data = load_offline(data_dir, track, require_ocp=True)
         _WORKER[key] = (make_racer(tr, data, variant=variant), data)
     return _WORKER[key]
 
@@ -222,16 +256,22 @@ def run_case(case: Case, data_dir: str, cache_dir: str | None = None,
     a kill of the campaign.
     """
     from .experiments import run_scenario
+    from .passing import UnobstructedEgo, bound_outcome
     racer, data = _racer(case.track, case.variant, data_dir)
     t0 = time.perf_counter()
-    res, m = run_scenario(racer, case.scenario(), data, t_max=case.t_max, case=case.index,
+    scenario = case.scenario()
+    res, m = run_scenario(racer, scenario, data, t_max=case.t_max, case=case.index,
                           stop=case.stop)
+    bound = bound_outcome(UnobstructedEgo(data.ocp, racer.track.lap_length),
+                          scenario.opponents, racer.track, racer.planner.vehicle.length,
+                          racer.planner.params, stop=case.stop, t_max=case.t_max)
     row = {"campaign": case.campaign, "case": case.index, "variant": case.variant,
            "track": case.track, "stop": case.stop, "speed_lo": case.speed_bin[0],
            "speed_hi": case.speed_bin[1],
            **{f"opp{i}_{k}": v for i, o in enumerate(case.opponents)
               for k, v in zip(("s0", "ey", "vx"), o)},
            **{k: v for k, v in m.items() if k not in ("label", "pass_times")},  # + steps
+           **{f"bound_{k}": v for k, v in bound.items()},
            "wall_s": time.perf_counter() - t0}
     row["seed"] = case.seed
     if cache_dir is not None:
@@ -318,7 +358,7 @@ def run_campaign(cases, data_dir, cache_dir=None, workers: int | None = None,
         raise ValueError("the campaign has no cases")
     tracks = sorted({c.track for c in cases})
     for tr in tracks:
-        load_offline(data_dir, tr)          # FileNotFoundError naming `make data`
+        load_offline(data_dir, tr, require_ocp=True)   # FileNotFoundError naming `make data`
     data_dir = str(Path(data_dir).resolve())
     fp = {tr: code_fingerprint(data_dir, tr) for tr in tracks}
     cache = None if cache_dir is None else Path(cache_dir)

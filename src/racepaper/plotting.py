@@ -1827,18 +1827,22 @@ def plot_solve_time_boxplot(df: pd.DataFrame, counts: Sequence[int] = (1, 2, 3),
     return ax
 
 
-def plot_success_rates(t3: pd.DataFrame, ax: Axes | None = None, paper: bool = True) -> Axes:
+def plot_success_rates(t3: pd.DataFrame, ax: Axes | None = None, paper: bool = True,
+                       bound: bool = True) -> Axes:
     """Table III: success rate per speed bin with Wilson 95 % CI, one series per opponent count.
 
     Parameters
     ----------
     t3 : pandas.DataFrame
-        The summary of :func:`racepaper.tables.table3` (``n_opponents, speed_bin, cases,
-        success_rate, ci_low, ci_high, paper_success_rate``).
+        The summary of :func:`racepaper.tables.table3` for one track (``n_opponents,
+        speed_bin, cases, success_rate, ci_low, ci_high, paper_success_rate, bound``).
     ax : matplotlib.axes.Axes, optional
         Target axes; a new figure if omitted.
     paper : bool
         Draw the paper's rates as hollow diamonds of the same colour.
+    bound : bool
+        Draw each cell's physical bound (the unobstructed ego on the minimum-lap-time lap)
+        as a horizontal bar of the same colour: no racer can be above it.
 
     Returns
     -------
@@ -1847,7 +1851,12 @@ def plot_success_rates(t3: pd.DataFrame, ax: Axes | None = None, paper: bool = T
     need = ["n_opponents", "speed_bin", "cases", "success_rate", "ci_low", "ci_high"]
     if paper:
         need.append("paper_success_rate")
+    if bound:
+        need.append("bound")
     _campaign_columns(t3, need, "plot_success_rates")
+    if "track" in t3.columns and t3["track"].nunique() > 1:
+        raise ValueError("plot_success_rates: one track per axes; got "
+                         f"{sorted(t3['track'].unique())}")
     ax = _new_axes(ax, (5.5, 4.0))
     bins = list(dict.fromkeys(t3["speed_bin"].astype(str)))
     x_of = {b: i for i, b in enumerate(bins)}
@@ -1868,8 +1877,13 @@ def plot_success_rates(t3: pd.DataFrame, ax: Axes | None = None, paper: bool = T
         if paper:
             ax.plot(x, sub["paper_success_rate"].to_numpy(float), "D", mfc="none", mec=col,
                     ms=7, mew=1.5)
+        if bound:
+            ax.plot(x, sub["bound"].to_numpy(float), "_", color=col, ms=14, mew=2.5)
     if paper:
         ax.plot([], [], "D", mfc="none", mec="black", ms=7, label="paper, Table III (n=100)")
+    if bound:
+        ax.plot([], [], "_", color="black", ms=14, mew=2.5,
+                label="physical bound (unobstructed minimum-time lap)")
     ax.set_xticks(range(len(bins)))
     ax.set_xticklabels(bins)
     ax.set_xlabel("opponents' speed [m/s]")

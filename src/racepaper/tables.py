@@ -7,14 +7,25 @@ a new :class:`pandas.DataFrame`; :func:`write_table` writes one as CSV (the data
 (for reading) and LaTeX.  The paper's own numbers are kept here (``PAPER_*``) and put beside
 ours in every table.
 
-Definitions (those of :mod:`racepaper.experiments`, stated in every caption):
+Definitions (those of :mod:`racepaper.passing`, written there once and stated in every
+caption):
 
+* every gap between two cars is taken on the circle of the lap (an opponent drawn more than
+  one lap ahead is where it physically is);
 * an overtake of opponent ``i`` *starts* at the first step the opponent is in the overtaking
-  range (eq. (5)) and *ends* at the first step the ego's rear is ahead of the opponent's
-  front (``s_ego - l/2 > s_i + l/2``); the overtaking time is end minus start;
+  range (eq. (5)) and *ends* at the first later step the ego's rear is ahead of the
+  opponent's front; the overtaking time is end minus start;
 * a case *succeeds* after one lap when the lap is complete with 0 collisions (oriented-
-  rectangle check), 0 track departures and every opponent overtaken by the finish line;
-* a *deadlock* is more than 10 s in a row behind an opponent in range.
+  rectangle check), 0 track departures and every opponent overtaken, and still behind, at the
+  ego's finish line;
+* a *deadlock* is more than 10 s in a row behind an opponent in range;
+* the *physical bound* of a cell is the share of its cases that an unobstructed ego on the
+  minimum-lap-time lap (``data/<track>/ocp.csv``) passes by its finish line, the opponents at
+  constant speed (per case: ``bound_success``, ``bound_overtake_time_0``).  No racer exceeds
+  it; a published rate above it cannot be reproduced under these definitions.
+
+Every table has one block of rows per track (column ``track``; the paper's track,
+:data:`racepaper.track.PAPER_TRACK`, first).
 
 Tables II, III and the ablation hold only deterministic columns (counts, rates, overtaking
 times; never a solve time or a wall time), so the same campaign seed gives the same CSV
@@ -34,6 +45,8 @@ import numpy as np
 import pandas as pd
 
 from .campaign import SPEED_BINS, wilson_interval
+from .sim import COLLISION_CAUSES
+from .track import PAPER_TRACK
 
 __all__ = [
     "PAPER_CASES", "PAPER_TABLE2", "PAPER_TABLE3", "PAPER_SOLVE_MS", "PAPER_TABLE1",
@@ -96,34 +109,43 @@ PAPER_TABLE1 = pd.DataFrame(list(_T1_ROWS), columns=list(_T1_COLS))
 
 #: The campaign CSVs the tables read (``make campaigns``).
 CAMPAIGN_NAMES = ("table2", "table3", "ablation_mpc_cbf_only", "ablation_single_region",
-                  "ablation_no_switch_penalty")
+                  "ablation_no_switch_penalty", "ablation_paper_range")
 #: The ablation variants, in table order (``full`` is the Table III campaign).
-ABLATION_VARIANTS = ("full", "mpc_cbf_only", "single_region", "no_switch_penalty")
+ABLATION_VARIANTS = ("full", "mpc_cbf_only", "single_region", "no_switch_penalty",
+                     "paper_range")
 #: Decimals of every float written by :func:`write_table` (stable bytes).
 DECIMALS = 4
 
 DEFINITIONS = (
-    "An overtake starts at the first step the opponent is in the overtaking range (eq. (5)) "
-    "and ends at the first step the ego's rear is ahead of the opponent's front; the "
-    "overtaking time is end minus start. Success after one lap: the lap completed with 0 "
-    "collisions (oriented-rectangle check), 0 track departures and every opponent overtaken "
-    "by the finish line. Deadlock: more than 10 s in a row behind an opponent in range. "
-    "Collision/departure cases: cases with at least one such step. CI: Wilson 95 % score "
-    "interval."
+    "Every gap between two cars is taken on the circle of the lap (an opponent drawn more than "
+    "one lap ahead is where it physically is). An overtake starts at the first step the "
+    "opponent is in the overtaking range (eq. (5)) and ends at the first later step the ego's "
+    "rear is ahead of the opponent's front; the overtaking time is end minus start. Success "
+    "after one lap: the lap completed with 0 collisions (oriented-rectangle check), 0 track "
+    "departures and every opponent overtaken, and still behind, at the ego's finish line. "
+    "Deadlock: more than 10 s in a row behind an opponent in range. Collision/departure "
+    "cases: cases with at least one such step. Bound: the same definitions applied to an "
+    "unobstructed ego on the minimum-lap-time lap, on the same cases (no racer can exceed "
+    "it). CI: Wilson 95 % score interval."
 )
 #: Captions of the tables, each stating the definitions.
 CAPTIONS = {
     "table2": ("Table II: time taken to overtake one leading vehicle per speed bin of the "
                "opponent (one opponent starting 10-30 m ahead of the ego at the origin; "
-               "the race runs until the overtake is done). Mean/median/min/max over the "
-               "cases whose overtake completed (overtakes); paper_*: the paper's Table II "
-               "(100 cases per bin). " + DEFINITIONS),
+               "the race runs until the overtake is done), per track. Mean/median/min/max "
+               "over the cases whose overtake completed (overtakes); bound_time_*: the "
+               "overtaking time of the unobstructed ego on the minimum-lap-time lap on the "
+               "same cases; paper_*: the paper's Table II (100 cases per bin, run on "
+               "m_shape_icra2022). " + DEFINITIONS),
     "table3": ("Table III: success rate of overtaking 1-3 leading vehicles after one lap "
-               "(opponents starting 5-15 m ahead), per number of opponents and speed bin, "
-               "with its Wilson 95 % CI; paper_success_rate: the paper's Table III (100 cases "
-               "per cell; paper_in_ci: the paper's rate lies in our CI). " + DEFINITIONS),
-    "solve_time": ("Planner solve time per number of opponents over the overtaking steps "
-                   "(modes overtake and follow) of the Table III campaign. planner_ms_mean "
+               "(opponents starting 5-15 m ahead), per track, number of opponents and speed "
+               "bin, with its Wilson 95 % CI; bound: the physical bound of the cell (with its "
+               "Wilson interval), success_over_bound = success_rate / bound; "
+               "paper_success_rate: the paper's Table III (100 cases per cell, run on "
+               "m_shape_icra2022; paper_in_ci: the paper's rate lies in our CI; "
+               "paper_exceeds_bound: it lies above the bound's CI). " + DEFINITIONS),
+    "solve_time": ("Planner solve time per track and number of opponents over the overtaking "
+                   "steps (modes overtake and follow) of the Table III campaign. planner_ms_mean "
                    "and controller_ms_mean are exact per-step means (per-case means weighted "
                    "by the case's overtaking steps); per-step samples are not stored, so "
                    "planner_ms_median_cases and planner_ms_p90_cases are the median and the "
@@ -141,8 +163,14 @@ CAPTIONS = {
     "ablation": ("Ablation: the Table III scenarios (1-3 opponents 5-15 m ahead, one lap) "
                  "raced by the full strategy and by variants without the planner "
                  "(mpc_cbf_only, the MPC-CBF alone as in [zeng2021safety]), with one region "
-                 "only (single_region) and without the region-switch penalty "
-                 "(no_switch_penalty). shared_scenarios: cases whose opponents are identical "
+                 "only (single_region), without the region-switch penalty "
+                 "(no_switch_penalty) and with the paper's engagement (paper_range: the "
+                 "planner started by the range of eq. (5) only, seeing only the cars in it), "
+                 "on the paper's track. collision_<cause>: collision "
+                 "cases by the cause of their first contact (ego_into_opponent: the ego's "
+                 "front into the opponent's rear; opponent_from_behind: the opponent's front "
+                 "into the ego's rear; side_contact). shared_scenarios: cases whose opponents "
+                 "are identical "
                  "to a case of the full campaign; shared_success_rate and "
                  "reference_success_rate_on_shared: the variant's and the full strategy's "
                  "success rates on those same races (a paired comparison). " + DEFINITIONS),
@@ -205,6 +233,33 @@ def _flag(df, col: str, what: str) -> np.ndarray:
         else:
             raise ValueError(f"{what}: column {col} must be boolean, got {v!r}")
     return np.asarray(out, dtype=bool)
+
+
+def _tracks(df, tracks, what: str) -> list[str]:
+    """The tracks of ``df`` in table order (``tracks`` or the paper's first, then by name)."""
+    have = [str(v) for v in pd.unique(df["track"])] if "track" in df.columns else [PAPER_TRACK]
+    if tracks is None:
+        return sorted(have, key=lambda t: (t != PAPER_TRACK, t))
+    tracks = [str(t) for t in tracks]
+    missing = [t for t in tracks if t not in have]
+    if missing:
+        raise ValueError(f"{what}: no case on track(s) {', '.join(missing)} (have "
+                         f"{', '.join(have)})")
+    extra = [t for t in have if t not in tracks]
+    if extra:
+        raise ValueError(f"{what}: cases on track(s) {', '.join(extra)} not among {tracks}")
+    return tracks
+
+
+def _per_track(df, tracks, what: str, build) -> pd.DataFrame:
+    """``build(sub_df)`` for every track's cases, stacked, a ``track`` column first."""
+    out = []
+    for tr in _tracks(df, tracks, what):
+        sub = df[df["track"].astype(str) == tr] if "track" in df.columns else df
+        block = build(sub.reset_index(drop=True), tr)
+        block.insert(0, "track", tr)
+        out.append(block)
+    return pd.concat(out, ignore_index=True)
 
 
 def bin_label(b: tuple[float, float]) -> str:
@@ -293,35 +348,47 @@ def load_campaigns(campaign_dir, names: Sequence[str] = CAMPAIGN_NAMES) -> dict[
 
 
 # --------------------------------------------------------------------------- Table II
-def table2(df: pd.DataFrame, bins=SPEED_BINS) -> pd.DataFrame:
-    """Table II: overtaking time of one opponent per speed bin, with the paper's numbers.
+def table2(df: pd.DataFrame, bins=SPEED_BINS, tracks: Sequence[str] | None = None
+           ) -> pd.DataFrame:
+    """Table II: overtaking time of one opponent per track and speed bin, with the paper's.
 
     Parameters
     ----------
     df : pandas.DataFrame
-        The ``table2`` campaign, one row per case (one opponent each).
+        The ``table2`` campaign(s), one row per case (one opponent each), with ``track``,
+        ``overtake_time_0`` and the bound's ``bound_overtake_time_0``.
     bins : sequence of (float, float)
         Speed bins [m/s]; one row each, in this order (default: the paper's four).
+    tracks : sequence of str, optional
+        The tracks, one block each, in this order (default: the paper's first, then by
+        name); every case must be on one of them.
 
     Returns
     -------
     pandas.DataFrame
-        One row per bin: ``speed_bin, speed_lo, speed_hi, cases, overtakes`` (cases whose
-        overtake completed, i.e. ``overtake_time_0`` is defined), ``overtake_rate``,
-        ``clean_overtakes`` (completed with no collision and no departure),
-        ``overtake_time_{mean,median,min,max}_s`` (over the overtakes; NaN with none),
-        ``collision_cases, departure_cases, deadlocks`` and the paper's
-        ``paper_cases, paper_mean_s, paper_min_s, paper_max_s`` (NaN for a bin the paper
-        does not have).  No timing column: deterministic for a given seed.
+        One row per track and bin: ``track, speed_bin, speed_lo, speed_hi, cases,
+        overtakes`` (cases whose overtake completed, i.e. ``overtake_time_0`` is defined),
+        ``overtake_rate``, ``clean_overtakes`` (completed with no collision and no
+        departure), ``overtake_time_{mean,median,min,max}_s`` (over the overtakes; NaN with
+        none), ``bound_overtakes, bound_time_mean_s, bound_time_min_s`` (the unobstructed ego
+        on the minimum-lap-time lap, same cases), ``collision_cases, departure_cases,
+        deadlocks`` and the paper's ``paper_cases, paper_mean_s, paper_min_s, paper_max_s``
+        (NaN for a bin the paper does not have).  No timing column: deterministic for a
+        given seed.
 
     Raises
     ------
     ValueError
         Empty table, a missing or malformed column (named), a duplicated case, a case with
-        other than one opponent or outside every bin.
+        other than one opponent or outside every bin or track.
     """
     what = "table2"
-    _require(df, (*_BASE_COLS, "overtake_time_0"), what)
+    _require(df, (*_BASE_COLS, "overtake_time_0", "bound_overtake_time_0"), what,
+             unique=("track", "campaign", "case"))
+    return _per_track(df, tracks, what, lambda d, tr: _table2_block(d, bins, what))
+
+
+def _table2_block(df, bins, what) -> pd.DataFrame:
     n_opp = _count(df, "n_opponents", what)
     if np.any(n_opp != 1):
         raise ValueError(f"{what}: Table II has one opponent per case; found n_opponents "
@@ -329,12 +396,14 @@ def table2(df: pd.DataFrame, bins=SPEED_BINS) -> pd.DataFrame:
     idx = _bin_index(df, bins, what)
     o = _outcomes(df, what)
     t_ot = _numeric(df, "overtake_time_0", what)
+    t_b = _numeric(df, "bound_overtake_time_0", what)
     rows = []
     for k, b in enumerate(tuple((float(a), float(c)) for a, c in bins)):
         m = idx == k
         n = int(m.sum())
         done = m & np.isfinite(t_ot)
         t = t_ot[done]
+        tb = t_b[m & np.isfinite(t_b)]
         clean = done & (o["collisions"] == 0) & (o["departures"] == 0)
         paper = PAPER_TABLE2.get(b, (math.nan,) * 3)
         rows.append({
@@ -345,6 +414,9 @@ def table2(df: pd.DataFrame, bins=SPEED_BINS) -> pd.DataFrame:
             "overtake_time_median_s": float(np.median(t)) if t.size else math.nan,
             "overtake_time_min_s": float(t.min()) if t.size else math.nan,
             "overtake_time_max_s": float(t.max()) if t.size else math.nan,
+            "bound_overtakes": int(tb.size),
+            "bound_time_mean_s": float(tb.mean()) if tb.size else math.nan,
+            "bound_time_min_s": float(tb.min()) if tb.size else math.nan,
             "collision_cases": int((m & (o["collisions"] > 0)).sum()),
             "departure_cases": int((m & (o["departures"] > 0)).sum()),
             "deadlocks": int((m & o["deadlock"]).sum()),
@@ -366,36 +438,49 @@ def _success_block(o, m) -> dict:
             "incomplete_cases": int((m & ~o["complete"]).sum())}
 
 
-def table3(df: pd.DataFrame, counts: Sequence[int] = (1, 2, 3), bins=SPEED_BINS) -> pd.DataFrame:
-    """Table III: success rate after one lap per (number of opponents, speed bin).
+def table3(df: pd.DataFrame, counts: Sequence[int] = (1, 2, 3), bins=SPEED_BINS,
+           tracks: Sequence[str] | None = None) -> pd.DataFrame:
+    """Table III: success rate after one lap per (track, number of opponents, speed bin).
 
     Parameters
     ----------
     df : pandas.DataFrame
-        The ``table3`` campaign (or an ablation's), one row per case.
+        The ``table3`` campaign(s) (or an ablation's), one row per case, with ``track`` and
+        the bound's ``bound_success``.
     counts : sequence of int
         Numbers of opponents; one block of rows each (default 1, 2, 3).
     bins : sequence of (float, float)
         Speed bins [m/s] (default: the paper's four).
+    tracks : sequence of str, optional
+        As :func:`table2`.
 
     Returns
     -------
     pandas.DataFrame
-        One row per cell, counts outer, bins inner: ``n_opponents, speed_bin, speed_lo,
-        speed_hi, cases, successes, success_rate, ci_low, ci_high`` (Wilson 95 %, NaN for an
-        empty cell), ``collision_cases, departure_cases, deadlocks, incomplete_cases`` (the
-        lap not completed: error or time limit), ``paper_success_rate, paper_cases,
+        One row per cell, tracks outer, then counts, then bins: ``track, n_opponents,
+        speed_bin, speed_lo, speed_hi, cases, successes, success_rate, ci_low, ci_high``
+        (Wilson 95 %, NaN for an empty cell), ``collision_cases, departure_cases, deadlocks,
+        incomplete_cases`` (the lap not completed: error or time limit), ``bound,
+        bound_ci_low, bound_ci_high`` (the physical bound: the share of the cell's cases the
+        unobstructed ego on the minimum-lap-time lap passes, with its Wilson interval),
+        ``success_over_bound`` (NaN for a bound of 0), ``paper_success_rate, paper_cases,
         paper_in_ci`` (the paper's rate lies in ``[ci_low, ci_high]``; NA if either is
-        missing).  Deterministic.
+        missing) and ``paper_exceeds_bound`` (the paper's rate lies above
+        ``bound_ci_high``).  Deterministic.
 
     Raises
     ------
     ValueError
         Empty table, a missing or malformed column (named), a duplicated case, a case whose
-        number of opponents is not in ``counts`` or whose bin is not in ``bins``.
+        number of opponents is not in ``counts``, whose bin is not in ``bins`` or whose track
+        is not in ``tracks``.
     """
     what = "table3"
-    _require(df, _BASE_COLS, what)
+    _require(df, (*_BASE_COLS, "bound_success"), what, unique=("track", "campaign", "case"))
+    return _per_track(df, tracks, what, lambda d, tr: _table3_block(d, counts, bins, what))
+
+
+def _table3_block(df, counts, bins, what) -> pd.DataFrame:
     counts = tuple(int(c) for c in counts)
     n_opp = _count(df, "n_opponents", what)
     bad = sorted(set(n_opp.tolist()) - set(counts))
@@ -403,20 +488,32 @@ def table3(df: pd.DataFrame, counts: Sequence[int] = (1, 2, 3), bins=SPEED_BINS)
         raise ValueError(f"{what}: cases with n_opponents {bad} not in counts {list(counts)}")
     idx = _bin_index(df, bins, what)
     o = _outcomes(df, what)
+    bound_ok = _flag(df, "bound_success", what)
     rows = []
     for c in counts:
         for k, b in enumerate(tuple((float(a), float(h)) for a, h in bins)):
             m = (n_opp == c) & (idx == k)
             row = {"n_opponents": c, "speed_bin": bin_label(b), "speed_lo": b[0],
                    "speed_hi": b[1], **_success_block(o, m)}
+            n, kb = int(m.sum()), int((m & bound_ok).sum())
+            bound = _rate(kb, n)
+            row["bound"] = bound
+            row["bound_ci_low"], row["bound_ci_high"] = _wilson(kb, n)
+            row["success_over_bound"] = (row["success_rate"] / bound
+                                         if np.isfinite(bound) and bound > 0 else math.nan)
             paper = PAPER_TABLE3.get(c, {}).get(b, math.nan)
             row["paper_success_rate"] = paper
             row["paper_cases"] = PAPER_CASES if np.isfinite(paper) else 0
-            row["paper_in_ci"] = (pd.NA if not (np.isfinite(paper) and np.isfinite(row["ci_low"]))
-                                  else bool(row["ci_low"] - 1e-12 <= paper <= row["ci_high"] + 1e-12))
+            row["paper_in_ci"] = (
+                pd.NA if not (np.isfinite(paper) and np.isfinite(row["ci_low"]))
+                else bool(row["ci_low"] - 1e-12 <= paper <= row["ci_high"] + 1e-12))
+            row["paper_exceeds_bound"] = (
+                pd.NA if not (np.isfinite(paper) and np.isfinite(row["bound_ci_high"]))
+                else bool(paper > row["bound_ci_high"] + 1e-12))
             rows.append(row)
     out = pd.DataFrame(rows)
     out["paper_in_ci"] = out["paper_in_ci"].astype("boolean")
+    out["paper_exceeds_bound"] = out["paper_exceeds_bound"].astype("boolean")
     return out
 
 
@@ -429,8 +526,9 @@ def _weighted_mean(values, weights) -> tuple[float, int]:
     return float(np.sum(values[ok] * w) / w.sum()), int(w.sum())
 
 
-def solve_time_table(df: pd.DataFrame, counts: Sequence[int] = (1, 2, 3)) -> pd.DataFrame:
-    """Planner and MPC-CBF solve times per number of opponents, beside the paper's.
+def solve_time_table(df: pd.DataFrame, counts: Sequence[int] = (1, 2, 3),
+                     tracks: Sequence[str] | None = None) -> pd.DataFrame:
+    """Planner and MPC-CBF solve times per track and number of opponents, beside the paper's.
 
     Parameters
     ----------
@@ -440,11 +538,14 @@ def solve_time_table(df: pd.DataFrame, counts: Sequence[int] = (1, 2, 3)) -> pd.
         ``overtake`` and ``follow``) and ``overtake_steps, follow_steps``.
     counts : sequence of int
         Numbers of opponents; one row each (default 1, 2, 3).
+    tracks : sequence of str, optional
+        As :func:`table2`: one block of rows per track.
 
     Returns
     -------
     pandas.DataFrame
-        One row per count: ``n_opponents, cases, cases_with_planner, planner_steps``,
+        One row per track and count: ``track, n_opponents, cases, cases_with_planner,
+        planner_steps``,
         ``planner_ms_mean`` -- the exact mean over every overtaking step of every case (the
         per-case means weighted by the case's steps ``overtake_steps + follow_steps``),
         ``planner_ms_median_cases`` and ``planner_ms_p90_cases`` -- the median and 90th
@@ -463,7 +564,11 @@ def solve_time_table(df: pd.DataFrame, counts: Sequence[int] = (1, 2, 3)) -> pd.
     what = "solve_time_table"
     cols = ("n_opponents", "planner_ms_mean", "planner_ms_median", "planner_ms_max",
             "controller_ms_mean", "controller_ms_max", "overtake_steps", "follow_steps")
-    _require(df, cols, what)
+    _require(df, cols, what, unique=("track", "campaign", "case"))
+    return _per_track(df, tracks, what, lambda d, tr: _solve_block(d, counts, what))
+
+
+def _solve_block(df, counts, what) -> pd.DataFrame:
     n_opp = _count(df, "n_opponents", what)
     steps = _count(df, "overtake_steps", what) + _count(df, "follow_steps", what)
     p_mean, p_med, p_max = (_numeric(df, c, what) for c in
@@ -503,7 +608,8 @@ def table1(solve_df: pd.DataFrame) -> pd.DataFrame:
     ----------
     solve_df : pandas.DataFrame
         The output of :func:`solve_time_table` (``n_opponents, planner_rate_hz,
-        step_rate_hz, planner_ms_mean``).
+        step_rate_hz, planner_ms_mean``); with a ``track`` column, the rows of the paper's
+        track (:data:`racepaper.track.PAPER_TRACK`, else the first track) are used.
 
     Returns
     -------
@@ -521,7 +627,11 @@ def table1(solve_df: pd.DataFrame) -> pd.DataFrame:
     """
     what = "table1"
     _require(solve_df, ("n_opponents", "planner_ms_mean", "planner_rate_hz", "step_rate_hz"),
-             what, unique=("n_opponents",))
+             what, unique=("track", "n_opponents"))
+    if "track" in solve_df.columns:
+        have = [str(t) for t in pd.unique(solve_df["track"])]
+        use = PAPER_TRACK if PAPER_TRACK in have else have[0]
+        solve_df = solve_df[solve_df["track"].astype(str) == use].reset_index(drop=True)
     rate = _numeric(solve_df, "planner_rate_hz", what)
     step = _numeric(solve_df, "step_rate_hz", what)
     n = _count(solve_df, "n_opponents", what)
@@ -575,6 +685,8 @@ def ablation_table(tables: Mapping[str, pd.DataFrame], reference: str = "full") 
     pandas.DataFrame
         One row per variant: ``variant, cases, successes, success_rate, ci_low, ci_high``
         (Wilson 95 %), ``collision_cases, departure_cases, deadlocks, incomplete_cases``,
+        ``collision_<cause>`` for each of :data:`racepaper.sim.COLLISION_CAUSES` (collision
+        cases by the cause of their first contact),
         ``success_rate_minus_reference`` (overall rates), ``shared_scenarios`` (cases whose
         opponents -- count, start, offset and speed -- are those of a case of the reference)
         and, over those paired cases, ``shared_success_rate`` (this variant) and
@@ -593,16 +705,23 @@ def ablation_table(tables: Mapping[str, pd.DataFrame], reference: str = "full") 
         raise ValueError(f"ablation_table: the reference {reference!r} is not among "
                          f"{list(tables)}")
     ref = tables[reference]
-    _require(ref, _BASE_COLS, f"ablation_table[{reference}]")
+    _require(ref, (*_BASE_COLS, "collision_cause"), f"ablation_table[{reference}]")
     ref_success = {}
     for k, ok in zip(_scenario_keys(ref), _flag(ref, "success", f"ablation_table[{reference}]")):
         ref_success.setdefault(k, bool(ok))
     rows = []
     for name, df in tables.items():
         what = f"ablation_table[{name}]"
-        _require(df, _BASE_COLS, what)
+        _require(df, (*_BASE_COLS, "collision_cause"), what)
         o = _outcomes(df, what)
         row = {"variant": str(name), **_success_block(o, np.ones(len(df), dtype=bool))}
+        cause = df["collision_cause"].fillna("").astype(str).to_numpy()
+        hit = o["collisions"] > 0
+        unknown = sorted(set(cause[hit]) - set(COLLISION_CAUSES))
+        if unknown:
+            raise ValueError(f"{what}: collision_cause {unknown} not one of {COLLISION_CAUSES}")
+        for c in COLLISION_CAUSES:
+            row[f"collision_{c}"] = int((hit & (cause == c)).sum())
         keys = _scenario_keys(df)
         shared = np.array([k in ref_success for k in keys], dtype=bool)
         n_sh = int(shared.sum())
