@@ -444,3 +444,17 @@ def test_following_brakes_in_time_matches_speeds_along_s_and_picks_the_lane(trac
     kappa = track.curvature(xr[1:, 4])
     np.testing.assert_allclose(xr[1:, 0], v_s * (1 - kappa * 0.5), rtol=1e-9)
     assert kappa[0] == pytest.approx(1 / 1.4324, rel=1e-3)
+
+
+def test_a_corridor_must_be_wide_enough_to_be_open(track, planner):
+    """Two cars at e_y = +-0.525 leave the ego's centre a corridor 0.05 m wide between their
+    separation margins: open only with corridor_min_width <= 0.05 (default 0.1: closed)."""
+    x = planner.time_optimal.state_at(13.0)
+    x[0], x[5] = 2.0, 0.0
+    opps = np.array([[x[4] + 1.5, 0.525, 0.5], [x[4] + 1.5, -0.525, 0.5]])
+    mid = [c for c in planner.plan(x, opps).candidates if c["region"] == 1][0]
+    assert mid["corridor"][1] - mid["corridor"][0] == pytest.approx(0.05)
+    assert not mid["open"]
+    loose = TrajectoryPlanner(track, planner.model, planner.time_optimal,
+                              replace(PlannerParams(), corridor_min_width=0.05))
+    assert [c for c in loose.plan(x, opps).candidates if c["region"] == 1][0]["open"]

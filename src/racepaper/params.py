@@ -314,6 +314,12 @@ class PlannerParams:
     single_region: bool = False
     """Ablation: solve only one region per step, the one whose corridor is nearest the ego's
     ``e_y`` (no parallel homotopy alternatives)."""
+    corridor_min_width: float = 0.1
+    """A corridor is *open* when the lateral interval its centre may use (between the
+    bounding opponents' ``e_y +- (d + separation_margin)`` and ``+-ey_limit``) is at least
+    this wide [m].  0 admits razor-thin corridors: measured on m_shape_icra2022 (Table III
+    case 1174), a pass in a corridor of width 0 at the track edge drifted 0.1-0.3 m out of it
+    and ended in a side contact."""
     skip_closed: bool = True
     """Solve the QPs of closed corridors (narrower than the car plus the separation margins on
     both sides, :func:`racepaper.planning.geometry.homotopy_regions`) only when no open

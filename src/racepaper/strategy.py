@@ -157,14 +157,21 @@ class RacingStrategy:
             return False
         veh = self.controller.vehicle
         ds = np.asarray(self.track.signed_ds(near[:, 0], x[4]), dtype=float)
-        beside = veh.width + self.planner.params.separation_margin
-        lane = (ds > 0) & (np.abs(near[:, 1] - x[5]) < beside)
+        lane = (ds > 0) & self._in_lane(x, near)
         if not lane.any():
             return True
         j = np.flatnonzero(lane)[int(np.argmin(ds[lane]))]
         gap = self._metric_gap(x, near[j], ds[j]) - veh.length
         v_rel = max(float(x[0]) - float(near[j, 2]), 0.0)
         return v_rel ** 2 / (2.0 * abs(self.planner.limits.a_min)) > gap
+
+    def _in_lane(self, x, opps) -> np.ndarray:
+        """Opponents in the ego's lane: closer laterally than an open corridor beside them
+        allows, ``|de_y| < d + separation_margin + corridor_min_width`` (the ego cannot pass
+        them without the planner finding such a corridor)."""
+        p = self.planner.params
+        lane = self.controller.vehicle.width + p.separation_margin + p.corridor_min_width
+        return np.abs(opps[:, 1] - x[5]) < lane
 
     def _within_stopping_distance(self, x, opps) -> np.ndarray:
         """Opponents ahead closer than the ego's stopping distance to their speed plus one
@@ -187,8 +194,8 @@ class RacingStrategy:
         """Stay in the lane behind the opponent ahead in it: its speed along ``s``, the gap
         closing gently to ``l + separation_margin``.
 
-        The opponent followed is the nearest ahead *in the ego's lane* (``|de_y| < d +
-        separation_margin``); with none there the ego keeps its lane at the time-optimal
+        The opponent followed is the nearest ahead *in the ego's lane* (:meth:`_in_lane`);
+        with none there the ego keeps its lane at the time-optimal
         speed (the barriers guard the cars in the other lanes).  Following the nearest ahead
         whatever its lane braked the ego hard beside cars it was passing (measured on
         m_shape_icra2022, Table III cases 1089 and 507: from 4.8 to 1.2 m/s alongside a car,
@@ -198,8 +205,7 @@ class RacingStrategy:
         veh = self.controller.vehicle
         ds = np.asarray(self.track.signed_ds(near[:, 0], x[4]), dtype=float)
         ahead = ds > 0
-        ahead = ahead & (np.abs(near[:, 1] - x[5]) < veh.width
-                         + self.planner.params.separation_margin)
+        ahead = ahead & self._in_lane(x, near)
         # speeds along s (an opponent's v_x is its ds/dt) and the body speed that gives them
         # in the ego's lane: ds/dt = v_x / (1 - kappa e_y) (on the inside of a curve the same
         # body speed covers more s: matching body speeds crept up on the car ahead there)

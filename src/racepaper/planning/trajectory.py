@@ -511,7 +511,7 @@ class TrajectoryPlanner:
             lo_c = -p.ey_limit if ref["below"] is None else o[ref["below"], 1] + sep
             hi_c = p.ey_limit if ref["above"] is None else o[ref["above"], 1] - sep
             ref["corridor"] = (float(lo_c), float(hi_c))
-            ref["open"] = bool(hi_c >= lo_c)
+            ref["open"] = bool(hi_c - lo_c >= p.corridor_min_width)
         ey0 = float(x[5])
         excursion = max(abs(ey0) - p.ey_limit, 0.0)
         if p.single_region and len(refs) > 1:
