@@ -433,6 +433,11 @@ def test_following_brakes_in_time_matches_speeds_along_s_and_picks_the_lane(trac
     v = np.sqrt(2 * a_min * gap)
     assert v < 0.8 * gap and v < racer.planner.time_optimal.vx_at(x[4])
     assert xr[1, 0] == pytest.approx(v, rel=1e-9)      # the lane car, braking-limited
+    # a car alongside (0.25 m ahead, 0.45 m to the side: in the lane's width) is not followed
+    beside = np.array([[x[4] + 0.25, x[5] + 0.45, 0.2]])
+    assert racer._in_lane(x, beside)[0] and not racer._lane_ahead(x, beside, [0.25])[0]
+    xr_b, _ = racer._follow_reference(x, np.vstack([beside, near[1:]]))
+    np.testing.assert_allclose(xr_b, xr, atol=1e-12)    # the lane car further ahead is
     # stopping distance: the far car is planned around though out of the range of eq. (5)
     assert not racer.planner.in_range(x, near[1:])[0]
     assert racer._within_stopping_distance(x, near[1:])[0]

@@ -157,7 +157,7 @@ class RacingStrategy:
             return False
         veh = self.controller.vehicle
         ds = np.asarray(self.track.signed_ds(near[:, 0], x[4]), dtype=float)
-        lane = (ds > 0) & self._in_lane(x, near)
+        lane = self._lane_ahead(x, near, ds)
         if not lane.any():
             return True
         j = np.flatnonzero(lane)[int(np.argmin(ds[lane]))]
@@ -172,6 +172,17 @@ class RacingStrategy:
         p = self.planner.params
         lane = self.controller.vehicle.width + p.separation_margin + p.corridor_min_width
         return np.abs(opps[:, 1] - x[5]) < lane
+
+    def _lane_ahead(self, x, opps, ds) -> np.ndarray:
+        """Opponents ahead in the ego's lane: in the lane (:meth:`_in_lane`) with their rear
+        ahead of the ego's front (``ds`` along ``s``, compared in metric distance).  A car
+        alongside, overlapping longitudinally, is not one to follow: falling in behind it
+        means braking, and the car behind the ego does not (measured on l_shape, Table III
+        case 899: sandwiched in a deadlock, the ego braked to fall behind a car alongside
+        and was hit from behind)."""
+        metric = np.array([self._metric_gap(x, o, d) for o, d in zip(opps, ds)])
+        return (np.asarray(ds) > 0) & self._in_lane(x, opps) \
+            & (metric > self.controller.vehicle.length)
 
     def _within_stopping_distance(self, x, opps) -> np.ndarray:
         """Opponents ahead closer than the ego's stopping distance to their speed plus one
@@ -204,8 +215,7 @@ class RacingStrategy:
         dt = self.controller.dt
         veh = self.controller.vehicle
         ds = np.asarray(self.track.signed_ds(near[:, 0], x[4]), dtype=float)
-        ahead = ds > 0
-        ahead = ahead & self._in_lane(x, near)
+        ahead = self._lane_ahead(x, near, ds)
         # speeds along s (an opponent's v_x is its ds/dt) and the body speed that gives them
         # in the ego's lane: ds/dt = v_x / (1 - kappa e_y) (on the inside of a curve the same
         # body speed covers more s: matching body speeds crept up on the car ahead there)
