@@ -442,6 +442,14 @@ def test_following_brakes_in_time_matches_speeds_along_s_and_picks_the_lane(trac
     assert not racer.planner.in_range(x, near[1:])[0]
     assert racer._within_stopping_distance(x, near[1:])[0]
     assert not racer._within_stopping_distance(x, near[1:] + [[3.0, 0, 0]])[0]
+    # hysteresis: engaged at 5.0 m, it stays engaged up to 1 m beyond the stopping distance
+    far = near[1:] + [[0.8, 0, 0]]
+    assert racer._within_stopping_distance(x, far)[0]
+    slower = x.copy()
+    slower[0] = 2.9                                     # braked: the distance shrank to 5.3 m
+    assert racer._within_stopping_distance(slower, far + [[1.0, 0, 0]])[0]
+    racer.reset()
+    assert not racer._within_stopping_distance(slower, far + [[1.0, 0, 0]])[0]
     # on the l_shape hairpin (kappa = 0.70 1/m), on its inside: s-speed -> body speed
     x = np.array([1.0, 0.0, 0.0, 0.0, 10.0, 0.5])
     xr, _ = racer._follow_reference(x, np.array([[x[4] + 3.0, 0.5, 1.0]]))

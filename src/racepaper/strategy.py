@@ -92,6 +92,8 @@ class RacingStrategy:
         it: the selected candidate is then tracked instead, if its corridor is open and its
         separation slack is at most this (a pass that is nearly feasible).  None: always
         follow."""
+        self.stopping_hysteresis = 1.0
+        """[m] See :meth:`_within_stopping_distance`."""
         self.plan_around_others = True
         """The planner keeps the ego on its side of the cars out of range but within
         :attr:`barrier_radius` (``TrajectoryPlanner.plan(others=...)``).  False: the paper's
@@ -127,6 +129,7 @@ class RacingStrategy:
         self.n_mode_switches = 0
         self.n_follow = 0
         self._rejoin_steps = 0
+        self._engaged = None         # opponents engaged by the stopping distance
         self.records = []
 
     def _fallback_reference(self, x):
@@ -186,12 +189,21 @@ class RacingStrategy:
 
     def _within_stopping_distance(self, x, opps) -> np.ndarray:
         """Opponents ahead closer than the ego's stopping distance to their speed plus one
-        step and the follow gap: ``ds <= v_rel^2 / (2 |a_min|) + v_rel dt + l + margin``."""
+        step and the follow gap: ``ds <= v_rel^2 / (2 |a_min|) + v_rel dt + l + margin``.
+
+        With hysteresis: an opponent engaged so stays engaged while it is ahead by at most
+        that distance plus :attr:`stopping_hysteresis` (the distance shrinks as soon as the
+        ego brakes: without it the set flickered step by step between following and passing,
+        measured on m_shape_icra2022 with the development seed 7, Table III case 935)."""
         ds = np.asarray(self.track.signed_ds(opps[:, 0], x[4]), dtype=float)
         v_rel = np.maximum(float(x[0]) - opps[:, 2], 0.0)
         need = (v_rel ** 2 / (2.0 * abs(self.planner.limits.a_min)) + v_rel * self.controller.dt
                 + self.controller.vehicle.length + self.planner.params.separation_margin)
-        return (ds > 0.0) & (ds <= need)
+        was = self._engaged if self._engaged is not None and len(self._engaged) == len(ds) \
+            else np.zeros(len(ds), dtype=bool)
+        engaged = (ds > 0.0) & ((ds <= need) | (was & (ds <= need + self.stopping_hysteresis)))
+        self._engaged = engaged
+        return engaged
 
     def _metric_gap(self, x, opp, ds: float) -> float:
         """Centre distance [m] to an opponent ``ds`` ahead along ``s``: the arc length at the
@@ -264,6 +276,8 @@ class RacingStrategy:
         in_range = self.planner.in_range(x, opps) if len(opps) else np.zeros(0, dtype=bool)
         if len(opps) and self.engage_at_stopping_distance:
             in_range = in_range | self._within_stopping_distance(x, opps)
+        else:
+            self._engaged = None
         rejoining = False
         if not in_range.any() and self.mode != "lmpc":
             # back to the LMPC only once the car is near the time-optimal lap again: handing it
