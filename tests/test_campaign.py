@@ -185,3 +185,17 @@ def test_campaign_notebook_rejects_bad_input_before_writing(tmp_path, params, ma
                                  cache_dir=str(tmp_path / "cache"), profile="smoke",
                                  data_dir=str(DATA)), **params))
     assert not out.exists() and not (tmp_path / "cache").exists()
+
+
+@needs_data
+def test_cases_of_several_tracks_in_one_campaign_are_all_kept():
+    """Case indices repeat across tracks: rows are kept by (track, campaign, index)."""
+    cases = (table3_cases(1, seed=11, counts=(1,), bins=[(0.8, 1.2)], track="l_shape",
+                          data_dir=DATA)
+             + table3_cases(1, seed=11, counts=(1,), bins=[(0.8, 1.2)],
+                            track="m_shape_icra2022", data_dir=DATA))
+    assert [c.index for c in cases] == [0, 0]
+    res = run_campaign(cases, DATA, workers=1, progress=False)
+    assert sorted(res.table["track"]) == ["l_shape", "m_shape_icra2022"]
+    with pytest.raises(ValueError, match="more than once"):
+        run_campaign(cases + cases[:1], DATA, workers=1, progress=False)

@@ -119,8 +119,9 @@ def test_planner_qps_agree_with_ipopt_on_the_rebuilt_problem(track, planner_all,
 
 def test_closed_corridors_are_skipped_without_changing_the_selection(track, planner, planner_all):
     x = planner.time_optimal.state_at(3.0)
-    # the corridor between the two opponents (0.45 m apart laterally) is closed
-    opps = np.array([[4.2, 0.25, 0.5], [4.6, -0.2, 0.6]])
+    # the corridor between the two opponents (0.25 m apart laterally) is closed, the outer
+    # two 0.2 and 0.15 m wide are open
+    opps = np.array([[4.2, 0.1, 0.5], [4.6, -0.15, 0.6]])
     planner.reset()
     planner_all.reset()
     a, b = planner.plan(x, opps), planner_all.plan(x, opps)

@@ -328,7 +328,7 @@ class CampaignResult:
 
 
 def _deterministic(df: pd.DataFrame) -> pd.DataFrame:
-    return df.sort_values("case").reset_index(drop=True)
+    return df.sort_values(["track", "campaign", "case"], kind="stable").reset_index(drop=True)
 
 
 def run_campaign(cases, data_dir, cache_dir=None, workers: int | None = None,
@@ -356,6 +356,10 @@ def run_campaign(cases, data_dir, cache_dir=None, workers: int | None = None,
     t0 = time.perf_counter()
     if not cases:
         raise ValueError("the campaign has no cases")
+    ident = [(c.track, c.campaign, c.index) for c in cases]
+    if len(set(ident)) != len(ident):
+        dup = next(k for k in ident if ident.count(k) > 1)
+        raise ValueError(f"the campaign lists case {dup} (track, campaign, index) more than once")
     tracks = sorted({c.track for c in cases})
     for tr in tracks:
         load_offline(data_dir, tr, require_ocp=True)   # FileNotFoundError naming `make data`
@@ -366,7 +370,7 @@ def run_campaign(cases, data_dir, cache_dir=None, workers: int | None = None,
     for c in cases:
         hit = _read_cache(cache, c.key(fp[c.track])) if cache is not None else None
         if hit is not None:
-            rows[c.index] = hit
+            rows[(c.track, c.campaign, c.index)] = hit
         else:
             todo.append(c)
     n_cached = len(rows)
@@ -383,7 +387,7 @@ def run_campaign(cases, data_dir, cache_dir=None, workers: int | None = None,
     cdir = None if cache is None else str(cache)
 
     def done(row):
-        rows[row["case"]] = row
+        rows[(row["track"], row["campaign"], row["case"])] = row
         if bar is not None:
             bar.update(1)
 
@@ -406,13 +410,14 @@ def run_campaign(cases, data_dir, cache_dir=None, workers: int | None = None,
                 for f in das_completed(futs):
                     row = f.result()
                     if cache is not None:      # the driver persists what the cluster returns
-                        case = next(c for c in todo if c.index == row["case"])
+                        case = next(c for c in todo if (c.track, c.campaign, c.index)
+                                    == (row["track"], row["campaign"], row["case"]))
                         _write_cache(cache, case.key(fp[case.track]), row)
                     done(row)
     finally:
         if bar is not None:
             bar.close()
-    ordered = [rows[c.index] for c in cases]
+    ordered = [rows[k] for k in ident]
     steps = pd.DataFrame(
         [(r["case"], *st) for r in ordered for st in r.get("steps", [])],
         columns=["case", "n_in_range", "planner_ms", "controller_ms"])
