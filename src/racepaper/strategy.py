@@ -147,26 +147,43 @@ class RacingStrategy:
         xr[:, [1, 2, 3]] = 0.0
         return xr, np.zeros((N, NU))
 
-    def _must_commit(self, x, near, pr) -> bool:
-        """The selected pass is open and nearly feasible, and following would not help:
-        no car ahead is in the ego's lane (following would only brake it beside the cars
-        it is passing: measured on m_shape_icra2022, Table III case 507, a pass on the
-        outside of a curve needed 0.05-0.16 m of slack at some steps, each of which braked
-        the ego alongside the car it then yawed into), or the ego cannot stop behind the one
-        ahead in its lane any more."""
-        if self.commit_slack is None or pr.selected < 0 or not pr.open:
+    def _cannot_stop(self, x, near) -> bool:
+        """The ego's braking distance to the nearest opponent ahead in its lane
+        (:meth:`_lane_ahead`) exceeds the gap to it: following can no longer stop behind it."""
+        if not len(near):
             return False
-        if pr.candidates[pr.selected]["max_slack"] > self.commit_slack:
-            return False
-        veh = self.controller.vehicle
         ds = np.asarray(self.track.signed_ds(near[:, 0], x[4]), dtype=float)
         lane = self._lane_ahead(x, near, ds)
         if not lane.any():
-            return True
+            return False
         j = np.flatnonzero(lane)[int(np.argmin(ds[lane]))]
-        gap = self._metric_gap(x, near[j], ds[j]) - veh.length
+        gap = self._metric_gap(x, near[j], ds[j]) - self.controller.vehicle.length
         v_rel = max(float(x[0]) - float(near[j, 2]), 0.0)
         return v_rel ** 2 / (2.0 * abs(self.planner.limits.a_min)) > gap
+
+    def _must_commit(self, x, near, pr) -> bool:
+        """Track the selected candidate although it is not usable, because following would
+        not help; it must need at most :attr:`commit_slack` of slack.
+
+        * No car ahead is in the ego's lane (following would only brake it beside the cars
+          it is passing: measured on m_shape_icra2022, Table III case 507, a pass on the
+          outside of a curve needed 0.05-0.16 m of slack at some steps, each of which braked
+          the ego alongside the car it then yawed into): an open corridor's candidate.
+        * The ego cannot stop behind the car ahead in its lane any more
+          (:meth:`_cannot_stop`): any corridor's candidate, a closed one too (the planner
+          then solves every corridor's QP, :meth:`control`).  A corridor is closed by the
+          cars' lateral positions alone, also by a car several metres beyond the one the ego
+          must pass now (measured on m_shape_icra2022, Table III case 1130: the pass to the
+          left of a car 1 m ahead, closed by a car 3.7 m beyond it, ended in a side contact
+          after the ego braked too late)."""
+        if self.commit_slack is None or pr.selected < 0:
+            return False
+        if pr.candidates[pr.selected]["max_slack"] > self.commit_slack:
+            return False
+        ds = np.asarray(self.track.signed_ds(near[:, 0], x[4]), dtype=float)
+        if not self._lane_ahead(x, near, ds).any():
+            return bool(pr.open)
+        return self._cannot_stop(x, near)
 
     def _in_lane(self, x, opps) -> np.ndarray:
         """Opponents in the ego's lane: closer laterally than an open corridor beside them
@@ -314,7 +331,11 @@ class RacingStrategy:
         # the planner keeps the ego on its side of the guarded cars out of range too
         others = opps[~in_range & (close <= self.barrier_radius)] if self.plan_around_others \
             else opps[:0]
-        pr = self.planner.plan(x, near, ids=ids, u_prev=u_prev, others=others)
+        # a car the ego can no longer stop behind: every corridor is a candidate (see
+        # _must_commit), closed ones too
+        emergency = self.commit_slack is not None and self._cannot_stop(x, near)
+        pr = self.planner.plan(x, near, ids=ids, u_prev=u_prev, others=others,
+                               solve_closed=emergency)
         mode = "overtake"
         if pr.success and (pr.usable or self._must_commit(x, near, pr)):
             self._plan = (pr.x, pr.u)

@@ -424,7 +424,8 @@ class TrajectoryPlanner:
                 # vx_max (m_shape's straights: 5.5 m/s) must not make the QP infeasible
                 "vx_cap": np.maximum(np.minimum(cap, min(p.vx_max, self.limits.vx_max)), reach)}
 
-    def plan(self, x, opps, ids=None, u_prev=None, others=None) -> PlannerResult:
+    def plan(self, x, opps, ids=None, u_prev=None, others=None,
+             solve_closed: bool = False) -> PlannerResult:
         """Plan from ego state ``x`` around the opponents ``opps`` (rows ``s, e_y, v_x``).
 
         Parameters
@@ -447,6 +448,10 @@ class TrajectoryPlanner:
             inside its ellipse.  Without them a region may cut across the nose of a car just
             behind (measured on m_shape_icra2022: 4 of 14 collision races, the ego crossing
             in front of a car 0.4 m behind at a heading of 1.1 rad).
+        solve_closed : bool
+            Solve the closed corridors' QPs too at this step (as ``skip_closed=False``), so
+            that their candidates can be selected when no open one is usable (the racing
+            strategy asks for it when the ego can no longer stop behind the car ahead).
 
         Returns
         -------
@@ -550,7 +555,8 @@ class TrajectoryPlanner:
         skipped_info = {"success": False, "status": "skipped (corridor closed)",
                         "solve_time": 0.0, "nit": 0}
         sols: list = [None] * len(refs)
-        first = [i for i, ref in enumerate(refs) if ref["open"] or not p.skip_closed]
+        first = [i for i, ref in enumerate(refs) if ref["open"] or not p.skip_closed
+                 or solve_closed]
         for i, sol in zip(first, solve(first)):
             sols[i] = sol
         rest = [i for i in range(len(refs)) if sols[i] is None]
