@@ -76,6 +76,8 @@ def test_qp_constraints_hold(offline, tracks, model, where):
         lm.observe(xr, r[["a", "delta"]].to_numpy(float))
     x, res = _solve_at(lm, data, track, 3, step)
     assert res.success, res.status
+    # solve_time is the whole call (LTV model, safe set, QP); qp_time the QP alone
+    assert 0.0 < res.qp_time < res.solve_time
     lam = res.lam
     # to OSQP's primal tolerance (eps_abs = 1e-3)
     assert lam.min() > -1e-3 and abs(lam.sum() - 1) < 1e-3

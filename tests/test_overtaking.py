@@ -474,3 +474,21 @@ def test_a_corridor_must_be_wide_enough_to_be_open(track, planner):
     loose = TrajectoryPlanner(track, planner.model, planner.time_optimal,
                               replace(PlannerParams(), corridor_min_width=0.05))
     assert [c for c in loose.plan(x, opps).candidates if c["region"] == 1][0]["open"]
+
+
+@pytest.mark.parametrize("qp_solver", ["daqp", "osqp"])
+def test_solve_time_covers_the_whole_call(track, qp_solver):
+    """``solve_time`` is the whole ``MPCCBF.solve`` call (linearization, assembly, QPs);
+    ``qp_time`` the QP solves only: strictly less, and neither exceeds the call timed from
+    outside."""
+    import time
+    ctrl = MPCCBF(track, MPCCBFParams(qp_solver=qp_solver))
+    x = np.array([2.0, 0.0, 0.0, 0.0, 12.3, 0.0])
+    xr = np.zeros((13, 6))
+    xr[:, 0] = 2.0
+    xr[:, 4] = 12.3 + 0.2 * np.arange(13)
+    t0 = time.perf_counter()
+    res = ctrl.solve(x, xr, None, np.array([[13.6, 0.2, 1.0]]))
+    outside = time.perf_counter() - t0
+    assert res.success
+    assert 0.0 < res.qp_time < res.solve_time <= outside

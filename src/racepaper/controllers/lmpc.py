@@ -37,7 +37,7 @@ import scipy.sparse as sp
 from ..dynamics import VehicleModel
 from ..params import NU, NX, Limits, LMPCParams
 from ..qp import SparseQP
-from ..results import SolveResult
+from ..results import SolveResult, timed
 from ..sim import ControlAction, RaceState
 from ..sysid import identify_local
 from .base import Fallback
@@ -335,6 +335,7 @@ class LMPC:
             C[k, :3] = loc.C
         return A, B, C
 
+    @timed
     def solve(self, x) -> SolveResult:
         """Solve the LMPC QP from ``x`` (``s`` cumulative); requires :attr:`ready`."""
         if self.learning and not self.ready and self._hist_x:

@@ -45,7 +45,7 @@ import scipy.sparse as sp
 from ..dynamics import LinearModel, VehicleModel
 from ..params import NU, NX, Limits, MPCCBFParams, VehicleParams
 from ..qp import _DAQP_STATUS, SparseQP
-from ..results import SolveResult
+from ..results import SolveResult, timed
 from .base import Fallback
 
 __all__ = ["MPCCBF"]
@@ -524,6 +524,7 @@ class MPCCBF:
                 b.w0 = None
                 b.lam_g = None
 
+    @timed
     def solve(self, x, x_ref, u_ref=None, opponents=None, u_prev=None) -> SolveResult:
         """Solve eq. (8) from ``x`` tracking ``x_ref``.
 

@@ -12,7 +12,7 @@ import scipy.sparse as sp
 from ..dynamics import VehicleModel
 from ..params import NU, NX, Limits, PIDParams, TrackingMPCParams
 from ..qp import SparseQP
-from ..results import SolveResult
+from ..results import SolveResult, timed
 from ..sim import ControlAction, RaceState
 from .base import Fallback
 
@@ -132,6 +132,7 @@ class TrackingMPC:
             c[k] = ck
         return c
 
+    @timed
     def solve(self, x) -> SolveResult:
         """Solve the tracking QP from state ``x`` (``s`` may be cumulative)."""
         x = np.asarray(x, dtype=float)
