@@ -190,3 +190,19 @@ def test_the_log_names_the_cause_of_every_contact(tracks, model):
                           n_laps=1, t_max=5.0)
     assert list(res.collisions.columns) == ["t", "opponent", "cause"]
     assert res.collisions["cause"].iloc[0] == "ego_into_opponent"
+
+
+def test_overlap_prefilter_never_changes_the_answer():
+    """The circumradius prefilter of rectangles_overlap against the bare separating-axis test,
+    on random pairs around the distance where corners first touch (diagonal 0.447 m)."""
+    from racepaper.sim import _sat_overlap
+    rng = np.random.default_rng(3)
+    n = 20000
+    a = np.column_stack([rng.uniform(-1, 1, n), rng.uniform(-1, 1, n), rng.uniform(-4, 4, n)])
+    r = rng.uniform(0.15, 0.5, n)
+    th = rng.uniform(0, 2 * np.pi, n)
+    b = np.column_stack([a[:, 0] + r * np.cos(th), a[:, 1] + r * np.sin(th),
+                         rng.uniform(-4, 4, n)])
+    got, ref = rectangles_overlap(a, b, 0.4, 0.2), _sat_overlap(a, b, 0.4, 0.2)
+    assert 0.05 < ref.mean() < 0.95          # both answers occur
+    np.testing.assert_array_equal(got, ref)

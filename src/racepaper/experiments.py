@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from .params import Config
 from .passing import DEADLOCK_S, OvertakeMonitor, overtakes
 from .sim import Opponent, Simulator, opponent_poses, rectangles_overlap, run_closed_loop
 
@@ -330,6 +331,13 @@ def run_scenario(racer, scenario: Scenario, data, config=None, t_max: float = 60
     if stop not in ("lap", "overtake"):
         raise ValueError(f"stop must be 'lap' or 'overtake', got {stop!r}")
     track = racer.track
+    if model is None:
+        # the racer's own model when it is the plant's: its compiled step is built once per
+        # process, not per race (0.2 s a race); the same function, so the same numbers
+        mine = getattr(getattr(racer, "lmpc", None), "model", None)
+        cfg = config or Config()
+        if mine is not None and mine.vehicle == cfg.vehicle and mine.sim == cfg.sim:
+            model = mine
     sim = Simulator(track, config, rng=np.random.default_rng([scenario.seed, 1]), model=model)
     length = sim.config.vehicle.length
     stop_fn, n_laps = None, 1

@@ -239,7 +239,21 @@ def rectangles_overlap(pose_a, pose_b, length: float, width: float) -> np.ndarra
     numpy.ndarray of bool, shape (n,)
         True where the rectangles intersect (touching counts as intersecting).
     """
-    pa, pb = np.broadcast_arrays(np.atleast_2d(pose_a), np.atleast_2d(pose_b))
+    pa, pb = np.broadcast_arrays(np.atleast_2d(np.asarray(pose_a, dtype=float)),
+                                 np.atleast_2d(np.asarray(pose_b, dtype=float)))
+    # rectangles farther apart than twice their circumradius cannot touch: test only the rest
+    d2 = (pa[:, 0] - pb[:, 0]) ** 2 + (pa[:, 1] - pb[:, 1]) ** 2
+    near = d2 <= (length ** 2 + width ** 2) * (1.0 + 1e-9)
+    if not near.all():
+        out = np.zeros(pa.shape[0], dtype=bool)
+        if near.any():
+            out[near] = _sat_overlap(pa[near], pb[near], length, width)
+        return out
+    return _sat_overlap(pa, pb, length, width)
+
+
+def _sat_overlap(pa, pb, length: float, width: float) -> np.ndarray:
+    """The separating-axis test of :func:`rectangles_overlap` on (n, 3) poses."""
     ca_ = _corners(pa[:, 0], pa[:, 1], pa[:, 2], length, width)
     cb_ = _corners(pb[:, 0], pb[:, 1], pb[:, 2], length, width)
     overlap = np.ones(pa.shape[0], dtype=bool)
