@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from .codegen import compiled
 from .params import NU, NX, SimParams, VehicleParams
 
 __all__ = ["frenet_rhs", "global_rhs", "VehicleModel", "NX", "NU", "NXG"]
@@ -271,12 +272,13 @@ class VehicleModel:
             # the simulator's own step (global pose appended at zero: it does not feed back)
             x = ca.SX.sym("x", NX)
             u = ca.SX.sym("u", NU)
-            xk = self.sim_step_function(track)(ca.vertcat(x, ca.SX.zeros(NXG - NX)), u)[:NX]
+            xk = self._sim_step_sx(track)(ca.vertcat(x, ca.SX.zeros(NXG - NX)), u)[:NX]
             xj = xk                       # what A and B are the derivatives of
             if width:
                 ramped = self._euler_step(lambda s: _smooth_curvature_expr(s, track, width))
                 xj = ramped(ca.vertcat(x, ca.SX.zeros(NXG - NX)), u)[:NX]
-            lin = ca.Function("lin_track", [x, u], [xk, ca.jacobian(xj, x), ca.jacobian(xj, u)])
+            lin = compiled(ca.Function("lin_track", [x, u],
+                                       [xk, ca.jacobian(xj, x), ca.jacobian(xj, u)]))
             self._sim_steps[("lin", id(track), width)] = base = (lin, track)
         fn = base[0].map(N, "thread", self.threads) if self.threads > 1 else base[0].map(N)
         self._sim_steps[key] = (fn, track)
@@ -288,14 +290,25 @@ class VehicleModel:
 
         ``xg = [vx, vy, wz, epsi, s, ey, X, Y, psi]``.  The curvature is evaluated from ``s``
         inside each of the 1 ms Euler sub-steps, so segment changes inside a period are exact
-        to the sub-step.  Built once per track (cached on the model).
+        to the sub-step.  Built once per track (cached on the model) and compiled to C
+        (:func:`racepaper.codegen.compiled`: the same numbers, bit for bit).
         """
         key = id(track)
         cached = self._sim_steps.get(key)
         if cached is not None and cached[1] is track:
             return cached[0]
-        fn = self._euler_step(lambda s: _curvature_expr(s, track))
+        fn = compiled(self._sim_step_sx(track))
         self._sim_steps[key] = (fn, track)  # holding the track keeps its id() unique
+        return fn
+
+    def _sim_step_sx(self, track) -> ca.Function:
+        """The SX function behind :meth:`sim_step_function` (for symbolic use)."""
+        key = ("sx", id(track))
+        cached = self._sim_steps.get(key)
+        if cached is not None and cached[1] is track:
+            return cached[0]
+        fn = self._euler_step(lambda s: _curvature_expr(s, track))
+        self._sim_steps[key] = (fn, track)
         return fn
 
     def _euler_step(self, kappa) -> ca.Function:

@@ -1,0 +1,125 @@
+"""CasADi functions compiled to C once and cached on disk.
+
+The model's hot functions (the simulator's 100-sub-step period and its linearizations, see
+:class:`racepaper.dynamics.VehicleModel`) are CasADi SX functions; CasADi's virtual machine
+evaluates them instruction by instruction.  :func:`compiled` generates their C code, compiles
+it with the system's C compiler into a shared library and loads it back with
+``casadi.external``: the same operations in the same order (no ``-ffast-math``, no FMA
+contraction), so the same numbers, bit for bit (tested), in a quarter of the time.
+
+The library is cached under :func:`cache_dir`, named by a hash of the generated source, the
+compiler command and its version: it is compiled once per model, track and machine, and every
+later process (campaign workers, CI) loads it.  Concurrent processes wait for each other
+(a lock per library) and never load a half-written file (compiled to a temporary name, then
+renamed).  Without a C compiler, or with ``RACEPAPER_CODEGEN=0``, the function is returned as
+it is (evaluated by CasADi, same numbers, slower).
+"""
+
+from __future__ import annotations
+
+import fcntl
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+from functools import lru_cache
+from pathlib import Path
+
+import casadi as ca
+
+__all__ = ["compiled", "cache_dir", "enabled", "CODEGEN_ENV", "CACHE_ENV", "CFLAGS"]
+
+#: ``RACEPAPER_CODEGEN=0`` switches compilation off (the functions run on CasADi's VM).
+CODEGEN_ENV = "RACEPAPER_CODEGEN"
+#: Folder of the compiled libraries (default: ``build/codegen`` of the repository, else
+#: ``~/.cache/racepaper/codegen``).
+CACHE_ENV = "RACEPAPER_CODEGEN_DIR"
+#: Compiler flags.  Measured on the largest function (a 12-point track linearization, 79,000
+#: instructions): -Og compiles in 8 s and runs in 0.76 ms against 2.8 ms on CasADi's VM;
+#: -O1 takes 28 s for 0.70 ms.  No -ffast-math, no FMA contraction: results stay
+#: bit-identical to the VM's.
+CFLAGS: tuple[str, ...] = ("-Og", "-fPIC", "-shared", "-fno-fast-math", "-ffp-contract=off")
+
+
+def cache_dir() -> Path:
+    """Where compiled libraries live (see :data:`CACHE_ENV`)."""
+    env = os.environ.get(CACHE_ENV)
+    if env:
+        return Path(env)
+    repo = Path(__file__).resolve().parents[2]
+    if (repo / "pyproject.toml").is_file():
+        return repo / "build" / "codegen"
+    return Path.home() / ".cache" / "racepaper" / "codegen"
+
+
+@lru_cache(maxsize=1)
+def _compiler() -> tuple[str, str] | None:
+    """``(path, version line)`` of the C compiler, or None."""
+    cc = os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
+    if not cc:
+        return None
+    try:
+        out = subprocess.run([cc, "--version"], capture_output=True, text=True, timeout=30)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    if out.returncode != 0:
+        return None
+    return cc, (out.stdout.splitlines() or [""])[0]
+
+
+def enabled() -> bool:
+    """Whether :func:`compiled` compiles (a C compiler is there and it is not switched off)."""
+    return os.environ.get(CODEGEN_ENV, "1") != "0" and _compiler() is not None
+
+
+def compiled(fn: ca.Function) -> ca.Function:
+    """``fn`` compiled to C and loaded from the disk cache (compiled first if missing).
+
+    Parameters
+    ----------
+    fn : casadi.Function
+        An SX function (or any function CasADi can generate code for).
+
+    Returns
+    -------
+    casadi.Function
+        The external function, with ``fn``'s name, inputs and outputs; ``fn`` itself when
+        compilation is off or unavailable (see :func:`enabled`).
+
+    Raises
+    ------
+    RuntimeError
+        If the compiler fails on the generated code (its message included).
+    """
+    if not enabled():
+        return fn
+    cc, version = _compiler()
+    gen = ca.CodeGenerator(f"{fn.name()}.c", {"with_header": False})
+    gen.add(fn)
+    source = gen.dump()
+    key = hashlib.sha256("\n".join([source, cc, version, *CFLAGS]).encode()).hexdigest()[:20]
+    folder = cache_dir()
+    folder.mkdir(parents=True, exist_ok=True)
+    lib = folder / f"{fn.name()}_{key}.so"
+    if not lib.is_file():
+        with open(folder / f".{lib.name}.lock", "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)      # another process may be compiling it
+            try:
+                if not lib.is_file():
+                    _compile(cc, source, lib)
+            finally:
+                fcntl.flock(lock, fcntl.LOCK_UN)
+    return ca.external(fn.name(), str(lib))
+
+
+def _compile(cc: str, source: str, lib: Path) -> None:
+    with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:
+        c_file = Path(tmp) / (lib.stem + ".c")
+        c_file.write_text(source)
+        out = Path(tmp) / lib.name
+        res = subprocess.run([cc, *CFLAGS, str(c_file), "-o", str(out), "-lm"],
+                             capture_output=True, text=True)
+        if res.returncode != 0:
+            raise RuntimeError(f"compiling {lib.stem} failed ({cc}):\n{res.stderr[-2000:]}")
+        os.replace(out, lib)
