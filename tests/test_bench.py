@@ -45,3 +45,23 @@ def test_bench_smoke_planner_rows(tmp_path):
             >= b["planner_ms_n3"]["extra"]["region_qps_per_step"])
     assert b["planner_ms_n3_rebuild_ipopt"]["extra"]["ratio"] > 1.0
     assert rep["machine"]["daqp"] is not None
+
+
+def test_bench_smoke_whole_race_rows(tmp_path):
+    """race_step_ms and campaign_case_s: per-step breakdown whose parts do not exceed the
+    whole (a part timed twice, e.g. a solver nested in another timed part, would)."""
+    for track in ("l_shape", "m_shape_icra2022"):
+        if not (DATA / track / "ocp.csv").is_file():
+            pytest.skip(f"no LMPC data for {track}: run `make data`")
+    rep = bench.run(["race_step_ms", "campaign_case_s"], profile="smoke", echo=None)
+    b = rep["benchmarks"]
+    assert b["race_step_ms"]["n"] == 6 and b["campaign_case_s"]["n"] == 3
+    assert rep["campaign_case_s"] == pytest.approx(b["campaign_case_s"]["median_ms"] / 1e3)
+    for name in ("race_step_ms", "campaign_case_s"):
+        e = b[name]["extra"]
+        assert e["steps"] > 50 and e["lmpc_calls"] > 0
+        parts = sum(e[f"{k}_ms_per_step"] for k in ("sim", "lmpc", "planner", "mpc_cbf"))
+        assert e["rest_ms_per_step"] >= 0.0
+    # the safety set's races meet opponents: the planner and the MPC-CBF ran
+    assert b["race_step_ms"]["extra"]["planner_calls"] > 0
+    assert b["race_step_ms"]["extra"]["mpc_cbf_calls"] > 0

@@ -45,7 +45,8 @@ __all__ = ["BENCHMARKS", "TARGETS_MS", "DESCRIPTIONS", "PROFILES", "REPS", "reps
            "bench_planner_n3_osqp", "bench_planner_n1_all_regions", "bench_planner_n3_all_regions",
            "bench_planner_n1_threads", "bench_planner_n3_threads",
            "bench_mpc_cbf_n3",
-           "bench_planner_n3_rebuild_ipopt", "EXTRAS", "speed_probe", "summarize", "machine_info",
+           "bench_planner_n3_rebuild_ipopt", "bench_race_step",
+           "bench_campaign_case", "EXTRAS", "speed_probe", "summarize", "machine_info",
            "run", "main"]
 
 #: Accepted values of ``--profile``.
@@ -74,6 +75,10 @@ REPS: dict[str, dict[str, dict[str, int]]] = {
     # the planner benchmarks replay the recorded steps `repeat` times, interleaving the steps
     # with 1, 2 and 3 opponents in range (reset before each)
     "planner_replay": {"full": {"repeat": 5}, "smoke": {"repeat": 1}},
+    # the first `per_cell` Table III cases of each of the 12 cells on the paper's track, of
+    # which the first `cases` (in the campaign's order) are timed
+    "campaign_case_s": {"full": {"per_cell": 3, "cases": 36},
+                        "smoke": {"per_cell": 1, "cases": 3}},
 }
 
 #: Results of the benchmarks that are not timings (the safety set's outcome), by name.
@@ -472,6 +477,113 @@ def bench_planner_n3_rebuild_ipopt(profile: str = "full") -> list[float]:
     return rebuilt
 
 
+# --------------------------------------------------------------------------- whole races
+class _Breakdown:
+    """Accumulate the wall time spent in the closed loop's parts while active: the
+    simulator's period, the LMPC, the planner and the MPC-CBF (each whole call, timed by
+    wrapping the class's method), the rest being strategy logic, logging and metrics."""
+
+    PARTS = {"sim": ("racepaper.sim", "Simulator", "step"),
+             "lmpc": ("racepaper.controllers.lmpc", "LMPC", "solve"),
+             "planner": ("racepaper.planning.trajectory", "TrajectoryPlanner", "plan"),
+             "mpc_cbf": ("racepaper.controllers.mpc_cbf", "MPCCBF", "solve")}
+
+    def __init__(self):
+        self.seconds = dict.fromkeys(self.PARTS, 0.0)
+        self.calls = dict.fromkeys(self.PARTS, 0)
+        self._orig = {}
+
+    def __enter__(self):
+        import importlib
+        clock = time.perf_counter
+        for part, (mod, cls, meth) in self.PARTS.items():
+            klass = getattr(importlib.import_module(mod), cls)
+            orig = getattr(klass, meth)
+            self._orig[part] = (klass, meth, orig)
+
+            def wrapped(*a, _orig=orig, _part=part, **k):
+                t0 = clock()
+                try:
+                    return _orig(*a, **k)
+                finally:
+                    self.seconds[_part] += clock() - t0
+                    self.calls[_part] += 1
+            setattr(klass, meth, wrapped)
+        return self
+
+    def __exit__(self, *exc):
+        for klass, meth, orig in self._orig.values():
+            setattr(klass, meth, orig)
+        return False
+
+    def shares(self, total_s: float) -> dict:
+        """Per control step (one simulator period) [ms]: each part and the rest of
+        ``total_s``, with the number of steps and of calls per part."""
+        steps = self.calls["sim"]
+        out = {f"{k}_ms_per_step": 1e3 * v / max(steps, 1) for k, v in self.seconds.items()}
+        out["rest_ms_per_step"] = 1e3 * (total_s - sum(self.seconds.values())) / max(steps, 1)
+        out["steps"] = int(steps)
+        out.update({f"{k}_calls": int(v) for k, v in self.calls.items() if k != "sim"})
+        out["mean_ms_per_step"] = 1e3 * total_s / max(steps, 1)
+        return out
+
+
+def bench_race_step(profile: str = "full") -> list[float]:
+    """Wall time of one 0.1 s control step, everything included, over the safety set's races.
+
+    Each race of :func:`racepaper.experiments.safety_scenarios` (the safety set, one process)
+    is raced again from the start with :func:`racepaper.experiments.run_scenario`: simulation,
+    strategy, solves, logging and the race's metrics.  Returns, per race, its wall time divided
+    by its control steps [s]; ``EXTRAS["race_step_ms"]`` has the mean over all steps and where
+    the time goes (ms per step in the simulator, the LMPC, the planner, the MPC-CBF, and the
+    rest).
+    """
+    from .experiments import run_scenario, safety_scenarios
+    racer, data = _racer()
+    racer.record = False
+    scenarios = safety_scenarios(racer.track, _horizon(), reps("safety_set", profile)["per_count"])
+    per_race, total = [], 0.0
+    try:
+        with _Breakdown() as bd:
+            for j, sc in enumerate(scenarios):
+                n0 = bd.calls["sim"]
+                t0 = time.perf_counter()
+                run_scenario(racer, sc, data, case=j)
+                wall = time.perf_counter() - t0
+                per_race.append(wall / max(bd.calls["sim"] - n0, 1))
+                total += wall
+    finally:
+        racer.record = True
+    EXTRAS["race_step_ms"] = bd.shares(total)
+    return per_race
+
+
+def bench_campaign_case(profile: str = "full") -> list[float]:
+    """Wall time of one Table III case on the paper's track, as a campaign worker runs it.
+
+    The first ``per_cell`` cases of every cell of :func:`racepaper.campaign.table3_cases` on
+    :data:`racepaper.track.PAPER_TRACK` (the tables' seed: the workload ``make figures``
+    races), one after another in this process through :func:`racepaper.campaign.run_case`
+    (the racer built once and reused, the physical bound included, no cache).  Returns seconds
+    per case; ``EXTRAS["campaign_case_s"]`` has the breakdown per control step.
+    """
+    from . import campaign
+    from .track import PAPER_TRACK
+    data_dir = str(Path(__file__).resolve().parents[2] / "data")
+    r = reps("campaign_case_s", profile)
+    cases = campaign.table3_cases(r["per_cell"], track=PAPER_TRACK,
+                                  data_dir=data_dir)[:r["cases"]]
+    campaign.run_case(cases[0], data_dir)          # build the racer outside the timing
+    walls = []
+    with _Breakdown() as bd:
+        for case in cases:
+            t0 = time.perf_counter()
+            campaign.run_case(case, data_dir)
+            walls.append(time.perf_counter() - t0)
+    EXTRAS["campaign_case_s"] = {**bd.shares(sum(walls)), "cases": len(cases)}
+    return walls
+
+
 #: The benchmarks, in the order they run: name -> callable(profile) -> list of seconds.
 BENCHMARKS: dict[str, Callable[[str], list[float]]] = {
     "sim_period_ms": bench_sim_period,
@@ -490,17 +602,20 @@ BENCHMARKS: dict[str, Callable[[str], list[float]]] = {
     "planner_ms_n3_threads": bench_planner_n3_threads,
     "mpc_cbf_ms_n3": bench_mpc_cbf_n3,
     "planner_ms_n3_rebuild_ipopt": bench_planner_n3_rebuild_ipopt,
+    "race_step_ms": bench_race_step,
+    "campaign_case_s": bench_campaign_case,
 }
 
 #: Targets of the medians [ms] (reported next to the numbers, not asserted).
 TARGETS_MS: dict[str, float] = {
     "sim_period_ms": 0.2,
     "mpc_tracking_ms": 2.0,
-    "lmpc_ms": 5.0,
+    "lmpc_ms": 1.5,
     "planner_ms_n1": 2.5,
     "planner_ms_n2": 2.5,
-    "planner_ms_n3": 2.5,
-    "mpc_cbf_ms_n3": 4.0,
+    "planner_ms_n3": 0.5,
+    "mpc_cbf_ms_n3": 0.8,
+    "race_step_ms": 2.0,
 }
 
 #: One line per benchmark for the table and the JSON.
@@ -521,6 +636,8 @@ DESCRIPTIONS: dict[str, str] = {
     "planner_ms_n3_threads": "as planner_ms_n3_all_regions, on a persistent 2-thread pool",
     "mpc_cbf_ms_n3": "MPCCBF.solve (SQP on OSQP), 3 opponents in range, closed loop",
     "planner_ms_n3_rebuild_ipopt": "planner step, each region problem rebuilt (Opti) + IPOPT",
+    "race_step_ms": "one 0.1 s control step of a safety-set race, everything included",
+    "campaign_case_s": "one Table III case on the paper's track, one worker, racer reused [per case]",
 }
 
 
@@ -555,7 +672,7 @@ def summarize(seconds, target_ms: float | None = None) -> dict:
     Returns
     -------
     dict
-        ``n, median_ms, p90_ms, mean_ms, min_ms, max_ms, target_ms, within_target``
+        ``n, median_ms, p90_ms, p99_ms, mean_ms, min_ms, max_ms, target_ms, within_target``
         (``within_target`` is None without a target).
     """
     ms = 1e3 * np.asarray(seconds, dtype=float)
@@ -566,6 +683,7 @@ def summarize(seconds, target_ms: float | None = None) -> dict:
         "n": int(ms.size),
         "median_ms": median,
         "p90_ms": float(np.percentile(ms, 90)),
+        "p99_ms": float(np.percentile(ms, 99)),
         "mean_ms": float(ms.mean()),
         "min_ms": float(ms.min()),
         "max_ms": float(ms.max()),
@@ -705,7 +823,9 @@ def run(names=None, profile: str = "full", echo: Callable[[str], None] | None = 
             ea["ratio_to_n1"] = results[a]["median_ms"] / results[b]["median_ms"]
             if "median_ms_solving" in ea and "median_ms_solving" in eb:
                 ea["ratio_to_n1_solving"] = ea["median_ms_solving"] / eb["median_ms_solving"]
-    report: dict = {name: r["median_ms"] for name, r in results.items()}
+    # top-level: the median in the name's unit (ms, or s for the *_s rows)
+    report: dict = {name: r["median_ms"] / (1e3 if name.endswith("_s") else 1.0)
+                    for name, r in results.items()}
     report.update({
         "benchmarks": results,
         "profile": profile,
