@@ -262,6 +262,12 @@ class VehicleModel:
         return _stacked_affine(x, u,
                                *self._track_lin_function(track, N, boundary_width)(x.T, u.T))
 
+    def prepare_track_linearization(self, track, N: int,
+                                    boundary_width: float | None = None) -> None:
+        """Build (and compile, :mod:`racepaper.codegen`) the function behind
+        :meth:`linearize_on_track` for ``N`` points now, so that no solve pays for it."""
+        self._track_lin_function(track, int(N), boundary_width)
+
     def _track_lin_function(self, track, N: int, width: float | None = None) -> ca.Function:
         key = ("lin", id(track), N, width)
         cached = self._sim_steps.get(key)

@@ -88,6 +88,8 @@ class LMPC:
         self.n_ss = int(p.n_laps) * int(p.n_points)
         self.ey_max = track.half_width - p.ey_margin
         self._build_qp()
+        # the LTV model's function (compiled on first use): built now, not in the first solve
+        self.model.prepare_track_linearization(track, self.N, p.boundary_width)
         self.fallback = Fallback(self.limits, self.dt)
         self._hist_x: list[np.ndarray] = []
         self._hist_u: list[np.ndarray] = []

@@ -90,6 +90,7 @@ class MPCCBF:
         self._r2 = (self.vehicle.length + p.margin) ** 2 + (self.vehicle.width + p.margin) ** 2
         build = self._build_sqp if p.solver == "sqp" else self._build_nlp
         self._problems = {M: build(M) for M in range(1, self.max_opponents + 1)}
+        self.model.prepare_track_linearization(track, self.N)   # compiled now, not mid-race
         self.fallback = Fallback(self.limits, self.dt)
         self.reset()
 
