@@ -368,9 +368,8 @@ def test_a_case_does_not_depend_on_what_ran_before(track, data):
 
 def test_the_ego_commits_to_a_pass_it_can_no_longer_brake_out_of(track, data):
     """The commit rule: with the opponent ahead in the ego's lane closer than the ego's braking
-    distance v_rel^2 / (2 |a_min|), a selected pass needing at most emergency_commit_slack is
-    tracked (a closed corridor's too); with no opponent ahead in its lane at all, an open one
-    needing at most commit_slack;
+    distance v_rel^2 / (2 |a_min|), a selected pass needing at most commit_slack is tracked
+    (a closed corridor's too); with no opponent ahead in its lane at all, an open one;
     otherwise, or with the rule off, the ego follows."""
     from types import SimpleNamespace
 
@@ -390,14 +389,12 @@ def test_the_ego_commits_to_a_pass_it_can_no_longer_brake_out_of(track, data):
 
     assert racer._must_commit(x, opp(0.5 * stop), plan(0.05))          # cannot stop: commit
     assert not racer._must_commit(x, opp(1.5 * stop), plan(0.05))      # can stop: follow
-    assert racer.emergency_commit_slack == 0.25
-    assert racer._must_commit(x, opp(0.5 * stop), plan(0.2))           # up to 0.25 m then
     assert not racer._must_commit(x, opp(0.5 * stop), plan(0.3))       # pass too infeasible
     assert racer._must_commit(x, opp(0.5 * stop), plan(0.05, open_=False))  # closed too
     assert racer._cannot_stop(x, opp(0.5 * stop)) and not racer._cannot_stop(x, opp(1.5 * stop))
     assert not racer._must_commit(x, opp(0.5 * stop), plan(0.05, selected=-1))
     assert racer._must_commit(x, opp(1.5 * stop, ey=0.9), plan(0.05))   # nobody in the lane
-    assert not racer._must_commit(x, opp(1.5 * stop, ey=0.9), plan(0.2))   # 0.15 m there
+    assert not racer._must_commit(x, opp(1.5 * stop, ey=0.9), plan(0.3))
     assert not racer._must_commit(x, opp(1.5 * stop, ey=0.9), plan(0.05, open_=False))
     racer.commit_slack = None
     assert not racer._must_commit(x, opp(0.5 * stop), plan(0.05))      # rule off

@@ -89,16 +89,9 @@ class RacingStrategy:
         self.commit_slack = 0.15
         """[m] When the ego cannot stop behind the opponent ahead in its lane any more (its
         braking distance ``v^2 / (2 |a_min|)`` exceeds the gap), following means driving into
-        it: the selected candidate is then tracked instead if it is nearly feasible; with
-        no car in the ego's lane, an open corridor's candidate whose separation slack is at
-        most this (:meth:`_must_commit`).  None: always follow."""
-        self.emergency_commit_slack = 0.25
-        """[m] The slack allowed when the ego cannot stop behind the car ahead in its lane
-        (:meth:`_must_commit`): following would drive into it, and a candidate whose slack
-        stays below the planner's ``separation_margin`` (0.3 m) still keeps the bodies
-        apart.  Measured on m_shape_icra2022 (Table III case 728: a pass between two cars
-        side by side at the start straight's end needed 0.16-0.33 m; at 0.15 the ego
-        switched to following mid-gap and touched one of them)."""
+        it: the selected candidate is then tracked instead, if its corridor is open and its
+        separation slack is at most this (a pass that is nearly feasible).  None: always
+        follow."""
         self.stopping_hysteresis = 1.0
         """[m] See :meth:`_within_stopping_distance`."""
         self.plan_around_others = True
@@ -170,16 +163,14 @@ class RacingStrategy:
 
     def _must_commit(self, x, near, pr) -> bool:
         """Track the selected candidate although it is not usable, because following would
-        not help.
+        not help; it must need at most :attr:`commit_slack` of slack.
 
         * No car ahead is in the ego's lane (following would only brake it beside the cars
           it is passing: measured on m_shape_icra2022, Table III case 507, a pass on the
           outside of a curve needed 0.05-0.16 m of slack at some steps, each of which braked
-          the ego alongside the car it then yawed into): an open corridor's candidate with
-          at most :attr:`commit_slack`.
+          the ego alongside the car it then yawed into): an open corridor's candidate.
         * The ego cannot stop behind the car ahead in its lane any more
-          (:meth:`_cannot_stop`): any corridor's candidate with at most
-          :attr:`emergency_commit_slack`, a closed one too (the planner
+          (:meth:`_cannot_stop`): any corridor's candidate, a closed one too (the planner
           then solves every corridor's QP, :meth:`control`).  A corridor is closed by the
           cars' lateral positions alone, also by a car several metres beyond the one the ego
           must pass now (measured on m_shape_icra2022, Table III case 1130: the pass to the
@@ -187,11 +178,12 @@ class RacingStrategy:
           after the ego braked too late)."""
         if self.commit_slack is None or pr.selected < 0:
             return False
-        slack = pr.candidates[pr.selected]["max_slack"]
+        if pr.candidates[pr.selected]["max_slack"] > self.commit_slack:
+            return False
         ds = np.asarray(self.track.signed_ds(near[:, 0], x[4]), dtype=float)
         if not self._lane_ahead(x, near, ds).any():
-            return bool(pr.open) and slack <= self.commit_slack
-        return slack <= self.emergency_commit_slack and self._cannot_stop(x, near)
+            return bool(pr.open)
+        return self._cannot_stop(x, near)
 
     def _in_lane(self, x, opps) -> np.ndarray:
         """Opponents in the ego's lane: closer laterally than an open corridor beside them
