@@ -1,7 +1,8 @@
 """notebooks/03_overtaking.ipynb runs end to end through papermill and writes every figure.
 
-It races on the repository's offline data (`make data`): skipped when `data/l_shape/laps.csv`
-is missing.  The smoke profile only shortens the GIF.
+It races on the repository's offline data (`make data`) on the notebook's default track, the
+paper's (`m_shape_icra2022`): skipped when its `laps.csv` is missing.  The smoke profile only
+shortens the GIF.
 """
 
 import json
@@ -21,11 +22,12 @@ STEMS = ("overtake_snapshots_curve", "overtake_snapshots_straight", "planner_can
 
 @pytest.fixture(scope="module")
 def executed(tmp_path_factory):
-    if not (DATA / "l_shape" / "laps.csv").is_file():
-        pytest.skip(f"{DATA / 'l_shape' / 'laps.csv'} is missing: run `make data` first")
+    laps = DATA / "m_shape_icra2022" / "laps.csv"
+    if not laps.is_file():
+        pytest.skip(f"{laps} is missing: run `make data` first")
     out_dir = tmp_path_factory.mktemp("overtaking")
-    out = run_notebook("03_overtaking", out_dir, track_name="l_shape", data_dir=str(DATA),
-                       fig_dir=str(out_dir), profile="smoke")
+    out = run_notebook("03_overtaking", out_dir, data_dir=str(DATA), fig_dir=str(out_dir),
+                       profile="smoke")
     return out_dir, json.loads(out.read_text(encoding="utf-8"))
 
 
