@@ -27,7 +27,7 @@ import pandas as pd
 
 from .params import Config
 from .passing import DEADLOCK_S, OvertakeMonitor, overtakes
-from .sim import Opponent, Simulator, opponent_poses, rectangles_overlap, run_closed_loop
+from .sim import Opponent, Simulator, first_overlap, run_closed_loop
 
 __all__ = ["Scenario", "sample_scenario", "safety_scenarios", "run_scenario", "race_metrics",
            "first_overlap"]
@@ -65,48 +65,6 @@ class Scenario:
         return len(self.opponents)
 
 
-def first_overlap(opponents, track, horizon: float, length: float = 0.4, width: float = 0.2,
-                  dt: float = 0.1, ego_pose=None):
-    """The first step at which two cars' rectangles overlap, driving as drawn, or None.
-
-    Parameters
-    ----------
-    opponents : sequence of Opponent
-        Constant-speed opponents.
-    track : racepaper.track.Track
-        The track (rectangles in the global frame, headings of the centre line).
-    horizon : float
-        Checked at ``t = 0, dt, ...`` up to ``horizon`` [s].
-    length, width : float
-        Car size [m].
-    dt : float
-        Step [s].
-    ego_pose : array_like, shape (3,), optional
-        The ego's start pose ``(X, Y, psi)``: checked against every opponent at ``t = 0``.
-
-    Returns
-    -------
-    tuple or None
-        ``(t, i, j)`` (``j = -1`` for the ego), None when no two cars ever overlap.
-    """
-    opp = list(opponents)
-    if ego_pose is not None and opp:
-        hit = rectangles_overlap(np.asarray(ego_pose, dtype=float),
-                                 opponent_poses(opp, track, 0.0), length, width)
-        if hit.any():
-            return 0.0, int(np.argmax(hit)), -1
-    if len(opp) < 2:
-        return None
-    t = np.arange(int(math.floor(horizon / dt + 1e-9)) + 1) * dt
-    poses = opponent_poses(opp, track, t)                        # (K, n, 3)
-    for i in range(len(opp)):
-        for j in range(i):
-            hit = rectangles_overlap(poses[:, i], poses[:, j], length, width)
-            if hit.any():
-                return float(t[int(np.argmax(hit))]), i, j
-    return None
-
-
 def sample_scenario(rng: np.random.Generator, n_opponents: int, track, horizon: float,
                     speed=(0.2, 1.4), start=(5.0, 15.0), ey=(-0.7, 0.7), length: float = 0.4,
                     width: float = 0.2, seed: int = 0, label: str = "",
@@ -117,9 +75,10 @@ def sample_scenario(rng: np.random.Generator, n_opponents: int, track, horizon: 
 
     A draw is rejected and drawn again (the count goes to :attr:`Scenario.redraws`) when
 
-    * two cars' real rectangles (global frame, :func:`first_overlap`) overlap at the start or
-      at any ``dt`` step up to ``horizon``, driving as drawn (constant speed and offset).  The
-      horizon is the time in which the ego races them, 1.5 x the track's minimum lap time for
+    * two cars' real rectangles (global frame, :func:`racepaper.sim.first_overlap`) overlap
+      at the start or at any ``dt`` step up to ``horizon``, driving as drawn (constant speed
+      and offset).  The horizon is the time in which the ego races them, 1.5 x the track's
+      minimum lap time for
       the campaigns (:func:`racepaper.campaign.table3_cases`); later the opponents may drive
       into each other (they do not react);
     * an opponent starts, after wrapping around the lap, less than ``clear_ahead`` ahead of the

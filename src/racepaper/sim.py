@@ -29,7 +29,7 @@ from .params import Config, NX, STATE_NAMES
 __all__ = [
     "Opponent", "RaceState", "ControlAction", "Controller", "Simulator", "SimulationError",
     "ClosedLoopResult", "run_closed_loop", "rectangles_overlap", "LOG_COLUMNS",
-    "check_opponents", "opponent_poses", "collision_cause", "COLLISION_CAUSES",
+    "check_opponents", "first_overlap", "opponent_poses", "collision_cause", "COLLISION_CAUSES",
 ]
 
 #: Columns of the closed-loop log, one row per vehicle per control step.
@@ -91,6 +91,49 @@ def opponent_poses(opponents: Sequence[Opponent], track, t) -> np.ndarray:
     return np.stack([np.asarray(X), np.asarray(Y), np.asarray(psi)], axis=-1)
 
 
+def first_overlap(opponents, track, horizon: float, length: float = 0.4, width: float = 0.2,
+                  dt: float = 0.1, ego_pose=None):
+    """The first step at which two cars' rectangles overlap, driving as drawn, or None.
+
+    Parameters
+    ----------
+    opponents : sequence of Opponent
+        Constant-speed opponents.
+    track : racepaper.track.Track
+        The track (rectangles in the global frame, headings of the centre line).
+    horizon : float
+        Checked at ``t = 0, dt, ...`` up to ``horizon`` [s].
+    length, width : float
+        Car size [m].
+    dt : float
+        Step [s].
+    ego_pose : array_like, shape (3,), optional
+        The ego's start pose ``(X, Y, psi)``: checked against every opponent at ``t = 0``.
+
+    Returns
+    -------
+    tuple or None
+        ``(t, i, j)`` (``j = -1`` for the ego), None when no two cars ever overlap.
+    """
+    opp = list(opponents)
+    if ego_pose is not None and opp:
+        hit = rectangles_overlap(np.asarray(ego_pose, dtype=float),
+                                 opponent_poses(opp, track, 0.0), length, width)
+        if hit.any():
+            return 0.0, int(np.argmax(hit)), -1
+    if len(opp) < 2:
+        return None
+    t = np.arange(int(math.floor(horizon / dt + 1e-9)) + 1) * dt
+    poses = opponent_poses(opp, track, t)                        # (K, n, 3)
+    for i in range(len(opp)):
+        for j in range(i):
+            hit = rectangles_overlap(poses[:, i], poses[:, j], length, width)
+            if hit.any():
+                return float(t[int(np.argmax(hit))]), i, j
+    return None
+
+
+
 def check_opponents(opponents: Sequence[Opponent], track, vehicle=None, ego_pose=None) -> None:
     """Check hand-built or drawn opponents before a race.
 
@@ -110,7 +153,7 @@ def check_opponents(opponents: Sequence[Opponent], track, vehicle=None, ego_pose
     ValueError
         Naming the opponent and the field: not an :class:`Opponent`, its footprint off the
         track (``|e_y| > half_width - width / 2``), or its rectangle overlapping the ego's or
-        another opponent's at the start (global frame, :func:`rectangles_overlap`).
+        another opponent's at the start (:func:`first_overlap` at ``t = 0``).
     """
     from .params import VehicleParams
     veh = vehicle or VehicleParams()
@@ -122,18 +165,12 @@ def check_opponents(opponents: Sequence[Opponent], track, vehicle=None, ego_pose
         if abs(o.ey) > lim + 1e-9:
             raise ValueError(f"opponent {i}: field ey = {o.ey!r} m puts its footprint off the "
                              f"track (|e_y| must be <= half_width - width/2 = {lim:g} m)")
-    if not opp:
-        return
-    poses = opponent_poses(opp, track, 0.0)
-    for i in range(len(opp)):
-        if ego_pose is not None and rectangles_overlap(np.asarray(ego_pose, dtype=float),
-                                                       poses[i], veh.length, veh.width)[0]:
-            raise ValueError(f"opponent {i}: field s0 = {opp[i].s0!r} m (ey = {opp[i].ey!r} m) "
-                             "puts it on top of the ego at the start")
-        for j in range(i):
-            if rectangles_overlap(poses[i], poses[j], veh.length, veh.width)[0]:
-                raise ValueError(f"opponent {i}: field s0 = {opp[i].s0!r} m (ey = "
-                                 f"{opp[i].ey!r} m) overlaps opponent {j} at the start")
+    hit = first_overlap(opp, track, 0.0, veh.length, veh.width, ego_pose=ego_pose)
+    if hit is not None:
+        _, i, j = hit
+        what = "puts it on top of the ego" if j < 0 else f"overlaps opponent {j}"
+        raise ValueError(f"opponent {i}: field s0 = {opp[i].s0!r} m (ey = {opp[i].ey!r} m) "
+                         f"{what} at the start")
 
 
 #: Values of ``collision_cause`` (:func:`collision_cause`).
