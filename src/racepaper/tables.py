@@ -3,9 +3,10 @@
 Every builder is a pure function of the per-case campaign tables written by
 ``notebooks/04_campaign.ipynb`` (one row per case, the columns of
 :func:`racepaper.campaign.run_case` and :func:`racepaper.experiments.race_metrics`) and returns
-a new :class:`pandas.DataFrame`; :func:`write_table` writes one as CSV (the data), Markdown
-(for reading) and LaTeX.  The paper's own numbers are kept here (``PAPER_*``) and put beside
-ours in every table.
+a new :class:`pandas.DataFrame`; :func:`racepaper.table_writers.write_table` writes one as
+CSV (the data), Markdown (for reading) and LaTeX.  The paper's own numbers
+(:mod:`racepaper.paper`, ``PAPER_*``) are put beside ours in every table; both are
+re-exported here.
 
 Definitions (those of :mod:`racepaper.passing`, written there once and stated in every
 caption):
@@ -45,7 +46,9 @@ import numpy as np
 import pandas as pd
 
 from .campaign import SPEED_BINS, wilson_interval
+from .paper import PAPER_CASES, PAPER_SOLVE_MS, PAPER_TABLE1, PAPER_TABLE2, PAPER_TABLE3
 from .sim import COLLISION_CAUSES
+from .table_writers import DECIMALS, latex_table, markdown_table, write_table
 from .track import PAPER_TRACK
 
 __all__ = [
@@ -55,66 +58,12 @@ __all__ = [
     "markdown_table", "latex_table", "write_table", "bin_label",
 ]
 
-# --------------------------------------------------------------------------- the paper
-#: Cases per speed bin (Table II) and per cell (Table III) in the paper.
-PAPER_CASES = 100
-#: Paper Table II: speed bin [m/s] -> (mean, min, max) overtaking time [s], one opponent.
-PAPER_TABLE2: dict[tuple[float, float], tuple[float, float, float]] = {
-    (0.0, 0.4): (1.613, 0.8, 3.6),
-    (0.4, 0.8): (2.312, 1.2, 5.2),
-    (0.8, 1.2): (3.857, 1.8, 21.6),
-    (1.2, 1.6): (13.095, 3.5, 36.1),
-}
-#: Paper Table III: number of opponents -> success rate after one lap per speed bin.
-PAPER_TABLE3: dict[int, dict[tuple[float, float], float]] = {
-    1: dict(zip(SPEED_BINS, (1.00, 1.00, 0.96, 0.84))),
-    2: dict(zip(SPEED_BINS, (1.00, 1.00, 0.98, 0.66))),
-    3: dict(zip(SPEED_BINS, (1.00, 0.98, 0.84, 0.36))),
-}
-#: Paper Sec. IV: mean planner solve time [ms] with 1, 2, 3 surrounding vehicles.
-PAPER_SOLVE_MS: dict[int, float] = {1: 39.21, 2: 39.41, 3: 40.23}
-
-_T1_COLS = ("approach", "publication", "reference", "lap_timing", "static_agent",
-            "moving_agent", "update_frequency_hz", "planner", "dynamics_accuracy")
-# Paper Table I, column by column (its bold face dropped; "N/A" as printed); publication is the
-# paper's cite key, reference its first author and year (read off the key).
-_T1_ROWS = (
-    ("GP", "hewing2018cautious", "Hewing 2018", "Yes", "No", "No", "N/A", "No", "N/A"),
-    ("DRL", "fuchs2021super", "Fuchs 2021", "Yes", "No", "No", "N/A", "No", "N/A"),
-    ("Graph-Search", "stahl2019multilayer", "Stahl 2019", "Yes", "Yes", "One", "15",
-     "Yes", "Yes"),
-    ("Game Theory", "liniger2019noncooperative", "Liniger 2019", "Yes", "Yes", "One",
-     "30", "Yes", "Yes"),
-    ("Game Theory", "wang2021game", "Wang 2021", "No", "Yes", "Multiple", "2", "Yes",
-     "No"),
-    ("Model-Based", "heilmeier2019minimum", "Heilmeier 2019", "Yes", "No", "No",
-     "Offline", "Yes", "Yes"),
-    ("Model-Based", "rosolia2017learning", "Rosolia 2017", "Yes", "No", "No", "20",
-     "No", "Yes"),
-    ("Model-Based", "kabzan2019learning", "Kabzan 2019", "Yes", "No", "No", "20", "No",
-     "Yes"),
-    ("Model-Based", "kapania2020learning", "Kapania 2020", "Yes", "No", "No",
-     "Offline", "No", "Yes"),
-    ("Model-Based", "febbo2017moving", "Febbo 2017", "No", "Yes", "Multiple", "<1",
-     "Yes", "Yes"),
-    ("Model-Based", "brudigam2021gaussian", "Brudigam 2021", "No", "Yes", "One", "10",
-     "Yes", "Yes"),
-    ("Model-Based", "zeng2021safety", "Zeng 2021", "No", "Yes", "One", "<10", "No",
-     "Yes"),
-    ("Model-Based", "Ours", "He 2022 (the paper)", "Yes", "Yes",
-     "Multiple", ">25", "Yes", "Yes"),
-)
-#: Paper Table I (literature comparison), one row per publication.
-PAPER_TABLE1 = pd.DataFrame(list(_T1_ROWS), columns=list(_T1_COLS))
-
 #: The campaign CSVs the tables read (``make campaigns``).
 CAMPAIGN_NAMES = ("table2", "table3", "ablation_mpc_cbf_only", "ablation_single_region",
                   "ablation_no_switch_penalty", "ablation_paper_range")
 #: The ablation variants, in table order (``full`` is the Table III campaign).
 ABLATION_VARIANTS = ("full", "mpc_cbf_only", "single_region", "no_switch_penalty",
                      "paper_range")
-#: Decimals of every float written by :func:`write_table` (stable bytes).
-DECIMALS = 4
 
 DEFINITIONS = (
     "Every gap between two cars is taken on the circle of the lap (an opponent drawn more than "
@@ -645,7 +594,7 @@ def table1(solve_df: pd.DataFrame) -> pd.DataFrame:
     out["notes"] = ""
     out.loc[out["publication"] == "Ours", "notes"] = (
         "paper: mean planner solve time 39.21 / 39.41 / 40.23 ms (1 / 2 / 3 opp.)")
-    ours = dict(zip(_T1_COLS, ("Model-Based", "racepaper", "this reimplementation (measured)",
+    ours = dict(zip(PAPER_TABLE1.columns, ("Model-Based", "racepaper", "this reimplementation (measured)",
                                "Yes", "Yes", "Multiple", f"{worst:.0f}", "Yes", "Yes")))
     ours["notes"] = (f"planner: {per}; planner + MPC-CBF: "
                      f"{st.min():.0f} Hz (worst count)" if st.size else f"planner: {per}")
@@ -735,165 +684,3 @@ def ablation_table(tables: Mapping[str, pd.DataFrame], reference: str = "full") 
     out.insert(out.columns.get_loc("ci_high") + 1, "success_rate_minus_reference",
                out["success_rate"] - ref_rate)
     return out
-
-
-# --------------------------------------------------------------------------- writers
-def _rounded(df: pd.DataFrame, decimals: int) -> pd.DataFrame:
-    out = df.copy()
-    for c in out.columns:
-        if pd.api.types.is_float_dtype(out[c]):
-            out[c] = out[c].round(decimals) + 0.0       # + 0.0: no "-0.0000"
-    return out
-
-
-def _cell(v, decimals: int) -> str:
-    if v is None or v is pd.NA or (isinstance(v, float) and math.isnan(v)):
-        return ""
-    if isinstance(v, (bool, np.bool_)):
-        return "yes" if v else "no"
-    if isinstance(v, (float, np.floating)):
-        return f"{float(v) + 0.0:.{decimals}f}"
-    return str(v)
-
-
-def markdown_table(df: pd.DataFrame, decimals: int = DECIMALS, caption: str | None = None) -> str:
-    """A GitHub/pandoc pipe table of ``df`` (no dependency on ``tabulate``).
-
-    Parameters
-    ----------
-    df : pandas.DataFrame
-        The table (its index is not written).
-    decimals : int
-        Decimals of every float; NaN/NA is an empty cell, booleans are ``yes``/``no``.
-    caption : str, optional
-        Written before the table as ``Table: <caption>`` (pandoc's caption syntax).
-
-    Returns
-    -------
-    str
-        The Markdown text, ending with a newline.
-    """
-    def esc(s):
-        return str(s).replace("|", r"\|").replace("\n", " ")
-
-    header = [esc(c) for c in df.columns]
-    body = [[esc(_cell(v, decimals)) for v in row] for row in df.itertuples(index=False)]
-    numeric = [pd.api.types.is_numeric_dtype(df[c]) and not pd.api.types.is_bool_dtype(df[c])
-               for c in df.columns]
-    width = [max([len(h), 3, *(len(r[j]) for r in body)]) for j, h in enumerate(header)]
-
-    def line(cells):
-        return "| " + " | ".join(c.rjust(w) if num else c.ljust(w)
-                                 for c, w, num in zip(cells, width, numeric)) + " |"
-
-    sep = "| " + " | ".join(("-" * (w - 1) + ":") if num else ("-" * w)
-                            for w, num in zip(width, numeric)) + " |"
-    lines = [line(header), sep, *(line(r) for r in body)]
-    text = "\n".join(lines) + "\n"
-    if caption:
-        text = f"Table: {esc(caption)}\n\n" + text
-    return text
-
-
-_LATEX_SPECIAL = {"\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#",
-                  "_": r"\_", "{": r"\{", "}": r"\}", "~": r"\textasciitilde{}",
-                  "^": r"\textasciicircum{}", "<": r"\textless{}", ">": r"\textgreater{}"}
-
-
-def _latex_escape(s: str) -> str:
-    return "".join(_LATEX_SPECIAL.get(ch, ch) for ch in str(s))
-
-
-def latex_table(df: pd.DataFrame, caption: str, label: str, decimals: int = DECIMALS) -> str:
-    """A LaTeX ``table`` (booktabs) of ``df`` with ``caption`` and ``label``.
-
-    Parameters
-    ----------
-    df : pandas.DataFrame
-        The table (its index is not written).
-    caption : str
-        Caption (plain text; LaTeX's special characters are escaped).
-    label : str
-        LaTeX label, e.g. ``"tab:table3"``.
-    decimals : int
-        Decimals of every float; the cells read as in the Markdown table.
-
-    Returns
-    -------
-    str
-        The LaTeX text.
-
-    Notes
-    -----
-    Uses :meth:`pandas.DataFrame.to_latex` (which needs jinja2) and falls back to a small
-    formatter of our own when jinja2 is missing; both give the same ``tabular`` body.
-    """
-    shown = df.copy()
-    for c in shown.columns:                      # the same cell text as the Markdown table
-        shown[c] = [_cell(v, decimals) for v in shown[c]]
-    shown.columns = [str(c) for c in shown.columns]
-    align = "".join("r" if pd.api.types.is_numeric_dtype(df[c])
-                    and not pd.api.types.is_bool_dtype(df[c]) else "l" for c in df.columns)
-    cap = _latex_escape(caption)
-    try:
-        import jinja2  # noqa: F401  (to_latex's Styler needs it)
-        # cells are strings (already formatted); escape them and the header ourselves
-        esc = shown.map(_latex_escape)
-        esc.columns = [_latex_escape(c) for c in shown.columns]
-        return esc.to_latex(index=False, escape=False, caption=cap, label=label,
-                            column_format=align)
-    except ImportError:
-        lines = [r"\begin{table}", rf"\caption{{{cap}}}", rf"\label{{{label}}}",
-                 rf"\begin{{tabular}}{{{align}}}", r"\toprule",
-                 " & ".join(_latex_escape(c) for c in shown.columns) + r" \\", r"\midrule"]
-        for row in shown.itertuples(index=False):
-            lines.append(" & ".join(_latex_escape(v) for v in row) + r" \\")
-        lines += [r"\bottomrule", r"\end{tabular}", r"\end{table}"]
-        return "\n".join(lines) + "\n"
-
-
-def write_table(df: pd.DataFrame, stem, caption: str, decimals: int = DECIMALS) -> dict[str, Path]:
-    """Write ``stem.csv`` (the data), ``stem.md`` and ``stem.tex``; the folder is created.
-
-    Parameters
-    ----------
-    df : pandas.DataFrame
-        The table (its index is not written).
-    stem : str or os.PathLike
-        Target path without suffix, e.g. ``"../tables/table3"``; its name is also the LaTeX
-        label (``tab:<name>``).
-    caption : str
-        Caption of the Markdown and LaTeX tables (state the definitions in it; see
-        :data:`CAPTIONS`).
-    decimals : int
-        Every float is rounded to this many decimals and written with exactly as many, so
-        equal inputs give identical bytes (default :data:`DECIMALS`).
-
-    Returns
-    -------
-    dict of str to pathlib.Path
-        ``{"csv": ..., "md": ..., "tex": ...}``.
-
-    Raises
-    ------
-    ValueError
-        For an empty table, a table without columns or an empty caption.
-    """
-    if not isinstance(df, pd.DataFrame) or df.shape[1] == 0 or len(df) == 0:
-        raise ValueError("write_table: expected a non-empty DataFrame")
-    if not isinstance(caption, str) or not caption.strip():
-        raise ValueError("write_table: the caption must be a non-empty string")
-    decimals = int(decimals)
-    base = Path(stem)
-    if base.suffix.lower() in (".csv", ".md", ".tex"):
-        base = base.with_suffix("")
-    base.parent.mkdir(parents=True, exist_ok=True)
-    data = _rounded(df.reset_index(drop=True), decimals)
-    paths = {"csv": base.parent / f"{base.name}.csv", "md": base.parent / f"{base.name}.md",
-             "tex": base.parent / f"{base.name}.tex"}
-    csv = data.to_csv(index=False, float_format=f"%.{decimals}f", lineterminator="\n")
-    paths["csv"].write_bytes(csv.encode("utf-8"))
-    paths["md"].write_bytes(markdown_table(data, decimals, caption).encode("utf-8"))
-    paths["tex"].write_bytes(latex_table(data, caption, f"tab:{base.name}", decimals)
-                             .encode("utf-8"))
-    return paths
