@@ -99,7 +99,7 @@ def test_planner_returns_n_plus_one_candidates_on_their_sides(planner_all):
 def test_planner_qps_agree_with_ipopt_on_the_rebuilt_problem(track, planner_all, opps):
     """DAQP (default), OSQP and IPOPT on the problem rebuilt from scratch give the same
     candidates: the built-once condensed QPs are eq. (7)."""
-    from racepaper.planning.trajectory import plan_rebuilt_ipopt
+    from racepaper.planning.ipopt_reference import plan_rebuilt_ipopt
     opps = np.array(opps)
     x = planner_all.time_optimal.state_at(3.0)
     planner_all.reset()

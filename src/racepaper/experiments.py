@@ -23,7 +23,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import pandas as pd
 
 from .params import Config
 from .passing import DEADLOCK_S, OvertakeMonitor, overtakes
