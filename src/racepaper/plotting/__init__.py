@@ -1,0 +1,47 @@
+"""Drawing code of every figure of the project; the notebooks call it and never re-implement it.
+
+Conventions
+-----------
+* Only matplotlib's object API is used: a new figure comes from :func:`matplotlib.pyplot.subplots`
+  (so that notebooks with the inline backend display it), everything else is a method of a
+  ``Figure`` or ``Axes``.  No backend is selected here: headless runs (papermill, CI) work
+  because Jupyter kernels use the inline backend, and scripts may choose their own backend.
+* Functions that draw into one panel take an optional ``ax`` and return it; functions that
+  build a multi-panel figure take optional ``axes`` and return the ``Figure``.
+* Track style as in the paper: boundaries solid blue, centre line dashed brown, start line
+  marked across the track at ``s = 0`` with an arrow in the direction of travel.
+* :func:`save_figure` writes ``.pdf`` and ``.png`` (150 dpi) next to each other.
+
+Modules (every public name is re-exported here): :mod:`.base` (tracks, a lap, the styles,
+saving), :mod:`.lmpc` (Fig. 3, lap times), :mod:`.vehicles` (cars and the overtaking
+figures' helpers), :mod:`.selection` (which recorded steps a figure shows), :mod:`.overtaking`
+(Figs. 1, 4-8), :mod:`.animation` (the GIF) and :mod:`.campaigns` (solve times, success
+rates, overtaking times).
+"""
+
+
+from __future__ import annotations
+
+from .base import (BOUNDARY_STYLE, CENTERLINE_STYLE, START_STYLE, SPEED_CMAP,
+                   draw_track, plot_tracks, plot_path_speed, plot_speed_profile,
+                   plot_lateral_error, plot_lap, save_figure)
+from .lmpc import LMPC_STYLE, lmpc_terminal_in_hull, plot_lap_times, plot_lmpc_step
+from .vehicles import OVERTAKE_STYLE, draw_vehicle
+from .selection import (pick_snapshots, pick_planner_step, find_corner_case,
+                        overtake_intervals)
+from .overtaking import (plot_overtake_snapshot, plot_overtake_snapshots,
+                         plot_planner_candidates, plot_bezier_control_points,
+                         plot_bezier_corner_case, plot_speed_ey_comparison)
+from .animation import animate_overtake
+from .campaigns import (CAMPAIGN_STYLE, plot_solve_time_boxplot, plot_success_rates,
+                        plot_overtaking_time_distributions)
+
+__all__ = ["BOUNDARY_STYLE", "CENTERLINE_STYLE", "START_STYLE", "SPEED_CMAP", "draw_track",
+           "plot_tracks", "plot_path_speed", "plot_speed_profile", "plot_lateral_error",
+           "plot_lap", "save_figure", "LMPC_STYLE", "plot_lmpc_step", "lmpc_terminal_in_hull",
+           "plot_lap_times", "OVERTAKE_STYLE", "draw_vehicle", "pick_snapshots",
+           "pick_planner_step", "find_corner_case", "overtake_intervals",
+           "plot_overtake_snapshot", "plot_overtake_snapshots", "plot_planner_candidates",
+           "plot_bezier_control_points", "plot_bezier_corner_case", "plot_speed_ey_comparison",
+           "animate_overtake", "CAMPAIGN_STYLE", "plot_solve_time_boxplot",
+           "plot_success_rates", "plot_overtaking_time_distributions"]
