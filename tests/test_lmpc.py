@@ -97,9 +97,11 @@ def test_lmpc_needs_data(tracks, model):
         lm.solve(np.zeros(6))
 
 
-def test_failed_solves_fall_back_and_are_counted(offline, tracks, model):
+@pytest.mark.parametrize("solver", ["piqp", "osqp"])
+def test_failed_solves_fall_back_and_are_counted(offline, tracks, model, solver):
     track = tracks["l_shape"]
-    lm = lmpc_from_data(track, offline, LMPCParams(max_iter=1), model=model)
+    params = LMPCParams(qp_solver=solver, max_iter=1, ipm_max_iter=1)  # stopped: a failure
+    lm = lmpc_from_data(track, offline, params, model=model)
     from racepaper.sim import RaceState
     x = offline.laps.query("lap == 3").iloc[10][["vx", "vy", "wz", "epsi", "s", "ey"]]
     x = x.to_numpy(float)
@@ -186,3 +188,8 @@ def test_stored_laps_reach_the_limit(name):
     assert laps.min() <= 1.03 * ocp
     best_before = np.minimum.accumulate(laps)[:-1]
     assert np.all(laps[1:] <= best_before + 0.1)
+
+
+def test_an_unknown_qp_solver_is_refused(tracks, model):
+    with pytest.raises(ValueError, match="qp_solver must be 'piqp' or 'osqp', got 'cvx'"):
+        LMPC(tracks["l_shape"], LMPCParams(qp_solver="cvx"), model=model)

@@ -232,10 +232,19 @@ class LMPCParams:
     rad and a -1 -> 1 -> -1 at the reversal from -0.70 to +0.70 1/m, losing 0.43 s in that
     corner).  Costs about 1 ms per solve on one thread (:class:`racepaper.dynamics.VehicleModel`
     uses 2)."""
+    qp_solver: str = "piqp"
+    """The QP solver: ``"piqp"`` (:class:`racepaper.qp.InteriorPointQP`, the default) or
+    ``"osqp"`` (:class:`racepaper.qp.SparseQP`, ADMM, the solver before; kept so that the change
+    can be measured).  On 358 recorded LMPC QPs PIQP took a median 0.45 ms and 12 iterations
+    against OSQP's 1.49 ms and 250 iterations, and solves to ``ipm_eps`` instead of ``eps``."""
+    ipm_eps: float = 1e-6
+    """PIQP's absolute tolerance (primal and dual residuals, duality gap)."""
+    ipm_max_iter: int = 100
+    """PIQP's iteration cap (measured: a median 12, at most 16 on 358 LMPC QPs)."""
     eps: float = 1e-3
-    """OSQP tolerance."""
+    """OSQP tolerance (``qp_solver="osqp"``)."""
     max_iter: int = 4000
-    """OSQP iteration cap."""
+    """OSQP iteration cap (``qp_solver="osqp"``)."""
 
 
 @dataclass(frozen=True)

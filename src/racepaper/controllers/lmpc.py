@@ -25,7 +25,8 @@ paper's eq. (4)); if too few data are near, the exact rows are used instead.  Th
 in a trust region ``|u_k - ubar_k| <= u_trust`` around the linearization inputs (the shifted
 previous plan): the LTV model is only local, and without it the QP exploits its error in the
 steering (see :attr:`racepaper.params.LMPCParams.u_trust`).  The QP is built once
-for its fixed size (OSQP); each step updates the matrix values and vectors.  A failed solve
+for its fixed size (PIQP, an interior-point solver, :attr:`racepaper.params.LMPCParams.qp_solver`);
+each step updates the matrix values and vectors.  A failed solve
 applies the previous plan shifted, then braking, and is counted.
 """
 
@@ -36,7 +37,7 @@ import scipy.sparse as sp
 
 from ..dynamics import VehicleModel
 from ..params import NU, NX, Limits, LMPCParams
-from ..qp import SparseQP
+from ..qp import InteriorPointQP, SparseQP
 from ..results import SolveResult, timed
 from ..sim import ControlAction, RaceState
 from ..sysid import identify_local
@@ -235,12 +236,20 @@ class LMPC:
             if k > 0:
                 idx += NX * NX
             idx += NX * NU
-        self._ss_slices = []
+        # where the LTV values go in the entry order (the loop above, row by row)
+        per_k = [NX + (NX * NX if k > 0 else 0) + NX * NU for k in range(N)]
+        starts = np.concatenate([[0], np.cumsum(per_k)[:-1]])
+        self._A_entries = np.concatenate([starts[k] + NX + np.arange(NX * NX)
+                                          for k in range(1, N)])
+        self._B_entries = np.concatenate([starts[k] + NX + (NX * NX if k > 0 else 0)
+                                          + np.arange(NX * NU) for k in range(N)])
+        ss_entries = []
         for i in range(NX):
             v[idx] = 1.0
-            self._ss_slices.append(slice(idx + 1, idx + 1 + M))
+            ss_entries.append(np.arange(idx + 1, idx + 1 + M))
             v[idx + M + 1] = -1.0
             idx += M + 2
+        self._ss_entries = np.concatenate(ss_entries)
         v[idx:] = 1.0                                 # sum, lambda>=0, bounds: ones
         eps_rows = np.arange(N)
         # soft bounds: ey + eps >= -ey_max ; ey - eps <= ey_max
@@ -253,29 +262,47 @@ class LMPC:
         self._A_template = csc
         A0 = csc.copy()
         A0.data = v[self._perm]
+        self._bound_templates()
         lo, hi = self._bounds(np.zeros(nxv), np.zeros(NX))
         q = np.zeros(nz)
         q[self._ie:] = 10.0 * p.track_slack_weight
         self._q_eps = q[self._ie:].copy()
-        self.qp = SparseQP(self._P, q, A0, lo, hi, eps_abs=p.eps, eps_rel=p.eps,
-                           max_iter=p.max_iter)
+        if p.qp_solver == "piqp":
+            self.qp = InteriorPointQP(self._P, q, A0, lo, hi, eps_abs=p.ipm_eps,
+                                      max_iter=p.ipm_max_iter)
+        elif p.qp_solver == "osqp":
+            self.qp = SparseQP(self._P, q, A0, lo, hi, eps_abs=p.eps, eps_rel=p.eps,
+                               max_iter=p.max_iter)
+        else:
+            raise ValueError(f"LMPCParams.qp_solver must be 'piqp' or 'osqp', "
+                             f"got {p.qp_solver!r}")
+
+    def _bound_templates(self) -> None:
+        """The constant parts of the row bounds (built once)."""
+        N, M, lim = self.N, self.n_ss, self.limits
+        self._u_lo, self._u_hi = np.tile(lim.u_min, N), np.tile(lim.u_max, N)
+        self._lo_template = np.concatenate([
+            np.zeros(NX * N), np.zeros(NX), [1.0], np.zeros(M), self._u_lo,
+            np.full(N, lim.vx_min), np.tile([-self.ey_max, -np.inf], N), np.zeros(N)])
+        self._hi_template = np.concatenate([
+            np.zeros(NX * N), np.zeros(NX), [1.0], np.full(M, np.inf), self._u_hi,
+            np.full(N, lim.vx_max), np.tile([np.inf, self.ey_max], N), np.full(N, np.inf)])
+        tr = self.params.u_trust
+        self._u_trust = None if tr is None else np.tile(np.asarray(tr, float), N)
+        self._ru = self._rows[3]
 
     def _bounds(self, beq, x0, ubar=None):
-        N, M = self.N, self.n_ss
-        lim = self.limits
-        u_lo, u_hi = np.tile(lim.u_min, N), np.tile(lim.u_max, N)
-        tr = self.params.u_trust
-        if ubar is not None and tr is not None:
+        N = self.N
+        lo, hi = self._lo_template.copy(), self._hi_template.copy()
+        lo[:NX * N] = beq
+        hi[:NX * N] = beq
+        if ubar is not None and self._u_trust is not None:
             # trust region around the linearization inputs (the LTV model is only local)
+            lim = self.limits
             ub = np.clip(np.asarray(ubar, float)[:N], lim.u_min, lim.u_max).reshape(-1)
-            r = np.tile(np.asarray(tr, float), N)
-            u_lo, u_hi = np.maximum(u_lo, ub - r), np.minimum(u_hi, ub + r)
-        lo = np.concatenate([beq, np.zeros(NX), [1.0], np.zeros(M), u_lo,
-                             np.full(N, lim.vx_min),
-                             np.tile([-self.ey_max, -np.inf], N), np.zeros(N)])
-        hi = np.concatenate([beq, np.zeros(NX), [1.0], np.full(M, np.inf), u_hi,
-                             np.full(N, lim.vx_max),
-                             np.tile([np.inf, self.ey_max], N), np.full(N, np.inf)])
+            sl = slice(self._ru, self._ru + NU * N)
+            lo[sl] = np.maximum(self._u_lo, ub - self._u_trust)
+            hi[sl] = np.minimum(self._u_hi, ub + self._u_trust)
         return lo, hi
 
     # ------------------------------------------------------------------ online
@@ -314,9 +341,9 @@ class LMPC:
         """Local LTV model at each (xbar_k, ubar_k), k = 0..N-1 (lap-relative s)."""
         lin = self.model.linearize_on_track(self.track, xbar, ubar,
                                             boundary_width=self.params.boundary_width)
-        A, B, C = lin.A.copy(), lin.B.copy(), lin.C.copy()
         if not self.params.data_model:
-            return A, B, C
+            return lin.A, lin.B, lin.C           # fresh arrays of this call
+        A, B, C = lin.A.copy(), lin.B.copy(), lin.C.copy()
         Xd = np.vstack([lap.x[:-1] for lap in self.laps[-int(self.params.n_laps):]])
         Ud = np.vstack([lap.u[:-1] for lap in self.laps[-int(self.params.n_laps):]])
         Xn = np.vstack([lap.x[1:] for lap in self.laps[-int(self.params.n_laps):]])
@@ -373,23 +400,15 @@ class LMPC:
                                "s_term": s_term}
         # fill matrix values in entry order
         v = self._vals
-        idx = 0
-        for k in range(N):
-            idx += NX
-            if k > 0:
-                v[idx:idx + NX * NX] = -A[k].ravel()
-                idx += NX * NX
-            v[idx:idx + NX * NU] = -B[k].ravel()
-            idx += NX * NU
-        for i in range(NX):
-            v[self._ss_slices[i]] = -SS[:, i]
+        v[self._A_entries] = -A[1:].reshape(-1)
+        v[self._B_entries] = -B.reshape(-1)
+        v[self._ss_entries] = -SS.T.reshape(-1)
         beq = C.reshape(-1).copy()
         beq[:NX] += A[0] @ xr
         lo, hi = self._bounds(beq, xr, ubar[:N])
         q = np.zeros(self.nz)
         q[self._il:self._il + self.n_ss] = self.params.q_weight * Q
-        Rd = np.diag(self.params.R_rate)
-        q[self._iu:self._iu + NU] = -2.0 * Rd @ self._u_last
+        q[self._iu:self._iu + NU] = -2.0 * np.asarray(self.params.R_rate, float) * self._u_last
         q[self._ie:] = self._q_eps
         z, info = self.qp.solve(q=q, l=lo, u=hi, Ax=v[self._perm])
         res = SolveResult(**info, fallback="", lap=lap_now)
