@@ -13,6 +13,11 @@ later process (campaign workers, CI) loads it.  Concurrent processes wait for ea
 (a lock per library) and never load a half-written file (compiled to a temporary name, then
 renamed).  Without a C compiler, or with ``RACEPAPER_CODEGEN=0``, the function is returned as
 it is (evaluated by CasADi, same numbers, slower).
+
+:class:`BufferedFunction` calls such a function on numpy arrays through CasADi's
+``FunctionBuffer`` (inputs and outputs bound once to preallocated arrays): the same evaluation
+without the per-call conversion to and from ``DM`` (about 25 us per argument, measured: a third
+of the simulator's step and 0.12 ms of a 12-point linearization).
 """
 
 from __future__ import annotations
@@ -27,19 +32,21 @@ from functools import lru_cache
 from pathlib import Path
 
 import casadi as ca
+import numpy as np
 
-__all__ = ["compiled", "cache_dir", "enabled", "CODEGEN_ENV", "CACHE_ENV", "CFLAGS"]
+__all__ = ["compiled", "BufferedFunction", "cache_dir", "enabled", "CODEGEN_ENV", "CACHE_ENV",
+           "CFLAGS"]
 
 #: ``RACEPAPER_CODEGEN=0`` switches compilation off (the functions run on CasADi's VM).
 CODEGEN_ENV = "RACEPAPER_CODEGEN"
 #: Folder of the compiled libraries (default: ``build/codegen`` of the repository, else
 #: ``~/.cache/racepaper/codegen``).
 CACHE_ENV = "RACEPAPER_CODEGEN_DIR"
-#: Compiler flags.  Measured on the largest function (a 12-point track linearization, 79,000
-#: instructions): -Og compiles in 8 s and runs in 0.76 ms against 2.8 ms on CasADi's VM;
-#: -O1 takes 28 s for 0.70 ms.  No -ffast-math, no FMA contraction: results stay
-#: bit-identical to the VM's.
-CFLAGS: tuple[str, ...] = ("-Og", "-fPIC", "-shared", "-fno-fast-math", "-ffp-contract=off")
+#: Compiler flags.  The functions keep their 100 sub-steps as a loop (``mapaccum``), so the
+#: code is small: -O3 compiles the track linearization in 0.3 s and runs 12 points in
+#: 0.44 ms (the same function unrolled, 79,000 instructions, took 8 s at -Og for 0.69 ms and
+#: 28 s at -O1).  No -ffast-math, no FMA contraction: results stay bit-identical to the VM's.
+CFLAGS: tuple[str, ...] = ("-O3", "-fPIC", "-shared", "-fno-fast-math", "-ffp-contract=off")
 
 
 def cache_dir() -> Path:
@@ -123,3 +130,60 @@ def _compile(cc: str, source: str, lib: Path) -> None:
         if res.returncode != 0:
             raise RuntimeError(f"compiling {lib.stem} failed ({cc}):\n{res.stderr[-2000:]}")
         os.replace(out, lib)
+
+
+class BufferedFunction:
+    """A CasADi function evaluated on preallocated numpy buffers (``Function.buffer``).
+
+    Calling it with numpy inputs returns its outputs as new dense numpy arrays of the
+    outputs' shapes, the same numbers as ``fn(*args)`` bit for bit (tested).  Not reentrant:
+    one instance per caller (the buffers are shared between calls).
+
+    Parameters
+    ----------
+    fn : casadi.Function
+        Dense inputs; outputs of any sparsity (scattered into dense arrays).
+    """
+
+    def __init__(self, fn: ca.Function):
+        self.function = fn
+        self._buf, self._eval = fn.buffer()
+        self._in = []
+        for i in range(fn.n_in()):
+            if not fn.sparsity_in(i).is_dense():
+                raise ValueError(f"BufferedFunction: input {i} of {fn.name()} is not dense")
+            a = np.zeros(fn.nnz_in(i))
+            self._buf.set_arg(i, memoryview(a))
+            self._in.append((a, fn.size_in(i)))
+        self._out = []
+        for i in range(fn.n_out()):
+            sp = fn.sparsity_out(i)
+            a = np.zeros(fn.nnz_out(i))
+            self._buf.set_res(i, memoryview(a))
+            rows, cols = sp.get_triplet()
+            flat = None if sp.is_dense() else (np.asarray(rows, int)
+                                               + np.asarray(cols, int) * sp.size1())
+            self._out.append((a, fn.size_out(i), flat))
+
+    def __call__(self, *args) -> list[np.ndarray]:
+        if len(args) != len(self._in):
+            raise ValueError(f"{self.function.name()} takes {len(self._in)} inputs, "
+                             f"got {len(args)}")
+        for (buf, shape), a in zip(self._in, args):
+            a = np.asarray(a, dtype=float)
+            if a.shape != shape and not (a.ndim == 1 and a.size == buf.size and 1 in shape):
+                raise ValueError(f"{self.function.name()}: input of shape {a.shape}, "
+                                 f"expected {shape}")
+            buf[:] = a.reshape(shape).ravel(order="F")
+        self._eval()
+        if self._buf.ret() != 0:
+            raise RuntimeError(f"{self.function.name()} failed (return code {self._buf.ret()})")
+        outs = []
+        for buf, shape, flat in self._out:
+            if flat is None:
+                dense = buf.copy()
+            else:
+                dense = np.zeros(shape[0] * shape[1])
+                dense[flat] = buf
+            outs.append(dense.reshape(shape, order="F"))
+        return outs

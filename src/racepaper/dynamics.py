@@ -16,13 +16,12 @@ State ``x = [vx, vy, wz, epsi, s, ey]`` and input ``u = [a, delta]``, the paper'
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
-from .codegen import compiled
+from .codegen import BufferedFunction, compiled
 from .params import NU, NX, SimParams, VehicleParams
 
 __all__ = ["frenet_rhs", "global_rhs", "VehicleModel", "NX", "NU", "NXG"]
@@ -150,7 +149,7 @@ def _stacked_affine(x, u, xn, A, B) -> LinearModel:
     N = x.shape[0]
     A = np.asarray(A).reshape(NX, N, NX).transpose(1, 0, 2)
     B = np.asarray(B).reshape(NX, N, NU).transpose(1, 0, 2)
-    C = np.asarray(xn).T - np.einsum("nij,nj->ni", A, x) - np.einsum("nij,nj->ni", B, u)
+    C = np.asarray(xn).T - (A @ x[:, :, None])[:, :, 0] - (B @ u[:, :, None])[:, :, 0]
     return LinearModel(A, B, C)
 
 
@@ -165,16 +164,17 @@ class VehicleModel:
         Control period and number of Euler sub-steps.
     threads : int, optional
         Threads over which :meth:`linearize_on_track` evaluates its N points (CasADi ``map``
-        with ``"thread"``); None: ``min(2, os.cpu_count())``.  Each point is computed alone,
-        so the result is bit-identical for any count (tested); measured for N = 12 on this
-        2-core machine: 1.9-2.1 ms on 2 threads against 3.3-3.7 ms on one.
+        with ``"thread"``); None: 1.  Each point is computed alone, so the result is
+        bit-identical for any count (tested).  Compiled, the points are too cheap for
+        threads to pay: measured for N = 12 on this 2-core machine, 0.84 ms on one thread
+        against 0.92 on two (and a campaign already runs a worker per core).
     """
 
     def __init__(self, vehicle: VehicleParams | None = None, sim: SimParams | None = None,
                  threads: int | None = None):
         self.vehicle = vehicle or VehicleParams()
         self.sim = sim or SimParams()
-        self.threads = int(threads) if threads is not None else min(2, os.cpu_count() or 1)
+        self.threads = int(threads) if threads is not None else 1
         if self.threads < 1:
             raise ValueError(f"threads must be >= 1, got {threads}")
         self.dt = float(self.sim.dt)
@@ -259,14 +259,23 @@ class VehicleModel:
         x = np.asarray(x, dtype=float)
         u = np.asarray(u, dtype=float)
         N = x.shape[0]
-        return _stacked_affine(x, u,
-                               *self._track_lin_function(track, N, boundary_width)(x.T, u.T))
+        return _stacked_affine(x, u, *self._track_lin_buffered(track, N, boundary_width)(x.T, u.T))
 
     def prepare_track_linearization(self, track, N: int,
                                     boundary_width: float | None = None) -> None:
         """Build (and compile, :mod:`racepaper.codegen`) the function behind
         :meth:`linearize_on_track` for ``N`` points now, so that no solve pays for it."""
-        self._track_lin_function(track, int(N), boundary_width)
+        self._track_lin_buffered(track, int(N), boundary_width)
+
+    def _track_lin_buffered(self, track, N: int, width: float | None = None) -> BufferedFunction:
+        """:meth:`_track_lin_function` on preallocated buffers (one per model and size)."""
+        key = ("lin_buffered", id(track), N, width)
+        cached = self._sim_steps.get(key)
+        if cached is not None and cached[1] is track:
+            return cached[0]
+        fn = BufferedFunction(self._track_lin_function(track, N, width))
+        self._sim_steps[key] = (fn, track)
+        return fn
 
     def _track_lin_function(self, track, N: int, width: float | None = None) -> ca.Function:
         key = ("lin", id(track), N, width)
@@ -275,16 +284,7 @@ class VehicleModel:
             return cached[0]
         base = self._sim_steps.get(("lin", id(track), width))
         if base is None or base[1] is not track:
-            # the simulator's own step (global pose appended at zero: it does not feed back)
-            x = ca.SX.sym("x", NX)
-            u = ca.SX.sym("u", NU)
-            xk = self._sim_step_sx(track)(ca.vertcat(x, ca.SX.zeros(NXG - NX)), u)[:NX]
-            xj = xk                       # what A and B are the derivatives of
-            if width:
-                ramped = self._euler_step(lambda s: _smooth_curvature_expr(s, track, width))
-                xj = ramped(ca.vertcat(x, ca.SX.zeros(NXG - NX)), u)[:NX]
-            lin = compiled(ca.Function("lin_track", [x, u],
-                                       [xk, ca.jacobian(xj, x), ca.jacobian(xj, u)]))
+            lin = compiled(self._sensitivity_step(track, width))
             self._sim_steps[("lin", id(track), width)] = base = (lin, track)
         fn = base[0].map(N, "thread", self.threads) if self.threads > 1 else base[0].map(N)
         self._sim_steps[key] = (fn, track)
@@ -307,8 +307,49 @@ class VehicleModel:
         self._sim_steps[key] = (fn, track)  # holding the track keeps its id() unique
         return fn
 
+    def _sensitivity_step(self, track, width: float | None) -> ca.Function:
+        """``(x, u) -> (x+, A, B)`` over one control period: the simulator's sub-steps with the
+        sensitivities carried along (forward-mode differentiation written out).
+
+        Each 1 ms sub-step maps ``(x, J_x, J_u)`` to ``(x + h f, J_x + h f_x J_x,
+        J_u + h (f_x J_u + f_u))`` with ``f_x, f_u`` the exact Jacobians of
+        :func:`frenet_rhs`; ``x+`` is the simulator's step (the same operations as
+        :meth:`sim_step_function`, bit for bit, tested).  With a ``width``, ``J`` is carried
+        along a second trajectory whose curvature has its jumps ramped
+        (:func:`_smooth_curvature_expr`), as :meth:`linearize_on_track` documents.  The
+        sub-steps stay a loop (``mapaccum``, not expanded): compiled, the code is ~1,000
+        instructions run 100 times instead of 79,000 in a row, 0.44 ms for 12 points instead
+        of 0.69 and a 0.3 s compilation instead of 8 s (measured, m_shape_icra2022)."""
+        x = ca.SX.sym("x", NX)
+        u = ca.SX.sym("u", NU)
+        Jx = ca.SX.sym("Jx", NX, NX)
+        Ju = ca.SX.sym("Ju", NX, NU)
+        f = frenet_rhs(x, u, _curvature_expr(x[4], track), self.vehicle)
+        x_next = x + self.h * f
+        if width:
+            xr = ca.SX.sym("xr", NX)          # the trajectory the derivatives follow
+            fr = frenet_rhs(xr, u, _smooth_curvature_expr(xr[4], track, width), self.vehicle)
+            states, nexts, src = [x, xr], [x_next, xr + self.h * fr], xr
+        else:
+            fr, states, nexts, src = f, [x], [x_next], x
+        fx, fu = ca.jacobian(fr, src), ca.jacobian(fr, u)
+        z = ca.vertcat(*states, ca.vec(Jx), ca.vec(Ju))
+        z_next = ca.vertcat(*nexts, ca.vec(Jx + self.h * ca.mtimes(fx, Jx)),
+                            ca.vec(Ju + self.h * (ca.mtimes(fx, Ju) + fu)))
+        one = ca.Function("sens1", [z, u], [z_next])
+        n_sub = int(self.sim.substeps)
+        xs = ca.MX.sym("x", NX)
+        us = ca.MX.sym("u", NU)
+        z0 = ca.vertcat(*([xs] * len(states)), ca.vec(ca.MX.eye(NX)), ca.MX.zeros(NX * NU))
+        zN = one.mapaccum("sens", n_sub)(z0, ca.repmat(us, 1, n_sub))[:, -1]
+        off = NX * len(states)
+        A = ca.reshape(zN[off:off + NX * NX], NX, NX)
+        B = ca.reshape(zN[off + NX * NX:], NX, NU)
+        return ca.Function("lin_track", [xs, us], [zN[:NX], A, B], ["x", "u"],
+                           ["x_next", "A", "B"])
+
     def _sim_step_sx(self, track) -> ca.Function:
-        """The SX function behind :meth:`sim_step_function` (for symbolic use)."""
+        """The function behind :meth:`sim_step_function` (the sub-steps a ``mapaccum`` loop)."""
         key = ("sx", id(track))
         cached = self._sim_steps.get(key)
         if cached is not None and cached[1] is track:
@@ -328,4 +369,6 @@ class VehicleModel:
         xs = ca.MX.sym("xg", NXG)
         us = ca.MX.sym("u", NU)
         out = acc(xs, ca.repmat(us, 1, int(self.sim.substeps)))
-        return ca.Function("sim_step", [xs, us], [out[:, -1]], ["xg", "u"], ["xg_next"]).expand()
+        # not expanded: the sub-steps stay a loop (compiled: small code, fast to build; the
+        # same operations in the same order as the expanded form, bit for bit, tested)
+        return ca.Function("sim_step", [xs, us], [out[:, -1]], ["xg", "u"], ["xg_next"])

@@ -23,6 +23,7 @@ from typing import Protocol, Sequence
 import numpy as np
 import pandas as pd
 
+from .codegen import BufferedFunction
 from .dynamics import NXG, VehicleModel
 from .params import Config, NX, STATE_NAMES
 
@@ -329,7 +330,8 @@ class Simulator:
         self.rng = rng
         self.model = model or VehicleModel(self.config.vehicle, self.config.sim)
         self.dt = self.model.dt
-        self._step = self.model.sim_step_function(track)
+        # the compiled step on preallocated buffers (one per simulator: not reentrant)
+        self._step = BufferedFunction(self.model.sim_step_function(track))
         nz = self.config.noise
         self._noise_std = np.asarray(nz.std, dtype=float)
         self._noise_clip = np.asarray(nz.clip, dtype=float)
@@ -373,7 +375,7 @@ class Simulator:
         xg = np.asarray(xg, dtype=float)
         if xg.shape != (NXG,) or not np.all(np.isfinite(xg)):
             raise SimulationError(f"state must be 9 finite numbers, got {xg!r}")
-        out = np.asarray(self._step(xg, u)).ravel()
+        out = self._step(xg, u)[0].ravel()
         use_noise = self.config.noise.enabled if noise is None else noise
         if use_noise:
             if self.rng is None:
