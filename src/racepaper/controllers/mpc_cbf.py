@@ -197,6 +197,9 @@ class MPCCBF(NLPBackend):
         nuv, nw = NU * N, N * M
         b.n_w = nuv + nw + N + nw
         b.P_dense = b.P.toarray()
+        Px = b.P_dense[:NX * N, :NX * N]
+        if np.count_nonzero(Px - np.diag(np.diag(Px))):
+            raise ValueError("the condensed MPC-CBF needs a diagonal state cost")
         b.n_gen = nw + 2 * N + N
         lim = self.limits
         lo = np.concatenate([np.tile(lim.u_min, N), np.zeros(nw), np.zeros(N), np.zeros(nw)])
@@ -214,14 +217,14 @@ class MPCCBF(NLPBackend):
         model: ``x_{k+1} = X0_k + sum_j S_kj u_j``."""
         N = self.N
         X0 = np.empty((N, NX))
-        S = np.zeros((N, NX, N, NU))
+        S = np.zeros((N, NX, N * NU))
         x = x0
         for k in range(N):
             x = lin.A[k] @ x + lin.C[k]
             X0[k] = x
             if k > 0:
-                S[k, :, :k] = np.einsum("ij,jab->iab", lin.A[k], S[k - 1, :, :k])
-            S[k, :, k] = lin.B[k]
+                S[k, :, :NU * k] = lin.A[k] @ S[k - 1, :, :NU * k]
+            S[k, :, NU * k:NU * (k + 1)] = lin.B[k]
         return X0, S.reshape(N * NX, N * NU)
 
     def _solve_sqp(self, b, x0, lin, ref, ods, oey, oc, actv, ur, u_prev):
@@ -334,9 +337,11 @@ class MPCCBF(NLPBackend):
         Pw = b.P_dense[NX * N:, NX * N:]
         qx = -2.0 * (ref * np.asarray(p.Q)).ravel()
         H = Pw.copy()
-        H[:nuv, :nuv] += S.T @ Px @ S
+        px = np.diag(Px)                                    # the state cost is diagonal
+        St_px = S.T * px
+        H[:nuv, :nuv] += St_px @ S
         f = np.zeros(b.n_w)
-        f[:nuv] = S.T @ (Px @ X0f + qx)
+        f[:nuv] = St_px @ X0f + S.T @ qx
         f[:NU] += -2.0 * np.asarray(p.R_rate) * u_prev
         f[iw:ie] = -2.0 * p.p_omega
         f[ie:inu] = 10.0 * p.track_slack_weight
