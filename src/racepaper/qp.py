@@ -21,12 +21,18 @@
 
 from __future__ import annotations
 
+import importlib
 import time
 
 import numpy as np
 import daqp
 import osqp
-import piqp
+
+# PIQP's portable build, not the AVX2/AVX-512 one ``import piqp`` picks for the CPU: the same
+# numbers on every x86-64 machine (a vectorized build rounds differently), and no AVX-512
+# clock throttling of the other campaign worker; measured on the recorded LMPC QPs, the
+# builds take the same time (0.47-0.77 ms medians each, machine noise).
+piqp = importlib.import_module("piqp.piqp_python")
 import scipy.sparse as sp
 
 __all__ = ["SparseQP", "InteriorPointQP", "DenseQP"]
