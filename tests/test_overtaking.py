@@ -148,7 +148,13 @@ def test_tied_candidates_keep_the_ego_on_its_side(planner_all, s0, ey0, region):
     x[5], x[3] = ey0, 0.0
     opps = np.array([[s0 + 3.5, 0.0 if s0 == 3.0 else 0.1, 0.1]])
     planner_all.reset()
-    res = planner_all.plan(x, opps)
+    paper = planner_all.barrier
+    # the selection counts the steps inside the controller's barrier, as in the racer
+    planner_all.barrier = MPCCBFParams().barrier_constants(planner_all.vehicle)
+    try:
+        res = planner_all.plan(x, opps)
+    finally:
+        planner_all.barrier = paper
     J = [c["J_s"] for c in res.candidates]
     assert all(c["feasible"] for c in res.candidates)
     assert abs(J[0] - J[1]) <= planner_all.params.tie_tol         # a tie
@@ -202,10 +208,11 @@ def _reference(track, to, s0, N=12):
     return xs
 
 
-@pytest.mark.parametrize("s0, oey, ov", [(12.3, 0.3, 1.0), (12.3, 0.15, 1.2), (12.5, -0.2, 0.8)])
+@pytest.mark.parametrize("s0, oey, ov", [(12.3, 0.2, 1.0), (12.3, 0.15, 1.2), (12.5, -0.2, 0.8)])
 def test_mpc_cbf_agrees_with_ipopt_and_keeps_the_barrier(track, cbf, s0, oey, ov):
-    """On the straight, 2 m/s along the centre line, a slower opponent 1.3 m ahead: the barrier
-    is active (the ego must brake or swerve); our SQP and IPOPT (same problem) agree."""
+    """On the straight, 2 m/s along the centre line, a slower opponent 1.3 m ahead and less
+    than the barrier's half-width (0.35 m) to the side: the barrier is active (the ego must
+    brake or swerve); our SQP and IPOPT (same problem) agree."""
     x = np.array([2.0, 0.0, 0.0, 0.0, s0, 0.0])
     xr = np.zeros((13, 6))
     xr[:, 0] = 2.0
@@ -213,11 +220,13 @@ def test_mpc_cbf_agrees_with_ipopt_and_keeps_the_barrier(track, cbf, s0, oey, ov
     opps = np.array([[s0 + 1.3, oey, ov]])
     ours = cbf.solve(x, xr, None, opps)
     ref = MPCCBF(track, MPCCBFParams(solver="ipopt", tol=1e-8)).solve(x, xr, None, opps)
-    sparse = MPCCBF(track, MPCCBFParams(qp_solver="osqp")).solve(x, xr, None, opps)
+    sparse = MPCCBF(track, MPCCBFParams(qp_solver="osqp", max_iter=20, tol=1e-6)).solve(
+        x, xr, None, opps)
     conv = MPCCBF(track, MPCCBFParams(max_iter=20, tol=1e-6)).solve(x, xr, None, opps)
     assert ours.success and ref.success and sparse.success and conv.success
-    # the condensed QP on DAQP and the sparse one on OSQP (1e-4, polished): the same iterates
-    np.testing.assert_allclose(ours.u[0], sparse.u[0], atol=2e-3)
+    # the sparse QP on OSQP (1e-4, polished), run to convergence: the same solution (after 5
+    # SQP steps its inexact QPs leave it up to 0.015 away on the elliptic barrier)
+    np.testing.assert_allclose(sparse.u[0], ref.u[0], atol=2e-3)
     # 5 SQP iterations to a 1e-3 step: within 2e-2 of IPOPT; run to convergence: 2e-3
     assert abs(ours.u[0, 1] - ref.u[0, 1]) < 2e-3
     assert abs(ours.u[0, 0] - ref.u[0, 0]) < 2e-2
@@ -402,12 +411,13 @@ def test_the_ego_commits_to_a_pass_it_can_no_longer_brake_out_of(track, data):
 
 def test_a_region_never_cuts_across_the_nose_of_a_car_just_behind(track, planner):
     """A car 0.45 m behind (out of the range of eq. (5), inside the barrier radius) at
-    e_y = 0 and the ego at e_y = 0.55: passing the car ahead on its right means crossing in
-    front of it.  Without ``others`` that candidate is feasible; with it, it needs slack."""
+    e_y = 0, faster than the ego, and the ego at e_y = 0.55: passing the car ahead on its
+    right means crossing in front of it.  Without ``others`` that candidate is feasible; with
+    it, it needs slack."""
     x = planner.time_optimal.state_at(13.0)          # on the straight
     x[0], x[3], x[5] = 1.8, 0.0, 0.55
     ahead = np.array([[x[4] + 1.1, 0.45, 1.2]])      # in range, in the ego's lane
-    behind = np.array([[x[4] - 0.45, 0.0, 1.5]])     # just behind, faster than the ego here
+    behind = np.array([[x[4] - 0.45, 0.0, 2.2]])     # just behind, faster than the ego
     assert not planner.in_range(x, behind)[0]
     alone = planner.plan(x, ahead)
     right = [c for c in alone.candidates if c["below"] is None]   # the region below it
@@ -436,8 +446,8 @@ def test_following_brakes_in_time_matches_speeds_along_s_and_picks_the_lane(trac
     v = np.sqrt(2 * a_min * gap)
     assert v < 0.8 * gap and v < racer.planner.time_optimal.vx_at(x[4])
     assert xr[1, 0] == pytest.approx(v, rel=1e-9)      # the lane car, braking-limited
-    # a car alongside (0.25 m ahead, 0.45 m to the side: in the lane's width) is not followed
-    beside = np.array([[x[4] + 0.25, x[5] + 0.45, 0.2]])
+    # a car alongside (0.25 m ahead, 0.35 m to the side: in the lane's width) is not followed
+    beside = np.array([[x[4] + 0.25, x[5] + 0.35, 0.2]])
     assert racer._in_lane(x, beside)[0] and not racer._lane_ahead(x, beside, [0.25])[0]
     xr_b, _ = racer._follow_reference(x, np.vstack([beside, near[1:]]))
     np.testing.assert_allclose(xr_b, xr, atol=1e-12)    # the lane car further ahead is
@@ -463,11 +473,13 @@ def test_following_brakes_in_time_matches_speeds_along_s_and_picks_the_lane(trac
 
 
 def test_a_corridor_must_be_wide_enough_to_be_open(track, planner):
-    """Two cars at e_y = +-0.525 leave the ego's centre a corridor 0.05 m wide between their
-    separation margins: open only with corridor_min_width <= 0.05 (default 0.1: closed)."""
+    """Two cars at e_y = +-(d + separation_margin + 0.025) leave the ego's centre a corridor
+    0.05 m wide between their separation margins: open only with corridor_min_width <= 0.05
+    (default 0.1: closed)."""
     x = planner.time_optimal.state_at(13.0)
     x[0], x[5] = 2.0, 0.0
-    opps = np.array([[x[4] + 1.5, 0.525, 0.5], [x[4] + 1.5, -0.525, 0.5]])
+    e = planner.vehicle.width + planner.params.separation_margin + 0.025
+    opps = np.array([[x[4] + 1.5, e, 0.5], [x[4] + 1.5, -e, 0.5]])
     mid = [c for c in planner.plan(x, opps).candidates if c["region"] == 1][0]
     assert mid["corridor"][1] - mid["corridor"][0] == pytest.approx(0.05)
     assert not mid["open"]

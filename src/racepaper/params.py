@@ -301,12 +301,13 @@ class PlannerParams:
     time-optimal lap's speed at the guessed position (the LTI model's linear tyres know no
     grip limit, so without it the plan enters the hairpin at 4+ m/s).  Relaxed where the
     car cannot brake down to it in time (``v_x,0 + a_min k dt``), so it is always feasible."""
-    separation_margin: float = 0.3
+    separation_margin: float = 0.15
     """epsilon of eq. (7) [m]: lateral separation ``|e_y,i - e_y| >= d + epsilon`` whenever the
     constant-speed guess overlaps opponent i longitudinally, ``|ds| < l + epsilon``.  The
-    authors use 0.15; 0.3 makes the planned lateral gap (0.5 m) exceed the radius
-    ``sqrt(l^2 + d^2) = 0.447`` m of the controller's barrier, so the planned pass does not
-    violate the CBF it is tracked under."""
+    authors' value: the planned lateral gap (0.35 m) is at least the controller's barrier
+    across the track (``MPCCBFParams.barrier``: sqrt(2) (d + margin) = 0.35 m), so a planned
+    pass does not violate the CBF it is tracked under.  With the paper's circular barrier
+    (radius ``sqrt(l^2 + d^2) = 0.447`` m) that needs 0.3 (variant ``paper_barrier``)."""
     separation_slack_weight: float = 1e3
     """Quadratic (and 10x that linear) penalty on the separation constraint's slack."""
     track_slack_weight: float = 1e2
@@ -396,9 +397,46 @@ class MPCCBFParams:
     between the cars.  False: the paper's ``h`` in plain Frenet ``s``, which on the inside of
     the l_shape hairpin (radius 0.8 m at ``e_y = 0.6``) takes 0.55 m of ``s`` for 0.34 m and let
     the ego touch an opponent in 1 of 30 safety scenarios."""
-    margin: float = 0.0
-    """Extra clearance [m] in the barrier, ``h = ds^2 + de_y^2 - (l + margin)^2 - (d + margin)^2``
-    (0: the paper's ``h``)."""
+    margin: float = 0.05
+    """Extra clearance [m] on each half-extent of the barrier's shape (:attr:`barrier`; the
+    paper's circle has none: variant ``paper_barrier``)."""
+    barrier: str = "ellipse"
+    """Shape of the barrier's safe set around an opponent, in (ds, de_y), written
+    ``h = rho^2 ds^2 + de_y^2 - r^2`` (so h keeps the paper's units and scale):
+
+    * ``"circle"``: the paper's ``h = ds^2 + de_y^2 - (l + margin)^2 - (d + margin)^2``, a
+      radius of 0.447 m with no margin: it asks 0.447 m of lateral gap between the centres
+      where the bodies need d = 0.2 m, so two cars side by side close every corridor;
+    * ``"ellipse"``: the smallest ellipse of the rectangles' aspect around the overlap set
+      ``|ds| < l + margin, |de_y| < d + margin``: semi-axes sqrt(2) (l + margin) and
+      sqrt(2) (d + margin);
+    * ``"footprint"``: as ``"ellipse"`` with the ego's footprint turned by its heading error
+      at each step of the prediction (taken at the SQP iterate): half-extents
+      ``d/2 (1 + cos e_psi) + l/2 |sin e_psi|`` across and ``l/2 (1 + cos e_psi) +
+      d/2 |sin e_psi|`` along the track, each plus ``margin``.
+
+    Measured on the development seed 7 (m_shape_icra2022, Table III, 1,200 cases), success /
+    collision cases / departure cases / deadlocks: circle 0.942 / 2 / 54 / 29, ellipse
+    (margin 0.05) 0.992 / 3 / 7 / 1, footprint (margin 0.05) 0.985 / 1 / 17 / 0; with the
+    planner's lateral separation ``d + separation_margin`` = 0.35 m for the ellipses, 0.5 m
+    for the circle (variant ``paper_barrier``)."""
+
+    def barrier_constants(self, vehicle: VehicleParams, epsi=0.0):
+        """``(rho^2, r^2)`` of the barrier ``h = rho^2 ds^2 + de_y^2 - r^2`` (:attr:`barrier`)
+        at the ego's heading error ``epsi`` (the opponents drive along the track)."""
+        l, d = vehicle.length, vehicle.width
+        if self.barrier == "circle":
+            return 1.0, (l + self.margin) ** 2 + (d + self.margin) ** 2
+        if self.barrier == "ellipse":
+            dm, lm = d + self.margin, l + self.margin
+            return (dm / lm) ** 2, 2.0 * dm ** 2
+        if self.barrier == "footprint":
+            c, s = np.cos(epsi), np.abs(np.sin(epsi))
+            d_eff = 0.5 * d * (1.0 + c) + 0.5 * l * s + self.margin   # lateral half-extents
+            l_eff = 0.5 * l * (1.0 + c) + 0.5 * d * s + self.margin   # longitudinal
+            return (d_eff / l_eff) ** 2, 2.0 * d_eff ** 2
+        raise ValueError(f"MPCCBFParams.barrier must be 'circle', 'ellipse' or 'footprint', "
+                         f"got {self.barrier!r}")
     max_opponents: int = 6
     """Most opponents the controller guards with a barrier: one problem is built for every
     count 1 .. max_opponents; more raise ``ValueError`` (no car is dropped), and a race with

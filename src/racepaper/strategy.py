@@ -365,15 +365,19 @@ class RacingStrategy:
 
 
 #: Strategy variants for the ablation table: name -> (use the planner, PlannerParams changes,
-#: RacingStrategy attribute changes).  ``paper_range``: the paper's engagement, the planner
-#: started by the range of eq. (5) only and seeing only the cars in it.
+#: RacingStrategy attribute changes, MPCCBFParams changes).  ``paper_range``: the paper's
+#: engagement, the planner started by the range of eq. (5) only and seeing only the cars in
+#: it.  ``paper_barrier``: the paper's barrier, a circle of radius sqrt(l^2 + d^2) = 0.447 m,
+#: with the planner's lateral separation (0.5 m) that keeps planned passes outside it.
 VARIANTS = {
-    "full": (True, {}, {}),
-    "mpc_cbf_only": (False, {}, {}),
-    "single_region": (True, {"single_region": True}, {}),
-    "no_switch_penalty": (True, {"switch_penalty": 0.0}, {}),
+    "full": (True, {}, {}, {}),
+    "mpc_cbf_only": (False, {}, {}, {}),
+    "single_region": (True, {"single_region": True}, {}, {}),
+    "no_switch_penalty": (True, {"switch_penalty": 0.0}, {}, {}),
     "paper_range": (True, {}, {"engage_at_stopping_distance": False,
-                               "plan_around_others": False}),
+                               "plan_around_others": False}, {}),
+    "paper_barrier": (True, {"separation_margin": 0.3}, {}, {"barrier": "circle",
+                                                             "margin": 0.0}),
 }
 
 
@@ -395,16 +399,16 @@ def make_racer(track, data, config=None, planner_params=None, cbf_params=None,
         The one vehicle model to share.
     variant : str
         One of :data:`VARIANTS`: ``"full"`` (the paper's strategy with our safety rules),
-        ``"mpc_cbf_only"``, ``"single_region"``, ``"no_switch_penalty"``, ``"paper_range"``
-        (ablations).
+        ``"mpc_cbf_only"``, ``"single_region"``, ``"no_switch_penalty"``, ``"paper_range"``,
+        ``"paper_barrier"`` (ablations).
     """
     from dataclasses import replace
     if variant not in VARIANTS:
         raise ValueError(f"unknown variant {variant!r}; expected one of {', '.join(VARIANTS)}")
-    use_planner, changes, strategy_changes = VARIANTS[variant]
+    use_planner, changes, strategy_changes, cbf_changes = VARIANTS[variant]
     from .dynamics import VehicleModel
     from .offline import lmpc_from_data
-    from .params import Config, PlannerParams
+    from .params import Config, MPCCBFParams, PlannerParams
     from .planning.trajectory import TimeOptimalTrajectory, planner_model_from_laps
     config = config or Config()
     model = model or VehicleModel(config.vehicle, config.sim)
@@ -413,7 +417,9 @@ def make_racer(track, data, config=None, planner_params=None, cbf_params=None,
     lti = planner_model_from_laps(track, data.laps, model=model)
     pp = replace(planner_params or PlannerParams(), **changes)
     planner = TrajectoryPlanner(track, lti, to, pp, config.limits, config.vehicle)
-    ctrl = MPCCBF(track, cbf_params, config.limits, model, config.vehicle)
+    cbf = replace(cbf_params or MPCCBFParams(), **cbf_changes)
+    ctrl = MPCCBF(track, cbf, config.limits, model, config.vehicle)
+    planner.barrier = tuple(float(v) for v in cbf.barrier_constants(config.vehicle))
     racer = RacingStrategy(track, lmpc, planner, ctrl, use_planner=use_planner)
     for name, value in strategy_changes.items():
         setattr(racer, name, value)

@@ -60,10 +60,10 @@ __all__ = [
 
 #: The campaign CSVs the tables read (``make campaigns``).
 CAMPAIGN_NAMES = ("table2", "table3", "ablation_mpc_cbf_only", "ablation_single_region",
-                  "ablation_no_switch_penalty", "ablation_paper_range")
+                  "ablation_no_switch_penalty", "ablation_paper_range", "ablation_paper_barrier")
 #: The ablation variants, in table order (``full`` is the Table III campaign).
 ABLATION_VARIANTS = ("full", "mpc_cbf_only", "single_region", "no_switch_penalty",
-                     "paper_range")
+                     "paper_range", "paper_barrier")
 
 DEFINITIONS = (
     "Every gap between two cars is taken on the circle of the lap (an opponent drawn more than "
@@ -113,9 +113,11 @@ CAPTIONS = {
                  "raced by the full strategy and by variants without the planner "
                  "(mpc_cbf_only, the MPC-CBF alone as in [zeng2021safety]), with one region "
                  "only (single_region), without the region-switch penalty "
-                 "(no_switch_penalty) and with the paper's engagement (paper_range: the "
-                 "planner started by the range of eq. (5) only, seeing only the cars in it), "
-                 "on the paper's track. collision_<cause>: collision "
+                 "(no_switch_penalty), with the paper's engagement (paper_range: the "
+                 "planner started by the range of eq. (5) only, seeing only the cars in it) "
+                 "and with the paper's barrier (paper_barrier: a circle of radius "
+                 "sqrt(l^2 + d^2) around each opponent, the planner's lateral separation "
+                 "0.5 m), on the paper's track. collision_<cause>: collision "
                  "cases by the cause of their first contact (ego_into_opponent: the ego's "
                  "front into the opponent's rear; opponent_from_behind: the opponent's front "
                  "into the ego's rear; side_contact). shared_scenarios: cases whose opponents "

@@ -87,7 +87,7 @@ class MPCCBF(NLPBackend):
         self.N = int(p.N)
         self.max_opponents = int(p.max_opponents)
         self.dt = self.model.dt
-        self._r2 = (self.vehicle.length + p.margin) ** 2 + (self.vehicle.width + p.margin) ** 2
+        self._rho2, self._r2 = p.barrier_constants(self.vehicle)
         build = self._build_sqp if p.solver == "sqp" else self._build_nlp
         self._problems = {M: build(M) for M in range(1, self.max_opponents + 1)}
         self.model.prepare_track_linearization(track, self.N)   # compiled now, not mid-race
@@ -295,6 +295,13 @@ class MPCCBF(NLPBackend):
         u = z[b.iu:b.iw].reshape(N, NU)
         return u, Wb, Xb, info
 
+    def _shape(self, epsi):
+        """``(rho^2, r^2)`` of the barrier at the ego's heading errors ``epsi`` (N+1,)
+        (:meth:`racepaper.params.MPCCBFParams.barrier_constants`)."""
+        rho2, r2 = self.params.barrier_constants(self.vehicle, epsi)
+        n = np.shape(epsi)
+        return np.broadcast_to(rho2, n), np.broadcast_to(r2, n)
+
     def _barrier_rows(self, x0, Xb, Wb, ods, oey, oc, actv):
         """The barrier rows ``h_i(x_{k+1}) - gamma w_ki h_i(x_k) >= 0`` linearized at the
         iterate ``(Xb, Wb)``: gradients on ``s_{k+1}, e_y,k+1, s_k, e_y,k, w_ki`` (each
@@ -304,8 +311,9 @@ class MPCCBF(NLPBackend):
         Xprev = np.vstack([x0, Xb])               # x_0..x_N at the iterate
         ds = Xprev[:, 4][None, :] - ods           # (M, N+1): ego - opponent
         de = Xprev[:, 5][None, :] - oey
-        hval = (oc * ds) ** 2 + de ** 2 - self._r2  # (M, N+1)
-        dhs = 2 * oc ** 2 * ds                     # dh/ds
+        rho2, r2 = self._shape(Xprev[:, 3])        # (N+1,) each, at the iterate's heading
+        hval = rho2 * (oc * ds) ** 2 + de ** 2 - r2  # (M, N+1)
+        dhs = 2 * rho2 * oc ** 2 * ds               # dh/ds
         # gradients of g_ki = h_i(x_{k+1}) - gamma w_ki h_i(x_k), k = 0..N-1, (N, M) each
         g1s, g1e = dhs[:, 1:].T, 2 * de[:, 1:].T
         gW = p.gamma * Wb
@@ -519,8 +527,9 @@ class MPCCBF(NLPBackend):
             return res
         Xfull = np.vstack([x0, X])
         # the barrier along the prediction, and the worst violation of eq. (8)'s CBF rows
-        hv = ((oc * (ods - Xfull[:, 4][None, :])) ** 2 + (oey - Xfull[:, 5][None, :]) ** 2
-              - self._r2)                                          # (M, N+1)
+        rho2, r2 = self._shape(Xfull[:, 3])
+        hv = (rho2 * (oc * (ods - Xfull[:, 4][None, :])) ** 2
+              + (oey - Xfull[:, 5][None, :]) ** 2 - r2)            # (M, N+1)
         cbf = hv[:, 1:] - p.gamma * om.T * hv[:, :-1]
         viol = float(np.max(-cbf[actv > 0], initial=0.0))
         res.constraint_violation = viol

@@ -25,7 +25,7 @@ class NLPBackend:
         """The CasADi ``nlpsol`` (``sqpmethod`` or ``ipopt``) for ``M`` opponents."""
         p, N = self.params, self.N
         veh = self.vehicle
-        r2 = (veh.length + p.margin) ** 2 + (veh.width + p.margin) ** 2
+        rho2, r2 = p.barrier_constants(veh)
         # parameters
         x0 = ca.SX.sym("x0", NX)
         Ap = ca.SX.sym("A", NX * NX, N)
@@ -54,7 +54,7 @@ class NLPBackend:
         ey_lim = self.track.half_width - p.ey_margin
 
         def h(xs, k):
-            return (oc[:, k] * (ods[:, k] - xs[4])) ** 2 + (oey[:, k] - xs[5]) ** 2 - r2
+            return rho2 * (oc[:, k] * (ods[:, k] - xs[4])) ** 2 + (oey[:, k] - xs[5]) ** 2 - r2
 
         for k in range(N):
             Ak = ca.reshape(Ap[:, k], NX, NX)

@@ -38,7 +38,8 @@ chosen), preferring those that are feasible (no separation slack) and whose corr
 planner's lateral bound; a closed corridor leads into the opponent, or a deadlock, even while
 its QP is feasible because no overlap falls inside the horizon yet), the minimum of
 ``J_s = -K_s (s_N - s_0) + K_h * #{(k, i): h_ik < 0} + b [region != last region]`` with
-``h_ik = ds_ik^2 + de_y,ik^2 - l^2 - d^2``; candidates within ``tie_tol`` of the minimum
+``h_ik = ds_ik^2 + de_y,ik^2 - l^2 - d^2`` (the paper's; the racer uses its controller's
+barrier shape, :attr:`TrajectoryPlanner.barrier`); candidates within ``tie_tol`` of the minimum
 are ties, decided for the corridor nearest the ego's ``e_y``.  The paper writes the
 separation term as ``- sum h``, a reward for distance that is unbounded; we use the authors'
 code's penalty on the steps inside the ellipse, which keeps the meaning (safety) without
@@ -137,6 +138,11 @@ class TrajectoryPlanner:
         self.params = p = params or PlannerParams()
         self.limits = limits or Limits()
         self.vehicle = vehicle or VehicleParams()
+        self.barrier = (1.0, self.vehicle.length ** 2 + self.vehicle.width ** 2)
+        """``(rho^2, r^2)`` of the shape ``rho^2 ds^2 + de_y^2 < r^2`` whose steps the selection
+        counts (``K_h``): the paper's circle by default; :func:`racepaper.strategy.make_racer`
+        sets the controller's (``MPCCBFParams.barrier_constants``), so that the selection
+        penalizes what the barrier forbids."""
         if p.qp_solver not in ("daqp", "osqp"):
             raise ValueError(f"PlannerParams.qp_solver must be 'daqp' or 'osqp', "
                              f"got {p.qp_solver!r}")
@@ -460,7 +466,7 @@ class TrajectoryPlanner:
         sols = [(None, dict(skipped_info)) if sol is None else sol for sol in sols]
         n_skipped = sum(sol[1]["status"] == skipped_info["status"] for sol in sols)
         cands = []
-        r2 = veh.length ** 2 + veh.width ** 2
+        rho2, r2 = self.barrier
         for ref, (z, info) in zip(refs, sols):
             cand = dict(ref)
             key = (None if ref["above"] is None else int(ids[ref["above"]]),
@@ -477,7 +483,7 @@ class TrajectoryPlanner:
                                   np.max(z[self._ie:], initial=0.0) - excursion))
                 ds = s_opp - X[1:, 4:5]
                 dey = o_all[None, :, 1] - X[1:, 5:6]
-                n_inside = int(np.sum(ds ** 2 + dey ** 2 - r2 < 0.0))
+                n_inside = int(np.sum(rho2 * ds ** 2 + dey ** 2 - r2 < 0.0))
                 J = (-p.K_s * (X[-1, 4] - s0) + p.K_h * n_inside
                      + (p.switch_penalty if (self.last_key is not None and key != self.last_key)
                         else 0.0))
