@@ -417,9 +417,10 @@ class MPCCBFParams:
 
     Measured on the development seed 7 (m_shape_icra2022, Table III, 1,200 cases), success /
     collision cases / departure cases / deadlocks: circle 0.942 / 2 / 54 / 29, ellipse
-    (margin 0.05) 0.992 / 3 / 7 / 1, footprint (margin 0.05) 0.985 / 1 / 17 / 0; with the
-    planner's lateral separation ``d + separation_margin`` = 0.35 m for the ellipses, 0.5 m
-    for the circle (variant ``paper_barrier``)."""
+    (margin 0.05) 0.990 / 1 / 11 / 0 (margin 0: 0.990 / 6 / 6 / 0), footprint (margin 0.05,
+    the planner's selection still on the circle) 0.985 / 1 / 17 / 0; with the planner's
+    lateral separation ``d + separation_margin`` = 0.35 m for the ellipses, 0.5 m for the
+    circle (variant ``paper_barrier``)."""
 
     def barrier_constants(self, vehicle: VehicleParams, epsi=0.0):
         """``(rho^2, r^2)`` of the barrier ``h = rho^2 ds^2 + de_y^2 - r^2`` (:attr:`barrier`)
