@@ -439,10 +439,10 @@ def test_following_brakes_in_time_matches_speeds_along_s_and_picks_the_lane(trac
     lane = racer.controller.vehicle.width + racer.planner.params.separation_margin
     x = np.array([3.0, 0.0, 0.0, 0.0, 12.3, 0.1])    # l_shape's straight, 3 m/s
     near = np.array([[x[4] + 1.0, x[5] + 0.6, 0.4],     # alongside-ish, other lane
-                     [x[4] + 4.2, x[5] + 0.05, 0.0]])   # stopped ahead, in the lane
+                     [x[4] + 3.9, x[5] + 0.05, 0.0]])   # stopped ahead, in the lane
     assert abs(near[0, 1] - x[5]) > lane > abs(near[1, 1] - x[5])
     xr, _ = racer._follow_reference(x, near)
-    gap = 4.2 - racer.controller.vehicle.length - racer.planner.params.separation_margin
+    gap = 3.9 - racer.controller.vehicle.length - racer.planner.params.separation_margin
     v = np.sqrt(2 * a_min * gap)
     assert v < 0.8 * gap and v < racer.planner.time_optimal.vx_at(x[4])
     assert xr[1, 0] == pytest.approx(v, rel=1e-9)      # the lane car, braking-limited
@@ -456,7 +456,7 @@ def test_following_brakes_in_time_matches_speeds_along_s_and_picks_the_lane(trac
     assert racer._within_stopping_distance(x, near[1:])[0]
     assert not racer._within_stopping_distance(x, near[1:] + [[3.0, 0, 0]])[0]
     # hysteresis: engaged at 5.0 m, it stays engaged up to 1 m beyond the stopping distance
-    far = near[1:] + [[0.8, 0, 0]]
+    far = near[1:] + [[1.1, 0, 0]]
     assert racer._within_stopping_distance(x, far)[0]
     slower = x.copy()
     slower[0] = 2.9                                     # braked: the distance shrank to 5.3 m

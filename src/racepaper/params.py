@@ -198,6 +198,13 @@ class LMPCParams:
     """Quadratic (and 10x that linear) weight on the soft lateral track bound."""
     ey_margin: float = 0.2
     """The lateral bound is |e_y| <= half_width - ey_margin (room for the car's footprint)."""
+    footprint_bound: bool = True
+    """Bound the footprint, not only the centre: ``|e_y| + l/2 |sin e_psi| + d/2 cos e_psi <=
+    half_width - ey_margin + d/2``, linearized in ``e_psi`` along the linearization trajectory
+    (:meth:`racepaper.controllers.lmpc.LMPC._footprint_rows`); at ``e_psi = 0`` it is the
+    centre's bound.  Without it the racing line on m_shape_icra2022 enters its first arc at
+    ``e_y = 0.80``, ``e_psi = 0.68`` rad, a body corner 1.004 m from the centre line: 237 of
+    the 400 Table II races on the table seeds left the track there, in LMPC mode."""
     n_neighbors: int = 40
     """Data points per local regression of the (vx, vy, wz) dynamics (paper's eq. (4))."""
     data_model: bool = False

@@ -218,6 +218,12 @@ class LMPC:
         rep = re_ + 2 * N
         for k in range(N):
             rows.append(rep + k); cols.append(self._ie + k)      # eps >= 0
+        # the footprint's reach on the lateral rows: an e_psi entry on each (set every solve)
+        n_before_epsi = len(rows)
+        for k in range(N):
+            rows += [re_ + 2 * k, re_ + 2 * k + 1]
+            cols += [self._ix + NX * k + 3, self._ix + NX * k + 3]
+        self._epsi_entries = n_before_epsi + np.arange(2 * N)
         m = rep + N
         self.m = m
         self._rows = (rt, rs, rl, ru, rv, re_, rep)
@@ -250,7 +256,8 @@ class LMPC:
             v[idx + M + 1] = -1.0
             idx += M + 2
         self._ss_entries = np.concatenate(ss_entries)
-        v[idx:] = 1.0                                 # sum, lambda>=0, bounds: ones
+        v[idx:n_before_epsi] = 1.0                    # sum, lambda>=0, bounds: ones
+        v[n_before_epsi:] = 0.0                       # e_psi on the lateral rows: per solve
         eps_rows = np.arange(N)
         # soft bounds: ey + eps >= -ey_max ; ey - eps <= ey_max
         base = idx + M + M + nuv + N
@@ -291,11 +298,29 @@ class LMPC:
         self._u_trust = None if tr is None else np.tile(np.asarray(tr, float), N)
         self._ru = self._rows[3]
 
-    def _bounds(self, beq, x0, ubar=None):
+    def _footprint_rows(self, epsi_bar):
+        """The lateral rows' e_psi coefficients and bounds for the footprint (LMPCParams.
+        footprint_bound): the reach ``r(e_psi) = l/2 |sin e_psi| + d/2 cos e_psi`` of the
+        body beyond its centre, linearized at ``epsi_bar`` (N,), ``r ~ r0 + c e_psi``, gives
+        ``e_y + c e_psi <= H - r0`` and ``e_y - c e_psi >= -(H - r0)`` with ``H =
+        half_width - ey_margin + d/2`` (at ``e_psi = 0`` the bound of the centre alone)."""
+        veh = self.model.vehicle
+        e = np.asarray(epsi_bar, float)
+        sgn = np.sign(np.sin(e))
+        c = 0.5 * veh.length * sgn * np.cos(e) - 0.5 * veh.width * np.sin(e)
+        r0 = 0.5 * veh.length * np.abs(np.sin(e)) + 0.5 * veh.width * np.cos(e) - c * e
+        H = self.ey_max + 0.5 * veh.width
+        return c, H - r0
+
+    def _bounds(self, beq, x0, ubar=None, lateral=None):
         N = self.N
         lo, hi = self._lo_template.copy(), self._hi_template.copy()
         lo[:NX * N] = beq
         hi[:NX * N] = beq
+        if lateral is not None:
+            re_ = self._rows[5]
+            lo[re_:re_ + 2 * N:2] = -lateral
+            hi[re_ + 1:re_ + 2 * N:2] = lateral
         if ubar is not None and self._u_trust is not None:
             # trust region around the linearization inputs (the LTV model is only local)
             lim = self.limits
@@ -403,9 +428,15 @@ class LMPC:
         v[self._A_entries] = -A[1:].reshape(-1)
         v[self._B_entries] = -B.reshape(-1)
         v[self._ss_entries] = -SS.T.reshape(-1)
+        lateral = None
+        if self.params.footprint_bound:
+            # e_psi of x_1..x_N along the linearization trajectory (the shifted plan)
+            c, lateral = self._footprint_rows(np.append(xbar[1:N, 3], xbar[N - 1, 3]))
+            v[self._epsi_entries[0::2]] = -c          # right edge: e_y - c e_psi + eps >= -.
+            v[self._epsi_entries[1::2]] = c           # left edge: e_y + c e_psi - eps <= .
         beq = C.reshape(-1).copy()
         beq[:NX] += A[0] @ xr
-        lo, hi = self._bounds(beq, xr, ubar[:N])
+        lo, hi = self._bounds(beq, xr, ubar[:N], lateral)
         q = np.zeros(self.nz)
         q[self._il:self._il + self.n_ss] = self.params.q_weight * Q
         q[self._iu:self._iu + NU] = -2.0 * np.asarray(self.params.R_rate, float) * self._u_last
