@@ -194,3 +194,46 @@ def test_stored_laps_reach_the_limit(name):
 def test_an_unknown_qp_solver_is_refused(tracks, model):
     with pytest.raises(ValueError, match="qp_solver must be 'piqp' or 'osqp', got 'cvx'"):
         LMPC(tracks["l_shape"], LMPCParams(qp_solver="cvx"), model=model)
+
+
+def test_footprint_rows_are_the_reach_linearized(tracks, model):
+    """The lateral rows bound the body: at e_psi = 0 the centre's old bound; at any heading the
+    linearization is exact at its point and a tangent elsewhere (within 2 mm over 0.1 rad)."""
+    lm = LMPC(tracks["l_shape"], model=model)
+    veh = model.vehicle
+    reach = lambda e: 0.5 * veh.length * abs(np.sin(e)) + 0.5 * veh.width * np.cos(e)
+    eb = np.array([0.0, 0.3, -0.68, 0.68])
+    c, lateral = lm._footprint_rows(eb)
+    H = lm.ey_max + 0.5 * veh.width
+    assert c[0] == 0.0 and lateral[0] == pytest.approx(lm.ey_max)
+    for k, e in enumerate(eb):
+        r0 = H - lateral[k]
+        assert r0 + c[k] * e == pytest.approx(reach(e), abs=1e-12)       # exact at its point
+        if e != 0.0:
+            for de in (-0.1, 0.1):
+                assert abs(r0 + c[k] * (e + de) - reach(e + de)) < 2e-3
+    # turned 0.68 rad: the centre's bound there is 0.1 m tighter than the old one
+    assert lateral[3] - c[3] * eb[3] < lm.ey_max - 0.1
+
+
+def test_the_plan_keeps_the_footprint_on_the_track(offline, tracks, model):
+    """The LMPC's predicted states keep every body corner inside the track (to the QP's
+    linearization), where the centre bound alone let the stored line reach 1.004 m."""
+    track = tracks["l_shape"]
+    veh = model.vehicle
+    n = len(offline.laps.query("lap == 3"))
+
+    def worst_excess(params):
+        lm = lmpc_from_data(track, offline, params, model=model)
+        H = lm.ey_max + 0.5 * veh.width
+        worst = -np.inf
+        for step in range(0, n - 15, 6):
+            _, res = _solve_at(lm, offline, track, 3, step)
+            assert res.success, res.status
+            X = res.x[1:]
+            body = (np.abs(X[:, 5]) + 0.5 * veh.length * np.abs(np.sin(X[:, 3]))
+                    + 0.5 * veh.width * np.cos(X[:, 3]))
+            worst = max(worst, float(body.max() - H))
+        return worst
+    assert worst_excess(LMPCParams()) < 0.005                # measured: -2e-5 m
+    assert worst_excess(LMPCParams(footprint_bound=False)) > 0.02   # measured: +0.054 m

@@ -9,7 +9,7 @@ import pytest
 from racepaper.controllers.mpc_cbf import MPCCBF
 from racepaper.experiments import run_scenario, safety_scenarios, sample_scenario
 from racepaper.offline import load_offline
-from racepaper.params import MPCCBFParams, PlannerParams
+from racepaper.params import MPCCBFParams, PlannerParams, VehicleParams
 from racepaper.planning.trajectory import (TimeOptimalTrajectory, TrajectoryPlanner,
                                            planner_model_from_laps)
 from racepaper.strategy import make_racer
@@ -504,3 +504,27 @@ def test_solve_time_covers_the_whole_call(track, qp_solver):
     outside = time.perf_counter() - t0
     assert res.success
     assert 0.0 < res.qp_time < res.solve_time <= outside
+
+
+def test_barrier_shapes():
+    """The circle is the paper's h; the ellipse passes through the corners of the overlap set
+    |ds| < l + m, |de_y| < d + m and contains it; the footprint ellipse is the ellipse at
+    e_psi = 0 and widens across the track when the ego is turned; anything else is refused."""
+    veh = VehicleParams()
+    l, d = veh.length, veh.width
+    rho2, r2 = MPCCBFParams(barrier="circle", margin=0.0).barrier_constants(veh)
+    assert rho2 == 1.0 and r2 == pytest.approx(l ** 2 + d ** 2)
+    p = MPCCBFParams(barrier="ellipse", margin=0.05)
+    rho2, r2 = p.barrier_constants(veh)
+    h = lambda ds, de: rho2 * ds ** 2 + de ** 2 - r2
+    a, b = l + 0.05, d + 0.05
+    assert h(a, b) == pytest.approx(0.0, abs=1e-12)                # a corner: on the boundary
+    for ds, de in [(0.0, 0.0), (a, 0.0), (0.0, b), (0.9 * a, 0.9 * b)]:
+        assert h(ds, de) < 0.0                                     # overlap set: inside
+    assert h(0.0, np.sqrt(2) * b + 1e-6) > 0.0 and h(np.sqrt(2) * a + 1e-6, 0.0) > 0.0
+    assert np.sqrt(r2) < np.sqrt(l ** 2 + d ** 2)                  # narrower than the circle
+    fp = MPCCBFParams(barrier="footprint", margin=0.05)
+    assert fp.barrier_constants(veh, 0.0) == pytest.approx((rho2, r2))
+    assert fp.barrier_constants(veh, 0.6)[1] > r2
+    with pytest.raises(ValueError, match="barrier must be 'circle', 'ellipse' or 'footprint'"):
+        MPCCBFParams(barrier="square").barrier_constants(veh)
