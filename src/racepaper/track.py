@@ -12,8 +12,8 @@ offset ``e_y``, positive to the LEFT of the direction of travel::
 All queries are vectorised over points (numpy loops run over segments only); a scalar input
 gives a Python scalar back, an array input an array (with numpy broadcasting).
 
-The project's layouts are available by name, see :data:`TRACK_NAMES` and
-:meth:`Track.from_name`: ``l_shape``, ``m_shape``, ``goggle``, ``ellipse`` (the authors' public
+The project's layouts (:mod:`racepaper.track_layouts`) are available by name, see
+:data:`TRACK_NAMES` and :meth:`Track.from_name`: ``l_shape``, ``m_shape``, ``goggle``, ``ellipse`` (the authors' public
 code) and ``m_shape_icra2022``, ``m_shape`` as it was in the authors' code when the paper was
 written (their commit 1733ad2: the first straight 7.0 m instead of 3.0 m, the closing straight
 7.66 m instead of 11.66 m; the same loop, 49.84 m, with its start/finish line 4 m further
@@ -31,68 +31,11 @@ from typing import Any
 
 import numpy as np
 
+from .track_layouts import LAYOUTS as _LAYOUTS
+from .track_layouts import PAPER_TRACK, TRACK_NAMES  # noqa: F401  (re-exported)
+
 #: One segment: (length L [m], signed radius R [m]); R = 0 or +-inf is a straight, R > 0 turns left.
 Segment = tuple[float, float]
-
-#: Names of the built-in layouts, accepted by :meth:`Track.from_name` and :func:`make_track`.
-TRACK_NAMES: tuple[str, ...] = ("l_shape", "m_shape", "goggle", "ellipse", "m_shape_icra2022")
-
-#: The track the paper's Monte Carlo tables (II, III) ran on, as far as can be established
-#: (see the module docstring); the default of the tables and figures.
-PAPER_TRACK: str = "m_shape_icra2022"
-
-_PI = math.pi
-
-# Built-in layouts as (length [m], turning angle [rad]); an angle of None is a straight.
-# Arcs get R = L / angle exactly. The closing straight is computed by Track.
-_LAYOUTS: dict[str, tuple[tuple[float, float | None], ...]] = {
-    "l_shape": (
-        (1.0, None),
-        (4.5, _PI),
-        (2.25, -_PI / 2),
-        (4.5, _PI),
-        (2.8648, None),
-        (2.25, _PI / 2),
-    ),
-    "m_shape": (
-        (3.0, None),
-        (2.3562, _PI / 2),
-        (2.5, None),
-        (9.1630, 5 * _PI / 6),
-        (2.0, None),
-        (3.1416, -2 * _PI / 3),
-        (2.0, None),
-        (9.1630, 5 * _PI / 6),
-        (2.5, None),
-        (2.3562, _PI / 2),
-    ),
-    "goggle": (
-        (1.8, None),
-        (2.4, -_PI / 2),
-        (0.6, None),
-        (2.4, -_PI / 2),
-        (1.2, _PI / 10),
-        (1.8, -_PI / 5),
-        (1.2, _PI / 10),
-        (2.4, -_PI / 2),
-        (0.6, None),
-        (2.4, -_PI / 2),
-    ),
-    "ellipse": (
-        (3.0, None),
-        (2.3562, -_PI / 2),
-        (2.0, None),
-        (2.3562, -_PI / 2),
-        (6.0, None),
-        (2.3562, -_PI / 2),
-        (2.0, None),
-        (2.3562, -_PI / 2),
-    ),
-}
-
-# m_shape as in the authors' code when the paper was written (commit 1733ad2): the same
-# segments but a first straight of 7.0 m (their later "Code for ICRA 2022" has 3.0 m)
-_LAYOUTS["m_shape_icra2022"] = ((7.0, None), *_LAYOUTS["m_shape"][1:])
 
 _HEADING_TOL = 1e-6
 """Largest |remainder| [rad] of the heading after the given segments modulo 2 pi (close=True)."""
