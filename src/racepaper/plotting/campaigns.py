@@ -27,7 +27,7 @@ CAMPAIGN_STYLE = {
 
 
 def _campaign_columns(df: pd.DataFrame, needed: Sequence[str], what: str) -> None:
-    from ..tables import _require        # one input check for tables and their figures
+    from ..campaign_rows import _require  # one input check for tables and their figures
     _require(df, needed, what, unique=())
 
 
