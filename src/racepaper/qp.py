@@ -40,6 +40,17 @@ __all__ = ["SparseQP", "InteriorPointQP", "DenseQP"]
 _OK = {"solved"}
 
 
+def _updates(t0: float, **vectors):
+    """The given vectors as float arrays, and the failed-solve info when one is not usable
+    (``q`` or ``Ax`` not finite, a bound NaN; infinite bounds are allowed), else None."""
+    upd = {k: np.asarray(v, float) for k, v in vectors.items() if v is not None}
+    bad = [k for k, v in upd.items() if k in ("q", "Ax") and not np.all(np.isfinite(v))]
+    if bad or any(np.any(np.isnan(v)) for v in upd.values()):
+        return upd, {"success": False, "status": f"non-finite {', '.join(bad) or 'bounds'}",
+                     "solve_time": time.perf_counter() - t0, "nit": 0, "cost": np.nan}
+    return upd, None
+
+
 class SparseQP:
     """OSQP problem with fixed sparsity, warm-started from its previous solution.
 
@@ -92,20 +103,10 @@ class SparseQP:
         info : dict
             ``success, status, solve_time, nit, cost``.
         """
-        upd = {}
-        if q is not None:
-            upd["q"] = np.asarray(q, float)
-        if l is not None:
-            upd["l"] = np.asarray(l, float)
-        if u is not None:
-            upd["u"] = np.asarray(u, float)
-        if Ax is not None:
-            upd["Ax"] = np.asarray(Ax, float)
         t0 = time.perf_counter()
-        bad = [k for k, v in upd.items() if k in ("q", "Ax") and not np.all(np.isfinite(v))]
-        if bad or any(np.any(np.isnan(v)) for v in upd.values()):
-            return None, {"success": False, "status": f"non-finite {', '.join(bad) or 'bounds'}",
-                          "solve_time": time.perf_counter() - t0, "nit": 0, "cost": np.nan}
+        upd, refused = _updates(t0, q=q, l=l, u=u, Ax=Ax)
+        if refused is not None:
+            return None, refused
         if upd:
             self._solver.update(**upd)
         res = self._solver.solve(raise_error=False)
@@ -231,12 +232,9 @@ class InteriorPointQP:
         """Update the given vectors and solve (same return values as :meth:`SparseQP.solve`;
         ``accept_inaccurate`` is accepted for the interface and has no effect)."""
         t0 = time.perf_counter()
-        upd = {k: np.asarray(v, float) for k, v in (("q", q), ("l", l), ("u", u), ("Ax", Ax))
-               if v is not None}
-        bad = [k for k, v in upd.items() if k in ("q", "Ax") and not np.all(np.isfinite(v))]
-        if bad or any(np.any(np.isnan(v)) for v in upd.values()):
-            return None, {"success": False, "status": f"non-finite {', '.join(bad) or 'bounds'}",
-                          "solve_time": time.perf_counter() - t0, "nit": 0, "cost": np.nan}
+        upd, refused = _updates(t0, q=q, l=l, u=u, Ax=Ax)
+        if refused is not None:
+            return None, refused
         q, l, u, Ax = (upd.get(k, cur) for k, cur in
                        (("q", self._q), ("l", self._l), ("u", self._u), ("Ax", self._Ax)))
         b, hl, hu, zl, zu = self._split(l, u, Ax)      # raises before anything is changed

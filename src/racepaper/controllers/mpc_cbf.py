@@ -87,7 +87,7 @@ class MPCCBF(NLPBackend):
         self.N = int(p.N)
         self.max_opponents = int(p.max_opponents)
         self.dt = self.model.dt
-        self._rho2, self._r2 = p.barrier_constants(self.vehicle)
+        p.barrier_constants(self.vehicle)      # an unknown barrier shape fails here
         build = self._build_sqp if p.solver == "sqp" else self._build_nlp
         self._problems = {M: build(M) for M in range(1, self.max_opponents + 1)}
         self.model.prepare_track_linearization(track, self.N)   # compiled now, not mid-race
