@@ -119,15 +119,16 @@ def test_planner_qps_agree_with_ipopt_on_the_rebuilt_problem(track, planner_all,
 
 def test_closed_corridors_are_skipped_without_changing_the_selection(track, planner, planner_all):
     x = planner.time_optimal.state_at(3.0)
-    # the corridor between the two opponents (0.25 m apart laterally) is closed, the outer
-    # two 0.2 and 0.15 m wide are open
+    # the corridor between the two opponents (0.25 m apart laterally) is closed; of the outer
+    # two (0.2 and 0.15 m wide) the one below both is out of reach: 1.2 m across from the
+    # ego's e_y = 0.69 in the 0.3 s before it meets the first car
     opps = np.array([[4.2, 0.1, 0.5], [4.6, -0.15, 0.6]])
     planner.reset()
     planner_all.reset()
     a, b = planner.plan(x, opps), planner_all.plan(x, opps)
     closed = [c["region"] for c in b.candidates if not c["open"]]
-    assert closed == [1]                                    # between the two opponents
-    assert a.n_skipped == 1 and a.candidates[1]["status"].startswith("skipped")
+    assert closed == [1, 2]
+    assert a.n_skipped == 2 and a.candidates[1]["status"].startswith("skipped")
     assert a.candidates[1]["x"] is None and a.n_failed == 0
     assert a.selected == b.selected and b.candidates[b.selected]["open"]
     np.testing.assert_allclose(a.x, b.x, atol=1e-9)
@@ -173,7 +174,7 @@ def test_progress_weight_drives_farther(track, data, planner):
 
 def test_failed_candidate_is_never_selected(planner, monkeypatch):
     x = planner.time_optimal.state_at(3.0)
-    opps = np.array([[4.2, 0.45, 0.5]])
+    opps = np.array([[5.5, 0.45, 0.5]])       # 0.9 s to get 0.6 m across to its right
     best = planner.plan(x, opps).selected
     reg = planner._regions[best].qp
     monkeypatch.setattr(reg, "solve", lambda **kw: (None, {"success": False, "status": "x",
@@ -409,11 +410,11 @@ def test_the_ego_commits_to_a_pass_it_can_no_longer_brake_out_of(track, data):
     assert not racer._must_commit(x, opp(0.5 * stop), plan(0.05))      # rule off
 
 
-def test_a_region_never_cuts_across_the_nose_of_a_car_just_behind(track, planner):
+def test_a_region_never_cuts_across_the_nose_of_a_car_just_behind(track, planner, planner_all):
     """A car 0.45 m behind (out of the range of eq. (5), inside the barrier radius) at
     e_y = 0, faster than the ego, and the ego at e_y = 0.55: passing the car ahead on its
-    right means crossing in front of it.  Without ``others`` that candidate is feasible; with
-    it, it needs slack."""
+    right means crossing in front of it.  Without ``others`` that candidate is feasible and
+    its corridor open; with it, the corridor is closed and its QP needs slack."""
     x = planner.time_optimal.state_at(13.0)          # on the straight
     x[0], x[3], x[5] = 1.8, 0.0, 0.55
     ahead = np.array([[x[4] + 1.1, 0.45, 1.2]])      # in range, in the ego's lane
@@ -421,10 +422,10 @@ def test_a_region_never_cuts_across_the_nose_of_a_car_just_behind(track, planner
     assert not planner.in_range(x, behind)[0]
     alone = planner.plan(x, ahead)
     right = [c for c in alone.candidates if c["below"] is None]   # the region below it
-    guarded = planner.plan(x, ahead, others=behind)
+    guarded = planner_all.plan(x, ahead, others=behind)
     right_g = [c for c in guarded.candidates if c["below"] is None]
-    assert right[0]["success"] and right[0]["feasible"]
-    assert right_g[0]["success"] and not right_g[0]["feasible"]
+    assert right[0]["success"] and right[0]["feasible"] and right[0]["open"]
+    assert right_g[0]["success"] and not right_g[0]["feasible"] and not right_g[0]["open"]
     assert right_g[0]["max_slack"] > 0.1
     with pytest.raises(ValueError, match="others near"):
         planner.plan(x, np.repeat(ahead, 4, axis=0), others=np.repeat(behind, 3, axis=0))
@@ -528,3 +529,47 @@ def test_barrier_shapes():
     assert fp.barrier_constants(veh, 0.6)[1] > r2
     with pytest.raises(ValueError, match="barrier must be 'circle', 'ellipse' or 'footprint'"):
         MPCCBFParams(barrier="square").barrier_constants(veh)
+
+
+def test_corridors_are_judged_by_the_cars_in_the_order_the_ego_meets_them(track, planner):
+    """On the straight at 5 m/s: a car 3.2 m ahead at e_y = 0.05 and one 8 m beyond it at
+    e_y = -0.36 (both in range).  Side by side the corridor between them would be closed
+    (0.41 m apart, the centre needs 0.7); in sequence it is open: right of the first, then
+    1.45 s to move 0.3 m left of the second (``corridor_rule="sequence"``, the default).  A
+    third car beyond the range, 1.5 m past the first at e_y = 0.59, closes the pass on the
+    first car's left (0.94 is past the 0.8 bound, 0.24 too far across in 0.15 s)."""
+    x = planner.time_optimal.state_at(12.0)
+    x[0], x[3], x[5] = 5.0, 0.0, -0.39
+    opps = np.array([[x[4] + 3.2, 0.05, 0.77], [x[4] + 11.1, -0.36, 0.5]])
+    width = TrajectoryPlanner(track, planner.model, planner.time_optimal,
+                              replace(PlannerParams(), corridor_rule="width"))
+    key = {c["key"]: c["open"] for c in planner.plan(x, opps).candidates}
+    old = {c["key"]: c["open"] for c in width.plan(x, opps).candidates}
+    between = (0, 1)            # below car 0, above car 1
+    assert key[between] and not old[between]
+    assert not key[(None, 0)]   # 0.79 m across to the first car's left in 0.6 s: closed
+    x[0], x[5] = 2.63, 0.16
+    first = np.array([[x[4] + 3.24, 0.14, 0.68]])
+    third = np.array([[x[4] + 4.72, 0.59, 0.64]])
+    assert not planner.in_range(x, third)[0]
+    left = lambda r: [c["open"] for c in r.candidates if c["below"] == 0][0]   # noqa: E731
+    assert left(planner.plan(x, first))
+    assert not left(planner.plan(x, first, beyond=third))
+    with pytest.raises(ValueError, match="corridor_rule"):
+        TrajectoryPlanner(track, planner.model, planner.time_optimal,
+                          replace(PlannerParams(), corridor_rule="wide"))
+
+
+def test_separation_grows_with_the_racing_lines_heading(track, planner):
+    """Eq. (7)'s lateral separation: d + epsilon = 0.35 m where the time-optimal lap runs
+    along the track, the turned footprint where it does not (at 0.8 rad: 0.1 + 0.2 sin 0.8
+    + 0.1 cos 0.8 + 0.15 = 0.464 m); ``separation_heading=False`` keeps 0.35 everywhere."""
+    s = np.linspace(0.0, track.lap_length, 400, endpoint=False)
+    epsi = planner.time_optimal.state_at(s)[:, 3]
+    sep = planner._separation(s)
+    want = 0.1 + 0.2 * np.abs(np.sin(epsi)) + 0.1 * np.cos(epsi) + 0.15
+    np.testing.assert_allclose(sep, want, rtol=1e-12)
+    assert sep.min() >= 0.35 - 1e-3 and sep.max() > 0.40        # the hairpin's heading
+    flat = TrajectoryPlanner(track, planner.model, planner.time_optimal,
+                             replace(PlannerParams(), separation_heading=False))
+    np.testing.assert_allclose(flat._separation(s), 0.35, rtol=1e-12)

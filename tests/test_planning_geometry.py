@@ -9,6 +9,7 @@ from racepaper.planning.geometry import (
     bezier_ey_at,
     bezier_point,
     bezier_reference,
+    corridor_traversable,
     curve_conflicts,
     homotopy_regions,
     in_overtaking_range,
@@ -197,3 +198,52 @@ def test_curve_conflicts_footprint_limits():
     # |ds| = 0.56 > l + margin = 0.55 (clear), 0.54 < 0.55 (hit), |dey| = 0.34 < d + margin (hit)
     np.testing.assert_array_equal(curve_conflicts(ref, opp, L_CAR, W_CAR, 0.15), [2, 3])
     np.testing.assert_array_equal(curve_conflicts(ref, opp, L_CAR, W_CAR, 0.13), [])
+
+
+# the planner's separations: d + epsilon = 0.35 m across, l + epsilon = 0.55 m along s
+_CORRIDOR = dict(sep=0.35, lon=0.55, ey_limit=0.8, min_width=0.1, lateral_accel=4.0,
+                 horizon=2.5)
+
+
+def test_corridor_between_cars_side_by_side_is_their_gap():
+    # 0.6 m apart laterally: the centre would need 0.7 m (2 x 0.35)
+    cars = [[3.0, 0.3, 0.5], [3.1, -0.3, 0.5]]
+    assert not corridor_traversable(0.0, 3.0, cars, [-1, +1], **_CORRIDOR)
+    # 0.85 m apart: 0.15 m left for the centre, above the 0.1 m minimum
+    cars = [[3.0, 0.425, 0.5], [3.1, -0.425, 0.5]]
+    assert corridor_traversable(0.0, 3.0, cars, [-1, +1], **_CORRIDOR)
+    assert not corridor_traversable(0.0, 3.0, cars, [-1, +1],
+                                    **{**_CORRIDOR, "min_width": 0.2})
+
+
+def test_corridor_between_cars_far_apart_leaves_time_to_cross():
+    """The pass of Table III case 971 on m_shape_icra2022: right of a car 3.2 m ahead, then
+    left of one 8 m beyond it on the right (the two 0.41 m apart laterally: no gap side by
+    side).  At 5 m/s there are 1.45 s between the two overlaps: 0.3 m across is easy."""
+    cars = [[3.2, 0.05, 0.77], [11.1, -0.36, 0.5]]
+    assert corridor_traversable(-0.39, 5.0, cars, [-1, +1], **_CORRIDOR)
+    # a lane change of a T^2 / 4 with a tenth of the acceleration cannot make the 0.3 m
+    assert not corridor_traversable(-0.39, 5.0, cars, [-1, +1],
+                                    **{**_CORRIDOR, "lateral_accel": 0.4})
+    # the other side of the first car: 0.79 m across in the 0.6 s before reaching it
+    assert not corridor_traversable(-0.39, 5.0, cars, [+1, +1], **_CORRIDOR)
+    # from e_y = +0.39 it can: 0.4 m is 1 cm away, and it stays above the second car
+    assert corridor_traversable(0.39, 5.0, cars, [+1, +1], **_CORRIDOR)
+
+
+def test_a_car_beyond_can_close_the_way_past_the_one_being_passed():
+    """Table III case 964 on l_shape: left of a car 3.2 m ahead (e_y 0.14), a third car 1.5 m
+    beyond it at e_y 0.59 leaves neither side (0.94 is past the 0.8 bound, 0.24 is 0.25 m
+    across in the 0.15 s between the two overlaps); 6 m beyond it leaves time to cross."""
+    near = [3.24, 0.14, 0.68]
+    assert corridor_traversable(0.16, 2.63, [near], [+1], **_CORRIDOR)
+    assert not corridor_traversable(0.16, 2.63, [near, [4.72, 0.59, 0.64]], [+1, 0],
+                                    **_CORRIDOR)
+    assert corridor_traversable(0.16, 2.63, [near, [9.0, 0.59, 0.64]], [+1, 0], **_CORRIDOR)
+    # reached after the look-ahead (2.1 s), behind the ego, or faster than it: no constraint
+    assert corridor_traversable(0.16, 2.63, [near, [4.72, 0.59, 0.64]], [+1, 0],
+                                **{**_CORRIDOR, "horizon": 2.0})
+    for far in ([-3.0, 0.59, 0.0], [4.72, 0.59, 3.0]):
+        assert corridor_traversable(0.16, 2.63, [near, far], [+1, 0], **_CORRIDOR)
+    with pytest.raises(ValueError, match="2 cars but 1 sides"):
+        corridor_traversable(0.0, 2.0, [near, near], [1], **_CORRIDOR)

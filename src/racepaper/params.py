@@ -315,6 +315,11 @@ class PlannerParams:
     across the track (``MPCCBFParams.barrier``: sqrt(2) (d + margin) = 0.35 m), so a planned
     pass does not violate the CBF it is tracked under.  With the paper's circular barrier
     (radius ``sqrt(l^2 + d^2) = 0.447`` m) that needs 0.3 (variant ``paper_barrier``)."""
+    separation_heading: bool = True
+    """Widen the lateral separation of eq. (7) at each step by the ego's footprint turned
+    by the time-optimal lap's heading error there (:meth:`TrajectoryPlanner._separation`;
+    0.46 m instead of 0.35 at the 0.8 rad of m_shape_icra2022's first corner entry).  False:
+    ``d + epsilon`` everywhere (the paper's)."""
     separation_slack_weight: float = 1e3
     """Quadratic (and 10x that linear) penalty on the separation constraint's slack."""
     track_slack_weight: float = 1e2
@@ -337,6 +342,27 @@ class PlannerParams:
     this wide [m].  0 admits razor-thin corridors: measured on m_shape_icra2022 (Table III
     case 1174), a pass in a corridor of width 0 at the track edge drifted 0.1-0.3 m out of it
     and ended in a side contact."""
+    corridor_rule: str = "sequence"
+    """How a corridor is judged open.  ``"sequence"``: the ego can drive through the cars in
+    the order it reaches them, on the region's side of each car in range and on either side
+    of the cars ahead beyond the range, within :attr:`corridor_lookahead`
+    (:func:`racepaper.planning.geometry.corridor_traversable`): two cars side by side leave
+    the corridor's width between them, two cars metres apart leave time to move across
+    between them.  ``"width"``: the corridor's width between its two bounding cars only,
+    wherever they are along ``s`` (the rule before; measured on m_shape_icra2022, Table III
+    case 971: a right-hand pass of a car was declared closed by a car 8 m beyond it, the ego
+    swerved back in front of the first and hit it; on l_shape, case 964, a pass on the left
+    of a car was open while a car 1.5 m beyond it, out of range, closed it, and the ego was
+    caught alongside)."""
+    corridor_lookahead: float = 2.5
+    """[s] Cars (in range or not) whose overlap with the ego's constant-speed guess begins
+    within this time make the corridor's sequence (``corridor_rule="sequence"``)."""
+    corridor_lateral_accel: float = 6.0
+    """[m/s^2] Lateral acceleration of a lane change between two cars of the sequence: in a
+    free time ``T`` the ego's centre moves across by at most ``a T^2 / 4``; 0.5-0.7 of the
+    car's cornering acceleration on the time-optimal laps (8.6-12 m/s^2).  Measured on the
+    development seed 7 (Table III, 1,200 cases): 4.0 lost 0.011 of success on l_shape
+    against 6.0, which matches the width rule there."""
     skip_closed: bool = True
     """Solve the QPs of closed corridors (narrower than the car plus the separation margins on
     both sides, :func:`racepaper.planning.geometry.homotopy_regions`) only when no open

@@ -110,7 +110,7 @@ class RacingStrategy:
         False: the paper's strategy."""
         self.record = False
         """When True, every overtaking step appends a dict ``t, x, opponents, in_range,
-        others, u_prev, mode, planner, controller`` (the :class:`PlannerResult` with every
+        others, beyond, u_prev, mode, planner, controller`` (the :class:`PlannerResult` with every
         candidate, and the MPC-CBF's :class:`SolveResult`) to :attr:`records`, for
         figures."""
         self.records: list[dict] = []
@@ -331,10 +331,14 @@ class RacingStrategy:
         # the planner keeps the ego on its side of the guarded cars out of range too
         others = opps[~in_range & (close <= self.barrier_radius)] if self.plan_around_others \
             else opps[:0]
+        # and judges its corridors by the cars ahead beyond the range too
+        ahead = np.asarray(self.track.signed_ds(opps[:, 0], x[4]), dtype=float) > 0.0
+        beyond = opps[~in_range & (close > self.barrier_radius) & ahead] \
+            if self.plan_around_others else opps[:0]
         # a car the ego can no longer stop behind: every corridor is a candidate (see
         # _must_commit), closed ones too
         emergency = self.commit_slack is not None and self._cannot_stop(x, near)
-        pr = self.planner.plan(x, near, ids=ids, u_prev=u_prev, others=others,
+        pr = self.planner.plan(x, near, ids=ids, u_prev=u_prev, others=others, beyond=beyond,
                                solve_closed=emergency)
         mode = "overtake"
         if pr.success and (pr.usable or self._must_commit(x, near, pr)):

@@ -50,7 +50,7 @@ def _replay_all(profile: str, **changes) -> dict:
                 near = r["opponents"][r["in_range"]]
                 t0 = time.perf_counter()
                 res = pl.plan(r["x"], near, ids=r["in_range"], u_prev=r["u_prev"],
-                              others=r.get("others"))
+                              others=r.get("others"), beyond=r.get("beyond"))
                 times.append(time.perf_counter() - t0)
                 solved.append(len(res.candidates) - res.n_skipped)
     pl.close()
@@ -151,10 +151,12 @@ def bench_planner_n3_rebuild_ipopt(profile: str = "full") -> list[float]:
         plan_rebuilt_ipopt(base, r["x"], near, r["in_range"], r["u_prev"])
         rebuilt.append(time.perf_counter() - t0)
         t0 = time.perf_counter()
-        base.plan(r["x"], near, ids=r["in_range"], u_prev=r["u_prev"], others=r.get("others"))
+        base.plan(r["x"], near, ids=r["in_range"], u_prev=r["u_prev"], others=r.get("others"),
+                  beyond=r.get("beyond"))
         once.append(time.perf_counter() - t0)
         t0 = time.perf_counter()
-        every.plan(r["x"], near, ids=r["in_range"], u_prev=r["u_prev"], others=r.get("others"))
+        every.plan(r["x"], near, ids=r["in_range"], u_prev=r["u_prev"], others=r.get("others"),
+                   beyond=r.get("beyond"))
         once_all.append(time.perf_counter() - t0)
     # the rebuilt planner solves every region: the like-for-like ratio is against `every`
     EXTRAS["planner_ms_n3_rebuild_ipopt"] = {

@@ -40,6 +40,7 @@ __all__ = [
     "bezier_reference",
     "region_references",
     "curve_conflicts",
+    "corridor_traversable",
 ]
 
 
@@ -350,3 +351,105 @@ def curve_conflicts(ref: dict, opps, length: float, width: float, margin: float 
     dey = np.asarray(ref["ey"], dtype=float)[:, None] - o[None, :, 1]
     hit = (np.abs(ds) < length + margin) & (np.abs(dey) < width + margin)
     return k[hit.any(axis=1)]
+
+
+def _intersect(a: list, b: list) -> list:
+    """Intersection of two unions of closed intervals (lists of ``(lo, hi)``)."""
+    out = []
+    for lo1, hi1 in a:
+        for lo2, hi2 in b:
+            lo, hi = max(lo1, lo2), min(hi1, hi2)
+            if lo <= hi:
+                out.append((lo, hi))
+    out.sort()
+    merged = out[:1]
+    for lo, hi in out[1:]:
+        if lo <= merged[-1][1]:
+            merged[-1] = (merged[-1][0], max(merged[-1][1], hi))
+        else:
+            merged.append((lo, hi))
+    return merged
+
+
+def corridor_traversable(ey0: float, vx: float, cars, sides, *, sep: float, lon: float,
+                         ey_limit: float, min_width: float, lateral_accel: float,
+                         horizon: float, start_tol: float = 0.05) -> bool:
+    """Whether the ego can drive through a sequence of cars on the given sides of each.
+
+    The cars drive at constant speed along constant ``e_y``; the ego at its current speed
+    ``vx`` along ``s``.  Car ``i`` constrains the ego's centre while the two overlap
+    longitudinally (``|ds| < lon``, the planner's ``l + epsilon``), in the window
+    ``[t_in, t_out]`` of that constant-speed guess: side ``+1`` (the ego above it) means
+    ``e_y >= e_y,i + sep``, ``-1`` ``e_y <= e_y,i - sep``, ``0`` either (a car beyond the
+    planner's range, which makes no region of its own).  Wherever the constraints active at
+    the same time leave less than ``min_width`` of ``[-ey_limit, ey_limit]``, that time is
+    blocked.  Between two times the ego's centre moves laterally by at most
+    ``lateral_accel T^2 / 4`` (a lane change from rest to rest in time ``T``), starting from
+    ``ey0 +- start_tol``.  The corridor is *traversable* when some lateral path satisfies
+    every window that begins within ``horizon`` [s].
+
+    Two cars side by side reduce this to the corridor's width between them (the planner's
+    earlier rule); two cars far apart in ``s`` leave time to move across between them, and
+    a car just beyond the one being passed may close the way past it.
+
+    Parameters
+    ----------
+    ey0, vx : float
+        The ego's lateral offset [m] and speed [m/s].
+    cars : array_like, shape (n, 3)
+        ``(ds, e_y, v_x)`` per car, ``ds`` ahead of the ego along ``s`` [m].
+    sides : array_like of int, shape (n,)
+        ``+1``, ``-1`` or ``0`` per car, as above.
+    sep, lon : float
+        Lateral and longitudinal separation [m] (``d + epsilon``, ``l + epsilon``).
+    ey_limit, min_width, lateral_accel, horizon, start_tol : float
+        The lateral bound [m], the narrowest usable gap [m], the lateral acceleration of a
+        lane change [m/s^2], the look-ahead [s] and the tolerance on the start [m].
+
+    Returns
+    -------
+    bool
+    """
+    c = np.asarray(cars, dtype=float).reshape(-1, 3)
+    sides = np.asarray(sides, dtype=int).reshape(-1)
+    if len(sides) != len(c):
+        raise ValueError(f"{len(c)} cars but {len(sides)} sides")
+    windows = []
+    for (ds, ey, v), side in zip(c, sides):
+        v_rel = float(vx) - float(v)
+        if abs(ds) < lon:
+            t_in = 0.0
+        elif ds > 0 and v_rel > 1e-6:
+            t_in = (ds - lon) / v_rel
+        else:
+            continue              # behind and apart, or ahead and not being caught up
+        if v_rel > 1e-6:
+            t_out = (ds + lon) / v_rel
+        elif v_rel < -1e-6:
+            t_out = (ds - lon) / v_rel
+        else:
+            t_out = horizon
+        if t_in < horizon:
+            windows.append((t_in, min(t_out, horizon), float(ey), int(side)))
+    if not windows:
+        return True
+    e0 = float(np.clip(ey0, -ey_limit, ey_limit))
+    reach = [(max(e0 - start_tol, -ey_limit), min(e0 + start_tol, ey_limit))]
+    times = sorted({0.0, *[w[0] for w in windows], *[w[1] for w in windows]})
+    for ta, tb in zip(times[:-1], times[1:]):
+        allowed = [(-ey_limit, ey_limit)]
+        for t_in, t_out, ey, side in windows:
+            if t_in <= ta and t_out >= tb:
+                if side > 0:
+                    allowed = _intersect(allowed, [(ey + sep, np.inf)])
+                elif side < 0:
+                    allowed = _intersect(allowed, [(-np.inf, ey - sep)])
+                else:
+                    allowed = _intersect(allowed, [(-np.inf, ey - sep), (ey + sep, np.inf)])
+        allowed = [(lo, hi) for lo, hi in allowed if hi - lo >= min_width]
+        reach = _intersect(reach, allowed)
+        if not reach:
+            return False
+        grow = 0.25 * lateral_accel * (tb - ta) ** 2
+        reach = _intersect([(lo - grow, hi + grow) for lo, hi in reach], allowed)
+    return True

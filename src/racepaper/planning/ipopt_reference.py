@@ -39,7 +39,7 @@ def plan_rebuilt_ipopt(planner: TrajectoryPlanner, x, opps, ids=None, u_prev=Non
     refs = region_references(s0, float(x[5]), float(x[0]), o, planner.time_optimal.ey_at,
                              planner.track, p, width=veh.width)
     hz = planner._horizon(x, o)
-    ey_T, overlap, sep, c, cap = (hz[key] for key in ("ey_T", "overlap", "sep", "c", "vx_cap"))
+    ey_T, overlap, sep, c, cap = (hz[key] for key in ("ey_T", "overlap", "sep_k", "c", "vx_cap"))
     A, B = planner.model.A, planner.model.B
     up = np.zeros(NU) if u_prev is None else np.asarray(u_prev, dtype=float)
     xr = x.copy()
@@ -68,9 +68,9 @@ def plan_rebuilt_ipopt(planner: TrajectoryPlanner, x, opps, ids=None, u_prev=Non
             for i in range(len(o)):
                 if overlap[kk, i]:
                     if i in set(order[:j].tolist()):
-                        opti.subject_to(X[5, kk + 1] - sg[kk] <= o[i, 1] - sep)
+                        opti.subject_to(X[5, kk + 1] - sg[kk] <= o[i, 1] - sep[kk])
                     else:
-                        opti.subject_to(X[5, kk + 1] + sg[kk] >= o[i, 1] + sep)
+                        opti.subject_to(X[5, kk + 1] + sg[kk] >= o[i, 1] + sep[kk])
         opti.subject_to(e >= 0)
         opti.subject_to(sg >= 0)
         J += p.separation_slack_weight * (ca.sumsqr(sg) + 10 * ca.sum1(sg))

@@ -19,7 +19,9 @@ one QP, eq. (7), over the planner horizon ``N_p``:
   whenever the guess overlaps opponent ``i`` longitudinally at step ``k``
   (``|s_ck - s_i(t + k dt)| < l + epsilon``, ``s`` differences on the lap circle), the ego
   stays on *the region's side* of that opponent, ``e_y,k >= e_y,i + d + epsilon`` for the
-  opponents below the region and ``e_y,k <= e_y,i - d - epsilon`` for those above (soft,
+  opponents below the region and ``e_y,k <= e_y,i - d - epsilon`` for those above (``d``
+  widened to the ego's footprint turned by the time-optimal lap's heading error at step
+  ``k``, :attr:`PlannerParams.separation_heading`; soft,
   with a heavy slack penalty on each step's worst violation -- one slack per step, shared by
   the opponents' rows, so the QP's size does not grow with their number; a candidate that
   needs slack is flagged infeasible).
@@ -34,9 +36,11 @@ than OSQP on these small dense QPs, ``make bench``: ``planner_ms_n3_osqp``).
 
 Selection, eq. (6): among the candidates whose solve succeeded (a failed one is never
 chosen), preferring those that are feasible (no separation slack) and whose corridor is open
-(the ego's centre fits between the bounding opponents' ``e_y +- (d + epsilon)`` and the
-planner's lateral bound; a closed corridor leads into the opponent, or a deadlock, even while
-its QP is feasible because no overlap falls inside the horizon yet), the minimum of
+(the ego can drive through the cars in the order it meets them, on the region's side of each
+car in range and either side of the cars ahead beyond it,
+:func:`racepaper.planning.geometry.corridor_traversable`; a closed corridor leads into an
+opponent, or a deadlock, even while its QP is feasible because no overlap falls inside the
+horizon yet), the minimum of
 ``J_s = -K_s (s_N - s_0) + K_h * #{(k, i): h_ik < 0} + b [region != last region]`` with
 ``h_ik = ds_ik^2 + de_y,ik^2 - l^2 - d^2`` (the paper's; the racer uses its controller's
 barrier shape, :attr:`TrajectoryPlanner.barrier`); candidates within ``tie_tol`` of the minimum
@@ -61,7 +65,7 @@ from ..params import NU, NX, Limits, PlannerParams, VehicleParams
 from ..qp import DenseQP, SparseQP
 from ..results import SolveResult
 from ..sysid import CurvatureLTI
-from .geometry import in_overtaking_range, region_references
+from .geometry import corridor_traversable, in_overtaking_range, region_references
 from .reference import TimeOptimalTrajectory, planner_model_from_laps
 
 __all__ = ["TimeOptimalTrajectory", "TrajectoryPlanner", "PlannerResult", "planner_model_from_laps"]
@@ -149,6 +153,9 @@ class TrajectoryPlanner:
         if p.qp_solver == "daqp" and not p.condensed:
             raise ValueError("PlannerParams.qp_solver='daqp' needs condensed=True (DAQP is a "
                              "dense solver); use qp_solver='osqp' for the sparse form")
+        if p.corridor_rule not in ("sequence", "width"):
+            raise ValueError(f"PlannerParams.corridor_rule must be 'sequence' or 'width', "
+                             f"got {p.corridor_rule!r}")
         if p.parallel not in ("sequential", "threads"):
             raise ValueError(f"PlannerParams.parallel must be 'sequential' or 'threads', "
                              f"got {p.parallel!r}")
@@ -304,6 +311,18 @@ class TrajectoryPlanner:
         o[:, 0] = x[4] + self.track.signed_ds(o[:, 0], x[4])
         return o, ids
 
+    def _separation(self, s_guess) -> np.ndarray:
+        """Lateral separation of eq. (7) at each step [m]: ``d + epsilon``, or with
+        :attr:`PlannerParams.separation_heading` the ego's footprint turned by the
+        time-optimal lap's heading error there, ``d/2 + l/2 |sin e_psi| + d/2 cos e_psi +
+        epsilon`` (the opponents drive along the track)."""
+        p, veh = self.params, self.vehicle
+        if not p.separation_heading:
+            return np.full(len(s_guess), veh.width + p.separation_margin)
+        epsi = self.time_optimal.state_at(s_guess)[:, 3]
+        return (0.5 * veh.width + 0.5 * veh.length * np.abs(np.sin(epsi))
+                + 0.5 * veh.width * np.cos(epsi) + p.separation_margin)
+
     def _horizon(self, x, o) -> dict:
         """What one step's problems share: the constant-speed guess ``s_ck``, the time-optimal
         ``e_y`` there, the opponents' predictions and the guess's longitudinal overlaps with
@@ -319,12 +338,13 @@ class TrajectoryPlanner:
                 "s_opp": s_opp,
                 "overlap": np.abs(s_guess[:, None] - s_opp) < veh.length + p.separation_margin,
                 "sep": veh.width + p.separation_margin,
+                "sep_k": self._separation(s_guess),
                 "c": self.model.C[None, :] + kap[:, None] * self.model.E[None, :],   # (N, 6)
                 # never below the slowest speed the car can reach: a measured speed above
                 # vx_max (m_shape's straights: 5.5 m/s) must not make the QP infeasible
                 "vx_cap": np.maximum(np.minimum(cap, min(p.vx_max, self.limits.vx_max)), reach)}
 
-    def plan(self, x, opps, ids=None, u_prev=None, others=None,
+    def plan(self, x, opps, ids=None, u_prev=None, others=None, beyond=None,
              solve_closed: bool = False) -> PlannerResult:
         """Plan from ego state ``x`` around the opponents ``opps`` (rows ``s, e_y, v_x``).
 
@@ -348,6 +368,10 @@ class TrajectoryPlanner:
             inside its ellipse.  Without them a region may cut across the nose of a car just
             behind (measured on m_shape_icra2022: 4 of 14 collision races, the ego crossing
             in front of a car 0.4 m behind at a heading of 1.1 rad).
+        beyond : array_like, shape (m, 3), optional
+            Cars ahead beyond the range: no region, no separation rows, but a corridor is
+            open only if the ego can get past them too, on either side
+            (``PlannerParams.corridor_rule``).
         solve_closed : bool
             Solve the closed corridors' QPs too at this step (as ``skip_closed=False``), so
             that their candidates can be selected when no open one is usable (the racing
@@ -380,8 +404,8 @@ class TrajectoryPlanner:
         # the side of each other car the ego is on now (True: above it)
         above_other = x[5] >= oth[:, 1]
         hz = self._horizon(x, o_all)
-        ey_T, s_opp, overlap, sep, c = (hz[key] for key in ("ey_T", "s_opp", "overlap", "sep",
-                                                              "c"))
+        ey_T, s_opp, overlap, sep, sep_k, c = (hz[key] for key in ("ey_T", "s_opp", "overlap",
+                                                                   "sep", "sep_k", "c"))
         # separation rows exist only for the opponents the ego overlaps at some step of the
         # horizon (eq. (7) imposes nothing for the others): the QPs of the bank sized for those
         slot = np.cumsum(overlap.any(axis=0)) - 1          # opponent i -> its row slot
@@ -412,11 +436,28 @@ class TrajectoryPlanner:
         lo_base[r["tr_lo"]:r["tr_lo"] + N] = -p.ey_limit
         hi_base[r["tr_hi"]:r["tr_hi"] + N] = p.ey_limit
         lo_base[r["pos"]:] = 0.0
+        order = np.argsort(-o[:, 1], kind="stable")
+        far = np.zeros((0, 3)) if beyond is None else self._opponents(x, beyond, None)[0]
+        seq = np.vstack([o_all, far])
+        seq[:, 0] -= float(x[4])                           # ds ahead of the ego
         for ref in refs:   # the corridor the ego's centre may use (eq. (7)'s separation)
             lo_c = -p.ey_limit if ref["below"] is None else o[ref["below"], 1] + sep
             hi_c = p.ey_limit if ref["above"] is None else o[ref["above"], 1] - sep
             ref["corridor"] = (float(lo_c), float(hi_c))
-            ref["open"] = bool(hi_c - lo_c >= p.corridor_min_width)
+            if p.corridor_rule == "width":
+                ref["open"] = bool(hi_c - lo_c >= p.corridor_min_width)
+                continue
+            # the region lies below the opponents sorted before it, above the others; the
+            # cars near but out of range keep their side, those beyond the range take any
+            sides = np.ones(len(seq), dtype=int)
+            sides[order[:int(ref["region"])]] = -1
+            sides[n:n + len(oth)] = np.where(above_other, 1, -1)
+            sides[n + len(oth):] = 0
+            ref["open"] = corridor_traversable(
+                float(x[5]), float(x[0]), seq, sides, sep=sep,
+                lon=veh.length + p.separation_margin, ey_limit=p.ey_limit,
+                min_width=p.corridor_min_width, lateral_accel=p.corridor_lateral_accel,
+                horizon=p.corridor_lookahead)
         ey0 = float(x[5])
         excursion = max(abs(ey0) - p.ey_limit, 0.0)
         if p.single_region and len(refs) > 1:
@@ -427,7 +468,6 @@ class TrajectoryPlanner:
             z0 = np.zeros(self.nz)
             z0[:NX * N] = self._T @ beq
             shared = (self._K1 @ beq, self._K2 @ beq, z0)
-        order = np.argsort(-o[:, 1], kind="stable")
 
         def job(ref):
             j = int(ref["region"])
@@ -441,9 +481,9 @@ class TrajectoryPlanner:
                 rows = act * M + slot[i]
                 below = i in above_set if i < n else not above_other[i - n]
                 if below:
-                    hi[r["sep_hi"] + rows] = o_all[i, 1] - sep
+                    hi[r["sep_hi"] + rows] = o_all[i, 1] - sep_k[act]
                 else:
-                    lo[r["sep_lo"] + rows] = o_all[i, 1] + sep
+                    lo[r["sep_lo"] + rows] = o_all[i, 1] + sep_k[act]
             return j, q, lo, hi
 
         def solve(idx):
