@@ -321,11 +321,18 @@ class DenseQP:
         np.clip(self._bu, -self.INF, self.INF, out=self._bu)
 
     def reset(self) -> None:
-        """Cold start: a new DAQP workspace from the construction data (bit-for-bit the solves
-        of a new instance)."""
+        """Cold start: the next solve sets a new DAQP workspace up (bit-for-bit the solves of
+        a new instance; set up then, not now, so that resetting a bank of QPs that will not
+        all be solved costs nothing: a racer's reset touches 42 of them)."""
         self._f[:] = self._q0
         self._l_cur, self._u_cur = self._l0, self._u0
-        self._set_bounds(self._l0, self._u0)
+        self._bounds_stale = True
+        self._model = None
+
+    def _setup(self) -> None:
+        if self._bounds_stale:
+            self._set_bounds(self._l_cur, self._u_cur)
+            self._bounds_stale = False
         self._sense[:] = 0
         self._model = daqp.Model()
         self._model.setup(self._H, self._f, self._A, self._bu, self._bl, self._sense)
@@ -352,11 +359,15 @@ class DenseQP:
                           "solve_time": time.perf_counter() - t0, "nit": 0, "cost": np.nan}
         if "q" in vecs:
             self._f[:] = vecs["q"]
-        if "l" in vecs or "u" in vecs:
+        if "l" in vecs or "u" in vecs or self._bounds_stale:
             self._l_cur = vecs.get("l", self._l_cur)
             self._u_cur = vecs.get("u", self._u_cur)
             self._set_bounds(self._l_cur, self._u_cur)
-        self._model.update(f=self._f, bupper=self._bu, blower=self._bl)
+            self._bounds_stale = False
+        if self._model is None:
+            self._setup()
+        else:
+            self._model.update(f=self._f, bupper=self._bu, blower=self._bl)
         x, fval, flag, info = self._model.solve()
         dt = time.perf_counter() - t0
         ok = flag == 1 and x is not None and np.all(np.isfinite(x))

@@ -333,8 +333,8 @@ class Track:
 
     def _index(self, sw: np.ndarray) -> np.ndarray:
         """Segment index of already wrapped arc lengths."""
-        idx = np.searchsorted(self.s_start, sw, side="right") - 1
-        return np.clip(idx, 0, len(self.segments) - 1)
+        # the starts of segments 1.. : the count at or below sw is the index, 0 .. n - 1
+        return np.searchsorted(self.s_start[1:], sw, side="right")
 
     def segment_index(self, s: Any) -> Any:
         """Index of the segment that contains ``wrap(s)``.

@@ -35,6 +35,8 @@ class TimeOptimalTrajectory:
         # periodic extension so interpolation is right across the finish line
         self._s = np.concatenate([s - self.L, s, s + self.L])
         self._X = np.vstack([X, X, X])
+        # one contiguous array per state (np.interp copies a strided column at every call)
+        self._cols = [np.ascontiguousarray(self._X[:, j]) for j in range(NX)]
 
     @classmethod
     def from_frame(cls, df, lap_length: float) -> "TimeOptimalTrajectory":
@@ -45,19 +47,24 @@ class TimeOptimalTrajectory:
     def state_at(self, s) -> np.ndarray:
         """Interpolated states at arc lengths ``s`` (any lap), shape ``s.shape + (6,)``."""
         sw = np.mod(np.asarray(s, dtype=float), self.L)
-        out = np.stack([np.interp(sw, self._s, self._X[:, j]) for j in range(NX)], axis=-1)
+        out = np.stack([np.interp(sw, self._s, col) for col in self._cols], axis=-1)
         out[..., 4] = s
         return out
 
     def ey_at(self, s):
         """Lateral offset of the trajectory at ``s``."""
         sw = np.mod(np.asarray(s, dtype=float), self.L)
-        return np.interp(sw, self._s, self._X[:, 5])
+        return np.interp(sw, self._s, self._cols[5])
 
     def vx_at(self, s):
         """Speed of the trajectory at ``s``."""
         sw = np.mod(np.asarray(s, dtype=float), self.L)
-        return np.interp(sw, self._s, self._X[:, 0])
+        return np.interp(sw, self._s, self._cols[0])
+
+    def epsi_at(self, s):
+        """Heading error of the trajectory at ``s``."""
+        sw = np.mod(np.asarray(s, dtype=float), self.L)
+        return np.interp(sw, self._s, self._cols[3])
 
 
 def planner_model_from_laps(track, laps, time_optimal: "TimeOptimalTrajectory | None" = None,
