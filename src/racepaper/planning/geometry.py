@@ -41,6 +41,8 @@ __all__ = [
     "region_references",
     "curve_conflicts",
     "corridor_traversable",
+    "corridor_segments",
+    "sweep_corridor",
 ]
 
 
@@ -308,8 +310,14 @@ def region_references(s_ego: float, ey_ego: float, vx_ego: float, opps, time_opt
             "region": reg.index, "lo": reg.lo, "hi": reg.hi, "above": reg.above, "below": reg.below,
             "feasible_width": reg.feasible_width, "control_points": ctrl, "s_end": s_end,
             "ey_mid": float(ey_mid), "k": k, "t": t, "s": s_k,
-            "ey": bezier_ey_at(s_k, s_ego, float(ey_ego), s_end, ey_end, float(ey_mid)),
         })
+    # every region's curve at the same s_k (as bezier_ey_at): one Bernstein basis, one product
+    tau = np.clip((s_k - s_ego) / (s_end - s_ego), 0.0, 1.0)
+    u = 1.0 - tau
+    basis = np.stack([u**3, 3.0 * u**2 * tau, 3.0 * u * tau**2, tau**3], axis=-1)
+    ey = basis @ np.stack([r["control_points"][:, 1] for r in out], axis=1)
+    for j, r in enumerate(out):
+        r["ey"] = ey[:, j]
     return out
 
 
@@ -414,9 +422,24 @@ def corridor_traversable(ey0: float, vx: float, cars, sides, *, sep: float, lon:
     sides = np.asarray(sides, dtype=int).reshape(-1)
     if len(sides) != len(c):
         raise ValueError(f"{len(c)} cars but {len(sides)} sides")
+    c = np.asarray(cars, dtype=float).reshape(-1, 3)
+    sides = np.asarray(sides, dtype=int).reshape(-1)
+    if len(sides) != len(c):
+        raise ValueError(f"{len(c)} cars but {len(sides)} sides")
+    segments = corridor_segments(vx, c, lon=lon, horizon=horizon)
+    return sweep_corridor(ey0, segments, c[:, 1].tolist(), sides.tolist(), sep=sep,
+                          ey_limit=ey_limit, min_width=min_width,
+                          lateral_accel=lateral_accel, start_tol=start_tol)
+
+
+def corridor_segments(vx: float, cars, *, lon: float, horizon: float) -> list:
+    """The time line of :func:`corridor_traversable`, shared by every region of a step:
+    ``[(duration, active), ...]`` from ``t = 0``, ``active`` the tuple of the cars (row
+    indices) whose overlap window covers that stretch."""
+    c = np.asarray(cars, dtype=float).reshape(-1, 3)
     windows = []
-    for (ds, ey, v), side in zip(c, sides):
-        v_rel = float(vx) - float(v)
+    for i, (ds, v) in enumerate(zip(c[:, 0].tolist(), c[:, 2].tolist())):
+        v_rel = vx - v
         if abs(ds) < lon:
             t_in = 0.0
         elif ds > 0 and v_rel > 1e-6:
@@ -430,9 +453,42 @@ def corridor_traversable(ey0: float, vx: float, cars, sides, *, sep: float, lon:
         else:
             t_out = horizon
         if t_in < horizon:
-            windows.append((t_in, min(t_out, horizon), float(ey), int(side)))
+            windows.append((t_in, min(t_out, horizon), i))
     if not windows:
+        return []
+    times = sorted({0.0, *[w[0] for w in windows], *[w[1] for w in windows]})
+    return [(tb - ta, tuple(i for t_in, t_out, i in windows if t_in <= ta and t_out >= tb))
+            for ta, tb in zip(times[:-1], times[1:])]
+
+
+def sweep_corridor(ey0: float, segments: list, ey: list, sides: list, *, sep: float,
+                   ey_limit: float, min_width: float, lateral_accel: float,
+                   start_tol: float = 0.05) -> bool:
+    """The reachability sweep of :func:`corridor_traversable` over ``segments``
+    (:func:`corridor_segments`), with the cars' ``e_y`` and the sides as plain lists."""
+    if not segments:
         return True
+    e0 = min(max(float(ey0), -ey_limit), ey_limit)
+    reach = [(max(e0 - start_tol, -ey_limit), min(e0 + start_tol, ey_limit))]
+    inf = float("inf")
+    for dt, active in segments:
+        allowed = [(-ey_limit, ey_limit)]
+        for i in active:
+            side = sides[i]
+            if side > 0:
+                allowed = _intersect(allowed, [(ey[i] + sep, inf)])
+            elif side < 0:
+                allowed = _intersect(allowed, [(-inf, ey[i] - sep)])
+            else:
+                allowed = _intersect(allowed, [(-inf, ey[i] - sep), (ey[i] + sep, inf)])
+        if active:
+            allowed = [(lo, hi) for lo, hi in allowed if hi - lo >= min_width]
+        reach = _intersect(reach, allowed)
+        if not reach:
+            return False
+        grow = 0.25 * lateral_accel * dt * dt
+        reach = _intersect([(lo - grow, hi + grow) for lo, hi in reach], allowed)
+    return True
     e0 = float(np.clip(ey0, -ey_limit, ey_limit))
     reach = [(max(e0 - start_tol, -ey_limit), min(e0 + start_tol, ey_limit))]
     times = sorted({0.0, *[w[0] for w in windows], *[w[1] for w in windows]})

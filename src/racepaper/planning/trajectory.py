@@ -65,7 +65,7 @@ from ..params import NU, NX, Limits, PlannerParams, VehicleParams
 from ..qp import DenseQP, SparseQP
 from ..results import SolveResult
 from ..sysid import CurvatureLTI
-from .geometry import corridor_traversable, in_overtaking_range, region_references
+from .geometry import corridor_segments, in_overtaking_range, region_references, sweep_corridor
 from .reference import TimeOptimalTrajectory, planner_model_from_laps
 
 __all__ = ["TimeOptimalTrajectory", "TrajectoryPlanner", "PlannerResult", "planner_model_from_laps"]
@@ -319,7 +319,7 @@ class TrajectoryPlanner:
         p, veh = self.params, self.vehicle
         if not p.separation_heading:
             return np.full(len(s_guess), veh.width + p.separation_margin)
-        epsi = self.time_optimal.state_at(s_guess)[:, 3]
+        epsi = self.time_optimal.epsi_at(s_guess)
         return (0.5 * veh.width + 0.5 * veh.length * np.abs(np.sin(epsi))
                 + 0.5 * veh.width * np.cos(epsi) + p.separation_margin)
 
@@ -440,6 +440,13 @@ class TrajectoryPlanner:
         far = np.zeros((0, 3)) if beyond is None else self._opponents(x, beyond, None)[0]
         seq = np.vstack([o_all, far])
         seq[:, 0] -= float(x[4])                           # ds ahead of the ego
+        if p.corridor_rule == "sequence":
+            segments = corridor_segments(float(x[0]), seq, lon=veh.length + p.separation_margin,
+                                         horizon=p.corridor_lookahead)
+            seq_ey = seq[:, 1].tolist()
+            base_sides = [1] * n + [1 if a else -1 for a in above_other.tolist()] \
+                + [0] * len(far)
+            rank = {int(i): r for r, i in enumerate(order.tolist())}
         for ref in refs:   # the corridor the ego's centre may use (eq. (7)'s separation)
             lo_c = -p.ey_limit if ref["below"] is None else o[ref["below"], 1] + sep
             hi_c = p.ey_limit if ref["above"] is None else o[ref["above"], 1] - sep
@@ -449,15 +456,11 @@ class TrajectoryPlanner:
                 continue
             # the region lies below the opponents sorted before it, above the others; the
             # cars near but out of range keep their side, those beyond the range take any
-            sides = np.ones(len(seq), dtype=int)
-            sides[order[:int(ref["region"])]] = -1
-            sides[n:n + len(oth)] = np.where(above_other, 1, -1)
-            sides[n + len(oth):] = 0
-            ref["open"] = corridor_traversable(
-                float(x[5]), float(x[0]), seq, sides, sep=sep,
-                lon=veh.length + p.separation_margin, ey_limit=p.ey_limit,
-                min_width=p.corridor_min_width, lateral_accel=p.corridor_lateral_accel,
-                horizon=p.corridor_lookahead)
+            j = int(ref["region"])
+            sides = [(-1 if rank[i] < j else 1) for i in range(n)] + base_sides[n:]
+            ref["open"] = sweep_corridor(
+                float(x[5]), segments, seq_ey, sides, sep=sep, ey_limit=p.ey_limit,
+                min_width=p.corridor_min_width, lateral_accel=p.corridor_lateral_accel)
         ey0 = float(x[5])
         excursion = max(abs(ey0) - p.ey_limit, 0.0)
         if p.single_region and len(refs) > 1:
