@@ -573,3 +573,32 @@ def test_separation_grows_with_the_racing_lines_heading(track, planner):
     flat = TrajectoryPlanner(track, planner.model, planner.time_optimal,
                              replace(PlannerParams(), separation_heading=False))
     np.testing.assert_allclose(flat._separation(s), 0.35, rtol=1e-12)
+
+
+def test_the_sqp_stops_once_its_barrier_rows_are_slack_and_the_barrier_holds(track, planner,
+                                                                            cbf):
+    """An opponent 6 m ahead: the barrier is far from binding.  The first QP's solution is
+    then the answer (its barrier rows, relinearized there, are exact and still slack): one
+    QP instead of two, the same inputs.  Near the opponent (1.3 m, active barrier) the
+    iterations go on as before."""
+    x = planner.time_optimal.state_at(4.0)
+    pr = planner.plan(x, np.array([[x[4] + 6.0, 0.0, 0.5]]))
+    far = np.array([[x[4] + 6.0, 0.0, 0.5]])
+    always = MPCCBF(track, MPCCBFParams(inactive_tol=np.inf))      # the rule off
+    cbf.reset()
+    a = cbf.solve(x, pr.x, pr.u, far)
+    b = always.solve(x, pr.x, pr.u, far)
+    assert a.success and b.success and a.h.min() > 1.0
+    assert a.nit == 1 and b.nit >= 2
+    np.testing.assert_allclose(a.u, b.u, atol=1e-9)
+    s0 = 12.3
+    xa = np.array([2.0, 0.0, 0.0, 0.0, s0, 0.0])
+    xr = np.zeros((13, 6))
+    xr[:, 0] = 2.0
+    xr[:, 4] = s0 + 0.2 * np.arange(13)
+    near = np.array([[s0 + 1.3, 0.2, 1.0]])
+    cbf.reset()
+    always.reset()
+    c, d = cbf.solve(xa, xr, None, near), always.solve(xa, xr, None, near)
+    assert c.nit == d.nit >= 2
+    np.testing.assert_allclose(c.u, d.u, atol=1e-9)

@@ -496,6 +496,12 @@ class MPCCBFParams:
     """Iteration cap of the SQP (``sqp``, ``sqpmethod``; 100x for ``ipopt``)."""
     tol: float = 1e-3
     """Step tolerance of the SQP (``sqp``; the NLP tolerance otherwise)."""
+    inactive_tol: float = 1e-6
+    """The SQP (``sqp`` on DAQP) also stops when every barrier row of its QP is slack by more
+    than this at the solution and the barrier holds there by more than this too: the QP
+    linearized at that solution has the same solution (its rows are exact there and not
+    binding), so the iteration that would only confirm it is skipped (measured on the
+    safety set's recorded steps: 2.45 -> 1.61 QPs per solve, inputs equal to 1.4e-12)."""
     qp_eps: float = 1e-4
     """OSQP tolerance of each SQP iteration (``sqp`` with ``qp_solver="osqp"``)."""
     polish: bool = True

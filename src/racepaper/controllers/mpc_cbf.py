@@ -40,6 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
+from scipy.linalg import lapack as _lapack
 
 from ..dynamics import LinearModel, VehicleModel
 from ..params import NU, NX, Limits, MPCCBFParams, VehicleParams
@@ -87,7 +88,8 @@ class MPCCBF(NLPBackend):
         self.N = int(p.N)
         self.max_opponents = int(p.max_opponents)
         self.dt = self.model.dt
-        p.barrier_constants(self.vehicle)      # an unknown barrier shape fails here
+        rho2, r2 = p.barrier_constants(self.vehicle)   # an unknown barrier shape fails here
+        self._shape_const = None if p.barrier == "footprint" else (float(rho2), float(r2))
         build = self._build_sqp if p.solver == "sqp" else self._build_nlp
         self._problems = {M: build(M) for M in range(1, self.max_opponents + 1)}
         self.model.prepare_track_linearization(track, self.N)   # compiled now, not mid-race
@@ -190,9 +192,16 @@ class MPCCBF(NLPBackend):
     def _build_condensed(self, b) -> None:
         """The condensed QP of one SQP iteration for DAQP: the states are eliminated through
         the LTV model (``X = X0 + S U``, once per step), the variables are ``w = [U, omega,
-        eps, nu]`` (simple bounds on all of them), the general rows the barrier (``N M``),
-        the soft track bound (``2 N``) and the speed bound (``N``) rows.  The cost and rows
-        are those of the sparse form (:meth:`_build_sqp`), only the states are gone."""
+        eps, nu]``, the general rows the barrier (``N M``), the soft track bound (``2 N``)
+        and the speed bound (``N``) rows.  The cost and rows are those of the sparse form
+        (:meth:`_build_sqp`), only the states are gone.
+
+        DAQP is given the QP in scaled variables ``v = [L^T U, d * (omega, eps, nu)]``, with
+        ``L L^T`` the inputs' block of the Hessian (dense: it holds ``S^T Q S``) and ``d^2``
+        the diagonal of the rest: the Hessian in ``v`` is the identity, the same at every
+        step, so DAQP never refactors it, and its rows are only scaled (measured: 40 us per
+        update instead of 130 us for new rows and 470 us with a new Hessian).  The input
+        bounds become ``2 N`` general rows; the other bounds stay simple."""
         p, N, M = self.params, self.N, b.M
         nuv, nw = NU * N, N * M
         b.n_w = nuv + nw + N + nw
@@ -206,10 +215,23 @@ class MPCCBF(NLPBackend):
         hi = np.concatenate([np.tile(lim.u_max, N), np.ones(nw), np.full(N, np.inf),
                              np.full(nw, np.inf)])
         b.w_lo, b.w_hi = lo, hi
-        # persistent DAQP arrays: simple bounds first, then the general rows
-        b.A_c = np.zeros((b.n_gen, b.n_w))
-        b.bl = np.empty(b.n_w + b.n_gen)
-        b.bu = np.empty(b.n_w + b.n_gen)
+        Pw = b.P_dense[NX * N:, NX * N:]
+        rest = np.diag(Pw)[nuv:]
+        if np.count_nonzero(Pw[nuv:, :] - np.hstack([np.zeros((b.n_w - nuv, nuv)),
+                                                     np.diag(rest)])) or np.any(rest <= 0):
+            raise ValueError("the condensed MPC-CBF needs a positive diagonal cost on omega "
+                             "and the slacks, uncoupled from the inputs")
+        b.d = np.sqrt(rest)
+        b.A_c = np.zeros((b.n_gen, b.n_w))             # the general rows in w
+        # persistent DAQP arrays in v: simple bounds first, then the input rows, then the rest
+        b.A_v = np.zeros((nuv + b.n_gen, b.n_w))
+        b.bl = np.empty(b.n_w + nuv + b.n_gen)
+        b.bu = np.empty(b.n_w + nuv + b.n_gen)
+        INF = 1e30
+        b.bl[:nuv], b.bu[:nuv] = -INF, INF             # v_U: bounded through the input rows
+        b.bl[nuv:b.n_w] = np.maximum(lo[nuv:] * b.d, -INF)
+        b.bu[nuv:b.n_w] = np.minimum(hi[nuv:] * b.d, INF)
+        b.bl[b.n_w:b.n_w + nuv], b.bu[b.n_w:b.n_w + nuv] = lo[:nuv], hi[:nuv]
         b.model = None
 
     def _condense(self, lin, x0):
@@ -298,6 +320,8 @@ class MPCCBF(NLPBackend):
     def _shape(self, epsi):
         """``(rho^2, r^2)`` of the barrier at the ego's heading errors ``epsi`` (N+1,)
         (:meth:`racepaper.params.MPCCBFParams.barrier_constants`)."""
+        if self._shape_const is not None:
+            return self._shape_const              # circle, ellipse: no heading dependence
         rho2, r2 = self.params.barrier_constants(self.vehicle, epsi)
         n = np.shape(epsi)
         return np.broadcast_to(rho2, n), np.broadcast_to(r2, n)
@@ -308,7 +332,9 @@ class MPCCBF(NLPBackend):
         (N, M); absent opponents get zeros) and the right-hand side (the row is
         ``g . (vars) + nu_ki >= rhs_ki``, ``x_0`` moved to the right)."""
         p = self.params
-        Xprev = np.vstack([x0, Xb])               # x_0..x_N at the iterate
+        Xprev = np.empty((Xb.shape[0] + 1, NX))   # x_0..x_N at the iterate
+        Xprev[0] = x0
+        Xprev[1:] = Xb
         ds = Xprev[:, 4][None, :] - ods           # (M, N+1): ego - opponent
         de = Xprev[:, 5][None, :] - oey
         rho2, r2 = self._shape(Xprev[:, 3])        # (N+1,) each, at the iterate's heading
@@ -329,11 +355,27 @@ class MPCCBF(NLPBackend):
         rhs[:, off] = -np.inf
         return g1s, g1e, g0s, g0e, gw, rhs
 
+    def _barrier_holds(self, x0, X, W, ods, oey, oc, on, tol) -> bool:
+        """Every guarded car's CBF row ``h(x_{k+1}) - gamma w_k h(x_k)`` above ``tol`` at
+        ``(X, W)``."""
+        Xp = np.empty((X.shape[0] + 1, NX))
+        Xp[0] = x0
+        Xp[1:] = X
+        rho2, r2 = self._shape(Xp[:, 3])
+        h = rho2 * (oc[on] * (Xp[:, 4][None, :] - ods[on])) ** 2 \
+            + (Xp[:, 5][None, :] - oey[on]) ** 2 - r2
+        g = h[:, 1:] - self.params.gamma * W[:, on].T * h[:, :-1]
+        return bool(g.min(initial=np.inf) > tol)
+
     def _solve_sqp_condensed(self, b, x0, lin, ref, ods, oey, oc, actv, u_prev):
         """The SQP of :meth:`_solve_sqp` on the condensed QP (:meth:`_build_condensed`),
         solved by DAQP (a dual active-set method: exact, hot-started from its last working
         set).  Measured on the QPs where OSQP stopped at its 4000-iteration cap (m_shape,
-        three opponents at 4-5 m/s; 15-25 ms each): DAQP solves them in 0.2-0.35 ms."""
+        three opponents at 4-5 m/s; 15-25 ms each): DAQP solves them in 0.2-0.35 ms.
+
+        It stops at a step below ``tol``, or as soon as every barrier row is slack at the
+        QP's solution and the barrier holds there (:attr:`MPCCBFParams.inactive_tol`): the
+        QP linearized at that point would return it again."""
         import daqp
 
         p, N, M = self.params, self.N, b.M
@@ -344,10 +386,15 @@ class MPCCBF(NLPBackend):
         Px = b.P_dense[:NX * N, :NX * N]
         Pw = b.P_dense[NX * N:, NX * N:]
         qx = -2.0 * (ref * np.asarray(p.Q)).ravel()
-        H = Pw.copy()
         px = np.diag(Px)                                    # the state cost is diagonal
         St_px = S.T * px
-        H[:nuv, :nuv] += St_px @ S
+        HU = Pw[:nuv, :nuv] + St_px @ S                    # the inputs' block of the Hessian
+        Lc, info_c = _lapack.dpotrf(HU, lower=1)            # HU = L L^T
+        Linv, info_i = _lapack.dtrtri(Lc, lower=1)
+        if info_c or info_i:
+            raise np.linalg.LinAlgError("the MPC-CBF's input Hessian is not positive definite")
+        T = Linv.T                                          # U = T v_U, T^T HU T = I
+        d = b.d
         f = np.zeros(b.n_w)
         f[:nuv] = St_px @ X0f + S.T @ qx
         f[:NU] += -2.0 * np.asarray(p.R_rate) * u_prev
@@ -371,55 +418,108 @@ class MPCCBF(NLPBackend):
         lo_g[r_t + 1:r_v:2], hi_g[r_t + 1:r_v:2] = -np.inf, ey_lim - X0[:, 5]
         lo_g[r_v:], hi_g[r_v:] = lim.vx_min - X0[:, 0], lim.vx_max - X0[:, 0]
         hi_g[:nw] = np.inf
-        rows = np.arange(nw).reshape(N, M)
-        A[rows.ravel(), inu + np.arange(nw)] = 1.0          # + nu_ki
+        rows = np.arange(nw)
+        A[rows, inu + rows] = 1.0                           # + nu_ki
         INF = 1e30
-        b.bl[:b.n_w], b.bu[:b.n_w] = b.w_lo, np.minimum(b.w_hi, INF)
+        g0 = b.n_w + nuv                                    # first general row in b.bl
+        # the rows that do not change between iterations: clipped and scaled once
+        b.bl[g0 + nw:] = np.clip(lo_g[nw:], -INF, INF)
+        b.bu[g0:] = np.clip(hi_g, -INF, INF)
+        Av = b.A_v
+        Av[:nuv, :nuv] = T                                  # the input bounds' rows
+        Av[nuv + nw:, :nuv] = A[nw:, :nuv] @ T
+        Av[nuv + nw:, nuv:] = A[nw:, nuv:] / d
+        fv = np.concatenate([T.T @ f[:nuv], f[nuv:] / d])
+        cols_w = iw + rows
+        on = actv > 0
+        # the opponents' predictions in (N + 1, M), and the free response from x_0
+        odsT, oeyT, ocT = ods.T, oey.T, oc.T
+        oc2 = ocT * ocT
+        gam = p.gamma
+        X0p = np.empty((N + 1, NX))
+        X0p[0] = x0
+        X0p[1:] = X0
+        Xp = np.empty((N + 1, NX))
+        Xp[0] = x0
+        absent = np.flatnonzero(~on)                        # opponents switched off
+        off_rows = (np.arange(N)[:, None] * M + absent[None, :]).ravel() if absent.size \
+            else None
         Xb = ref.copy()
         Wb = np.ones((N, M))
         t_total, nit = 0.0, 0
         info = {"success": False, "status": "not solved", "nit": 0, "cost": np.nan}
         U = None
         for it in range(max(1, int(p.max_iter))):
-            g1s, g1e, g0s, g0e, gw, rhs = self._barrier_rows(x0, Xb, Wb, ods, oey, oc, actv)
-            # row (k, i) on U: g1 . S_{k+1} + g0 . S_k (x_0 fixed); on w_ki: gw; on nu_ki: 1
+            # the rows h_i(x_{k+1}) - gamma w_ki h_i(x_k) + nu_ki >= 0 linearized at the
+            # iterate (as _barrier_rows), written in U: X = X0 + S U
+            Xp[1:] = Xb
+            rho2, r2 = self._shape(Xp[:, 3])
+            ds = Xp[:, 4:5] - odsT                          # (N + 1, M): ego - opponent
+            de = Xp[:, 5:6] - oeyT
+            h = rho2 * oc2 * ds * ds + de * de - r2
+            dhs = 2.0 * rho2 * oc2 * ds                     # dh/ds, dh/de_y = 2 de
+            dhe = 2.0 * de
+            gW = gam * Wb
+            g1s, g1e = dhs[1:], dhe[1:]
+            g0s, g0e = -gW * dhs[:-1], -gW * dhe[:-1]
+            g0s[0] = g0e[0] = 0.0                           # x_0 is not a variable
+            gw = -gam * h[:-1]
             cu = g1s[:, :, None] * Ss[:, None, :] + g1e[:, :, None] * Se[:, None, :]
             cu[1:] += g0s[1:, :, None] * Ss[:-1, None, :] + g0e[1:, :, None] * Se[:-1, None, :]
             A[:nw, :nuv] = cu.reshape(nw, nuv)
-            A[rows.ravel(), iw + np.arange(nw)] = gw.ravel()
-            off = (g1s * X0[:, 4:5] + g1e * X0[:, 5:6])
-            off[1:] += g0s[1:] * X0[:-1, 4:5] + g0e[1:] * X0[:-1, 5:6]
-            lo_g[:nw] = (rhs - off).ravel()
-            b.bl[b.n_w:] = np.clip(lo_g, -INF, INF)
-            b.bu[b.n_w:] = np.clip(hi_g, -INF, INF)
+            A[rows, cols_w] = gw.ravel()
+            # right-hand side: the linearization's constant, from the deviation of the
+            # iterate from the free response
+            D = Xp - X0p
+            lo = (g1s * D[1:, 4:5] + g1e * D[1:, 5:6] + g0s * D[:-1, 4:5] + g0e * D[:-1, 5:6]
+                  + gw * Wb - (h[1:] - gW * h[:-1])).ravel()
+            if off_rows is not None:                        # absent opponents: free rows
+                lo[off_rows] = -INF
+                A[off_rows, :nuv] = 0.0
+                A[off_rows, cols_w[off_rows]] = 0.0
+            lo_g[:nw] = np.clip(lo, -INF, INF)
+            b.bl[g0:g0 + nw] = lo_g[:nw]
+            Av[nuv:nuv + nw, :nuv] = A[:nw, :nuv] @ T
+            Av[nuv:nuv + nw, nuv:] = A[:nw, nuv:] / d
             t0 = time.perf_counter()
             if b.model is None:
                 b.model = daqp.Model()
-                b.model.setup(H, f, A, b.bu, b.bl, np.zeros(b.bu.size, dtype=np.int32))
+                b.model.setup(np.eye(b.n_w), fv, Av, b.bu, b.bl,
+                              np.zeros(b.bu.size, dtype=np.int32))
                 settings = b.model.settings
                 settings["iter_limit"] = 2000
                 b.model.settings = settings
             elif it == 0:
-                b.model.update(H=H, f=f, A=A, bupper=b.bu, blower=b.bl)
+                b.model.update(f=fv, A=Av, bupper=b.bu, blower=b.bl)
             else:
-                b.model.update(A=A, bupper=b.bu, blower=b.bl)
-            wsol, fval, flag, dinfo = b.model.solve()
+                b.model.update(A=Av, bupper=b.bu, blower=b.bl)
+            vsol, fval, flag, dinfo = b.model.solve()
             t_total += time.perf_counter() - t0
             nit += 1
-            ok = flag == 1 and wsol is not None and np.all(np.isfinite(wsol))
+            ok = flag == 1 and vsol is not None and bool(np.isfinite(vsol).all())
             info = {"success": bool(ok), "status": _DAQP_STATUS.get(int(flag), f"exitflag {flag}"),
                     "nit": nit, "cost": float(fval) if ok else np.nan}
             if not ok:
                 b.model = None               # never carry a failed working set on
                 U = None
                 break
-            wsol = np.asarray(wsol, dtype=float)
+            vsol = np.asarray(vsol, dtype=float)
+            wsol = np.concatenate([T @ vsol[:nuv], vsol[nuv:] / d])
             U = wsol[:nuv]
             Xn = (X0f + S @ U).reshape(N, NX)
             Wn = wsol[iw:ie].reshape(N, M)
-            step = max(np.max(np.abs(Xn[:, [4, 5]] - Xb[:, [4, 5]])), np.max(np.abs(Wn - Wb)))
+            step = max(float(np.abs(Xn[:, 4:6] - Xb[:, 4:6]).max()),
+                       float(np.abs(Wn - Wb).max()))
+            # converged, or every barrier row slack at the solution and the barrier itself
+            # holding there (a row linearized at Xn is exact at Xn, so the QP linearized there
+            # has this same solution: the iteration that would confirm it is skipped)
+            done = step < p.tol or (
+                it + 1 < p.max_iter
+                and bool((A[:nw] @ wsol - lo_g[:nw]).reshape(N, M)[:, on].min(
+                    initial=np.inf) > p.inactive_tol)
+                and self._barrier_holds(x0, Xn, Wn, ods, oey, oc, on, p.inactive_tol))
             Xb, Wb = Xn, Wn
-            if step < p.tol:
+            if done:
                 break
         info["solve_time"] = t_total
         if U is None:
