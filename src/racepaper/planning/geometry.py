@@ -290,7 +290,7 @@ def region_references(s_ego: float, ey_ego: float, vx_ego: float, opps, time_opt
     s_ego = float(s_ego)
     dv = np.abs(float(vx_ego) - o[:, 2])
     s_end = s_ego + p.bezier_dv_gain * (float(dv.max()) if n else 0.0) + p.bezier_base
-    ey_end = float(np.clip(time_optimal_ey_at(track.wrap(s_end)), -p.ey_limit, p.ey_limit))
+    ey_end = min(max(float(time_optimal_ey_at(track.wrap(s_end))), -p.ey_limit), p.ey_limit)
     ey_bnd = min(p.boundary_fraction * track.half_width, p.ey_limit)
     k = np.arange(1, p.n_steps + 1)
     t = k * p.dt

@@ -180,6 +180,9 @@ class TrajectoryPlanner:
 
     def _use(self, M: int) -> None:
         """Point the structure attributes at the bank built for ``M`` opponents."""
+        if getattr(self, "_bank_in_use", None) == M:
+            return
+        self._bank_in_use = M
         for k, v in self._banks[M].items():
             setattr(self, k, v)
 
@@ -391,7 +394,8 @@ class TrajectoryPlanner:
         x = np.asarray(x, dtype=float)
         o, ids = self._opponents(x, opps, ids)
         n = len(o)
-        oth = np.zeros((0, 3)) if others is None else self._opponents(x, others, None)[0]
+        oth = np.zeros((0, 3)) if others is None or len(others) == 0 \
+            else self._opponents(x, others, None)[0]
         if n + len(oth) > self.M_max:
             raise ValueError(f"{n} opponents in range and {len(oth)} others near, but the "
                              f"planner is built for at most {self.M_max} "
@@ -437,7 +441,8 @@ class TrajectoryPlanner:
         hi_base[r["tr_hi"]:r["tr_hi"] + N] = p.ey_limit
         lo_base[r["pos"]:] = 0.0
         order = np.argsort(-o[:, 1], kind="stable")
-        far = np.zeros((0, 3)) if beyond is None else self._opponents(x, beyond, None)[0]
+        far = np.zeros((0, 3)) if beyond is None or len(beyond) == 0 \
+            else self._opponents(x, beyond, None)[0]
         seq = np.vstack([o_all, far])
         seq[:, 0] -= float(x[4])                           # ds ahead of the ego
         if p.corridor_rule == "sequence":
