@@ -602,3 +602,28 @@ def test_the_sqp_stops_once_its_barrier_rows_are_slack_and_the_barrier_holds(tra
     c, d = cbf.solve(xa, xr, None, near), always.solve(xa, xr, None, near)
     assert c.nit == d.nit >= 2
     np.testing.assert_allclose(c.u, d.u, atol=1e-9)
+
+
+def test_mpc_cbf_keeps_the_footprint_on_the_track(track):
+    """A reference along the left edge (e_y = 0.8, the centre's bound) turned 0.5 rad towards
+    it, from e_y = 0.5: with ``footprint_bound`` the predicted body corners stay within
+    half_width - ey_margin + d/2 = 0.9 m of the centre line (measured 0.897); with the
+    centre's bound alone they reach 0.918 m."""
+    x = np.array([2.0, 0.0, 0.0, 0.5, 12.3, 0.5])
+    xr = np.zeros((13, 6))
+    xr[:, 0] = 2.0
+    xr[:, 3] = 0.5
+    xr[:, 4] = 12.3 + 0.2 * np.arange(13)
+    xr[:, 5] = 0.8
+    veh = VehicleParams()
+
+    def corner(res):
+        e = res.x[1:]
+        return e[:, 5] + 0.5 * veh.length * np.abs(np.sin(e[:, 3])) + 0.5 * veh.width * np.cos(e[:, 3])
+
+    on = MPCCBF(track, MPCCBFParams(footprint_bound=True)).solve(x, xr)
+    off = MPCCBF(track).solve(x, xr)                        # the default: the centre only
+    assert on.success and off.success
+    assert corner(on).max() <= 0.9 + 0.002
+    assert corner(off).max() > 0.91
+    assert np.abs(off.x[1:, 5]).max() <= 0.8 + 0.01          # the centre's bound alone

@@ -1,4 +1,5 @@
-"""Pieces shared by every controller: the fallback policy for failed solves."""
+"""Pieces shared by every controller: the fallback policy for failed solves, and the footprint's
+linearized reach across the track."""
 
 from __future__ import annotations
 
@@ -6,7 +7,28 @@ import numpy as np
 
 from ..params import Limits
 
-__all__ = ["Fallback"]
+__all__ = ["Fallback", "footprint_rows"]
+
+
+def footprint_rows(vehicle, epsi_bar, ey_max: float):
+    """The lateral rows of a footprint bound, linearized in ``e_psi``.
+
+    The body reaches ``r(e_psi) = l/2 |sin e_psi| + d/2 cos e_psi`` beyond its centre across
+    the track, on either side.  Linearized at ``epsi_bar``, ``r ~ r0 + c e_psi``, the bound
+    ``|e_y| + r(e_psi) <= ey_max + d/2`` becomes ``e_y + c e_psi <= H - r0`` and
+    ``e_y - c e_psi >= -(H - r0)`` with ``H = ey_max + d/2``: at ``e_psi = 0`` it is
+    ``|e_y| <= ey_max``, the bound of the centre alone.
+
+    Returns
+    -------
+    c, bound : numpy.ndarray
+        The ``e_psi`` coefficients and ``H - r0``, shaped like ``epsi_bar``.
+    """
+    e = np.asarray(epsi_bar, float)
+    sgn = np.sign(np.sin(e))
+    c = 0.5 * vehicle.length * sgn * np.cos(e) - 0.5 * vehicle.width * np.sin(e)
+    r0 = 0.5 * vehicle.length * np.abs(np.sin(e)) + 0.5 * vehicle.width * np.cos(e) - c * e
+    return c, ey_max + 0.5 * vehicle.width - r0
 
 
 class Fallback:

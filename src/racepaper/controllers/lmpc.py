@@ -41,7 +41,7 @@ from ..qp import InteriorPointQP, SparseQP
 from ..results import SolveResult, timed
 from ..sim import ControlAction, RaceState
 from ..sysid import identify_local
-from .base import Fallback
+from .base import Fallback, footprint_rows
 
 __all__ = ["LMPC", "LapData", "LapSchedule"]
 
@@ -304,13 +304,7 @@ class LMPC:
         body beyond its centre, linearized at ``epsi_bar`` (N,), ``r ~ r0 + c e_psi``, gives
         ``e_y + c e_psi <= H - r0`` and ``e_y - c e_psi >= -(H - r0)`` with ``H =
         half_width - ey_margin + d/2`` (at ``e_psi = 0`` the bound of the centre alone)."""
-        veh = self.model.vehicle
-        e = np.asarray(epsi_bar, float)
-        sgn = np.sign(np.sin(e))
-        c = 0.5 * veh.length * sgn * np.cos(e) - 0.5 * veh.width * np.sin(e)
-        r0 = 0.5 * veh.length * np.abs(np.sin(e)) + 0.5 * veh.width * np.cos(e) - c * e
-        H = self.ey_max + 0.5 * veh.width
-        return c, H - r0
+        return footprint_rows(self.model.vehicle, epsi_bar, self.ey_max)
 
     def _bounds(self, beq, x0, ubar=None, lateral=None):
         N = self.N

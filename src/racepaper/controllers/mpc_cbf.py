@@ -46,7 +46,7 @@ from ..dynamics import LinearModel, VehicleModel
 from ..params import NU, NX, Limits, MPCCBFParams, VehicleParams
 from ..qp import _DAQP_STATUS, SparseQP
 from ..results import SolveResult, timed
-from .base import Fallback
+from .base import Fallback, footprint_rows
 from .mpc_cbf_nlp import NLPBackend, _NLPProblem
 
 __all__ = ["MPCCBF"]
@@ -407,15 +407,25 @@ class MPCCBF(NLPBackend):
         lim = self.limits
         ey_lim = self.track.half_width - p.ey_margin
         r_t, r_v = nw, nw + 2 * N                           # track rows, speed rows
-        A[r_t:r_v:2, :nuv] = Se
-        A[r_t:r_v:2, ie:inu] = np.eye(N)                   # e_y + eps >= -lim
-        A[r_t + 1:r_v:2, :nuv] = Se
-        A[r_t + 1:r_v:2, ie:inu] = -np.eye(N)              # e_y - eps <= lim
-        A[r_v:, :nuv] = Sv
         lo_g = np.empty(b.n_gen)
         hi_g = np.empty(b.n_gen)
-        lo_g[r_t:r_v:2], hi_g[r_t:r_v:2] = -ey_lim - X0[:, 5], np.inf
-        lo_g[r_t + 1:r_v:2], hi_g[r_t + 1:r_v:2] = -np.inf, ey_lim - X0[:, 5]
+        if p.footprint_bound:
+            # the footprint's reach, linearized at the reference's heading:
+            # e_y - c e_psi + eps >= -lat and e_y + c e_psi - eps <= lat
+            c, lat = footprint_rows(self.vehicle, ref[:, 3], ey_lim)
+            Sp = S[3::NX]
+            A[r_t:r_v:2, :nuv] = Se - c[:, None] * Sp
+            A[r_t + 1:r_v:2, :nuv] = Se + c[:, None] * Sp
+            y_lo, y_hi = X0[:, 5] - c * X0[:, 3], X0[:, 5] + c * X0[:, 3]
+        else:
+            A[r_t:r_v:2, :nuv] = Se
+            A[r_t + 1:r_v:2, :nuv] = Se
+            lat, y_lo, y_hi = ey_lim, X0[:, 5], X0[:, 5]
+        A[r_t:r_v:2, ie:inu] = np.eye(N)                   # ... + eps >= -lat
+        A[r_t + 1:r_v:2, ie:inu] = -np.eye(N)              # ... - eps <= lat
+        A[r_v:, :nuv] = Sv
+        lo_g[r_t:r_v:2], hi_g[r_t:r_v:2] = -lat - y_lo, np.inf
+        lo_g[r_t + 1:r_v:2], hi_g[r_t + 1:r_v:2] = -np.inf, lat - y_hi
         lo_g[r_v:], hi_g[r_v:] = lim.vx_min - X0[:, 0], lim.vx_max - X0[:, 0]
         hi_g[:nw] = np.inf
         rows = np.arange(nw)
