@@ -627,3 +627,19 @@ def test_mpc_cbf_keeps_the_footprint_on_the_track(track):
     assert corner(on).max() <= 0.9 + 0.002
     assert corner(off).max() > 0.91
     assert np.abs(off.x[1:, 5]).max() <= 0.8 + 0.01          # the centre's bound alone
+
+
+def test_the_planners_lateral_bound_follows_the_footprint_when_asked(track, planner):
+    """``footprint_limit``: the centre's bound is ey_limit + d/2 minus the footprint's reach
+    at the time-optimal lap's heading (ey_limit where it runs along the track); off (the
+    default): ey_limit everywhere."""
+    s = np.linspace(0.0, track.lap_length, 300, endpoint=False)
+    p = planner.params
+    np.testing.assert_allclose(planner._lateral_limit(s), p.ey_limit, rtol=0, atol=0)
+    fp = TrajectoryPlanner(track, planner.model, planner.time_optimal,
+                           replace(PlannerParams(), footprint_limit=True))
+    epsi = planner.time_optimal.epsi_at(s)
+    want = p.ey_limit + 0.1 - 0.2 * np.abs(np.sin(epsi)) - 0.1 * np.cos(epsi)
+    np.testing.assert_allclose(fp._lateral_limit(s), want, rtol=1e-12)
+    assert fp._lateral_limit(s).max() <= p.ey_limit + 1e-12
+    assert fp._lateral_limit(s).min() < p.ey_limit - 0.05       # the hairpin's heading

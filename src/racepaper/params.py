@@ -315,6 +315,14 @@ class PlannerParams:
     across the track (``MPCCBFParams.barrier``: sqrt(2) (d + margin) = 0.35 m), so a planned
     pass does not violate the CBF it is tracked under.  With the paper's circular barrier
     (radius ``sqrt(l^2 + d^2) = 0.447`` m) that needs 0.3 (variant ``paper_barrier``)."""
+    footprint_limit: bool = False
+    """Lower the soft lateral bound ``ey_limit`` at each step so that the footprint, turned by
+    the time-optimal lap's heading error there, stays within ``ey_limit + d/2``
+    (:meth:`TrajectoryPlanner._lateral_limit`; with the MPC-CBF's
+    ``MPCCBFParams.footprint_bound``, the same bound as the LMPC's).  False (default):
+    ``|e_y| <= ey_limit`` for the centre.  Measured with both on (development seed 7,
+    m_shape_icra2022, Table III): success 0.990, 1 collision case, 11 departure cases, against
+    0.996 / 0 / 5 with both off: the racing line's heading is not the passing car's."""
     separation_heading: bool = True
     """Widen the lateral separation of eq. (7) at each step by the ego's footprint turned
     by the time-optimal lap's heading error there (:meth:`TrajectoryPlanner._separation`;

@@ -58,7 +58,8 @@ def plan_rebuilt_ipopt(planner: TrajectoryPlanner, x, opps, ids=None, u_prev=Non
             opti.subject_to(X[:, kk + 1] == A @ X[:, kk] + B @ U[:, kk] + c[kk])
             opti.subject_to(opti.bounded(planner.limits.u_min, U[:, kk], planner.limits.u_max))
             opti.subject_to(opti.bounded(planner.limits.vx_min, X[0, kk + 1], cap[kk]))
-            opti.subject_to(opti.bounded(-p.ey_limit - e[kk], X[5, kk + 1], p.ey_limit + e[kk]))
+            opti.subject_to(opti.bounded(-hz["ey_lim"][kk] - e[kk], X[5, kk + 1],
+                                         hz["ey_lim"][kk] + e[kk]))
             J += p.Q_ref * (X[5, kk + 1] - ref["ey"][kk]) ** 2 + p.Q_opt * (X[5, kk + 1] - ey_T[kk]) ** 2
             dx = X[:, kk + 1] - X[:, kk]
             J += ca.sumsqr(np.sqrt(p.R_state_rate) * dx)

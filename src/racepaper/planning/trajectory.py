@@ -326,6 +326,19 @@ class TrajectoryPlanner:
         return (0.5 * veh.width + 0.5 * veh.length * np.abs(np.sin(epsi))
                 + 0.5 * veh.width * np.cos(epsi) + p.separation_margin)
 
+    def _lateral_limit(self, s_guess) -> np.ndarray:
+        """The soft lateral bound on the ego's centre at each step [m]: ``ey_limit``, or with
+        :attr:`PlannerParams.footprint_limit` the bound that keeps the footprint turned by the
+        time-optimal lap's heading error within ``ey_limit + d/2``
+        (:func:`racepaper.controllers.base.footprint_rows` at that heading, its reach
+        ``l/2 |sin e_psi| + d/2 cos e_psi``)."""
+        p, veh = self.params, self.vehicle
+        if not p.footprint_limit:
+            return np.full(len(s_guess), p.ey_limit)
+        epsi = self.time_optimal.epsi_at(s_guess)
+        return (p.ey_limit + 0.5 * veh.width - 0.5 * veh.length * np.abs(np.sin(epsi))
+                - 0.5 * veh.width * np.cos(epsi))
+
     def _horizon(self, x, o) -> dict:
         """What one step's problems share: the constant-speed guess ``s_ck``, the time-optimal
         ``e_y`` there, the opponents' predictions and the guess's longitudinal overlaps with
@@ -342,6 +355,7 @@ class TrajectoryPlanner:
                 "overlap": np.abs(s_guess[:, None] - s_opp) < veh.length + p.separation_margin,
                 "sep": veh.width + p.separation_margin,
                 "sep_k": self._separation(s_guess),
+                "ey_lim": self._lateral_limit(s_guess),
                 "c": self.model.C[None, :] + kap[:, None] * self.model.E[None, :],   # (N, 6)
                 # never below the slowest speed the car can reach: a measured speed above
                 # vx_max (m_shape's straights: 5.5 m/s) must not make the QP infeasible
@@ -437,8 +451,8 @@ class TrajectoryPlanner:
         hi_base[r["u"]:r["u"] + NU * N] = self._u_hi
         lo_base[r["vx"]:r["vx"] + N] = self.limits.vx_min
         hi_base[r["vx"]:r["vx"] + N] = hz["vx_cap"]
-        lo_base[r["tr_lo"]:r["tr_lo"] + N] = -p.ey_limit
-        hi_base[r["tr_hi"]:r["tr_hi"] + N] = p.ey_limit
+        lo_base[r["tr_lo"]:r["tr_lo"] + N] = -hz["ey_lim"]
+        hi_base[r["tr_hi"]:r["tr_hi"] + N] = hz["ey_lim"]
         lo_base[r["pos"]:] = 0.0
         order = np.argsort(-o[:, 1], kind="stable")
         far = np.zeros((0, 3)) if beyond is None or len(beyond) == 0 \
