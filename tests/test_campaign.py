@@ -199,3 +199,19 @@ def test_cases_of_several_tracks_in_one_campaign_are_all_kept():
     assert sorted(res.table["track"]) == ["l_shape", "m_shape_icra2022"]
     with pytest.raises(ValueError, match="more than once"):
         run_campaign(cases + cases[:1], DATA, workers=1, progress=False)
+
+
+def test_workers_get_one_blas_thread_unless_the_user_chose(monkeypatch):
+    """Spawned campaign workers inherit OPENBLAS/OMP/MKL_NUM_THREADS = 1 (the workers fill the
+    cores); a value the user set is kept, and the parent's environment is restored after."""
+    import os
+
+    from racepaper.campaign import _BLAS_THREAD_VARS, _single_threaded_blas
+    for k in _BLAS_THREAD_VARS:
+        monkeypatch.delenv(k, raising=False)
+    monkeypatch.setenv("OMP_NUM_THREADS", "3")
+    with _single_threaded_blas():
+        assert os.environ["OPENBLAS_NUM_THREADS"] == "1" and os.environ["MKL_NUM_THREADS"] == "1"
+        assert os.environ["OMP_NUM_THREADS"] == "3"
+    assert "OPENBLAS_NUM_THREADS" not in os.environ and "MKL_NUM_THREADS" not in os.environ
+    assert os.environ["OMP_NUM_THREADS"] == "3"

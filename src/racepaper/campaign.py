@@ -35,6 +35,7 @@ left.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import math
@@ -397,8 +398,8 @@ def run_campaign(cases, data_dir, cache_dir=None, workers: int | None = None,
                 done(run_case(c, data_dir, cdir, fp[c.track]))
         elif engine == "local":
             import multiprocessing as mp
-            with ProcessPoolExecutor(max_workers=min(workers, len(todo)),
-                                     mp_context=mp.get_context("spawn")) as ex:
+            with _single_threaded_blas(), ProcessPoolExecutor(
+                    max_workers=min(workers, len(todo)), mp_context=mp.get_context("spawn")) as ex:
                 futs = [ex.submit(run_case, c, data_dir, cdir, fp[c.track]) for c in todo]
                 for f in as_completed(futs):
                     done(f.result())
@@ -425,6 +426,28 @@ def run_campaign(cases, data_dir, cache_dir=None, workers: int | None = None,
                                          for r in ordered]))
     return CampaignResult(table, n_cached, len(todo), time.perf_counter() - t0, engine,
                           sorted(c.index for c in todo), steps)
+
+
+#: Thread-count variables of the BLAS libraries numpy and scipy may load.
+_BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+@contextlib.contextmanager
+def _single_threaded_blas():
+    """Spawned workers start with one BLAS thread each (variables the user set are kept): the
+    workers already fill the cores, and a BLAS thread pool per worker only contends for them
+    on these small matrices.  Measured (120 Table III cases on 2 workers): 15.0-16.1 s with
+    the default threads, 13.1-13.9 s with one, the same rows."""
+    saved = {k: os.environ.get(k) for k in _BLAS_THREAD_VARS}
+    for k, v in saved.items():
+        if v is None:
+            os.environ[k] = "1"
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
 
 
 def deterministic_columns(df: pd.DataFrame) -> list[str]:
