@@ -323,7 +323,8 @@ class RacingStrategy:
         near = opps[in_range]
         # the barriers guard every car in range and any other within barrier_radius (a car just
         # behind, out of the planner's range, can still touch a yawing ego)
-        close = np.abs(np.asarray(self.track.signed_ds(opps[:, 0], x[4]), dtype=float))
+        ds_all = np.asarray(self.track.signed_ds(opps[:, 0], x[4]), dtype=float)
+        close = np.abs(ds_all)
         guarded = opps[in_range | (close <= self.barrier_radius)]
         u_prev = self._u_last.copy()
         if not self.use_planner:
@@ -332,8 +333,7 @@ class RacingStrategy:
         others = opps[~in_range & (close <= self.barrier_radius)] if self.plan_around_others \
             else opps[:0]
         # and judges its corridors by the cars ahead beyond the range too
-        ahead = np.asarray(self.track.signed_ds(opps[:, 0], x[4]), dtype=float) > 0.0
-        beyond = opps[~in_range & (close > self.barrier_radius) & ahead] \
+        beyond = opps[~in_range & (close > self.barrier_radius) & (ds_all > 0.0)] \
             if self.plan_around_others else opps[:0]
         # a car the ego can no longer stop behind: every corridor is a candidate (see
         # _must_commit), closed ones too

@@ -29,8 +29,9 @@ or vectors of the built problem; nothing is rebuilt in the loop.  The solver is 
 iteration is one QP (the barrier linearized at the iterate), condensed and solved by DAQP
 (default) or sparse on OSQP, or a CasADi
 ``nlpsol``, ``sqpmethod`` with an ``osqp`` or ``qrqp`` QP sub-solver or ``ipopt``, each warm-
-started from its previous solution shifted (:mod:`racepaper.controllers.mpc_cbf_nlp`).  A failed solve applies the previous solution
-shifted, then braking, and is counted.
+started from its previous solution shifted (:mod:`racepaper.controllers.mpc_cbf_nlp`).  The
+condensed DAQP form lives in :mod:`racepaper.controllers.mpc_cbf_condensed`.  A failed solve
+applies the previous solution shifted, then braking, and is counted.
 """
 
 from __future__ import annotations
@@ -40,19 +41,19 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.linalg import lapack as _lapack
 
 from ..dynamics import LinearModel, VehicleModel
 from ..params import NU, NX, Limits, MPCCBFParams, VehicleParams
-from ..qp import _DAQP_STATUS, SparseQP
+from ..qp import SparseQP
 from ..results import SolveResult, timed
-from .base import Fallback, footprint_rows
+from .base import Fallback
+from .mpc_cbf_condensed import CondensedBackend
 from .mpc_cbf_nlp import NLPBackend, _NLPProblem
 
 __all__ = ["MPCCBF"]
 
 
-class MPCCBF(NLPBackend):
+class MPCCBF(NLPBackend, CondensedBackend):
     """MPC-DCBF tracking controller, eq. (8), built once.
 
     Parameters
@@ -189,66 +190,6 @@ class MPCCBF(NLPBackend):
                             max_iter=4000, polishing=p.polish)
         return b
 
-    def _build_condensed(self, b) -> None:
-        """The condensed QP of one SQP iteration for DAQP: the states are eliminated through
-        the LTV model (``X = X0 + S U``, once per step), the variables are ``w = [U, omega,
-        eps, nu]``, the general rows the barrier (``N M``), the soft track bound (``2 N``)
-        and the speed bound (``N``) rows.  The cost and rows are those of the sparse form
-        (:meth:`_build_sqp`), only the states are gone.
-
-        DAQP is given the QP in scaled variables ``v = [L^T U, d * (omega, eps, nu)]``, with
-        ``L L^T`` the inputs' block of the Hessian (dense: it holds ``S^T Q S``) and ``d^2``
-        the diagonal of the rest: the Hessian in ``v`` is the identity, the same at every
-        step, so DAQP never refactors it, and its rows are only scaled (measured: 40 us per
-        update instead of 130 us for new rows and 470 us with a new Hessian).  The input
-        bounds become ``2 N`` general rows; the other bounds stay simple."""
-        p, N, M = self.params, self.N, b.M
-        nuv, nw = NU * N, N * M
-        b.n_w = nuv + nw + N + nw
-        b.P_dense = b.P.toarray()
-        Px = b.P_dense[:NX * N, :NX * N]
-        if np.count_nonzero(Px - np.diag(np.diag(Px))):
-            raise ValueError("the condensed MPC-CBF needs a diagonal state cost")
-        b.n_gen = nw + 2 * N + N
-        lim = self.limits
-        lo = np.concatenate([np.tile(lim.u_min, N), np.zeros(nw), np.zeros(N), np.zeros(nw)])
-        hi = np.concatenate([np.tile(lim.u_max, N), np.ones(nw), np.full(N, np.inf),
-                             np.full(nw, np.inf)])
-        b.w_lo, b.w_hi = lo, hi
-        Pw = b.P_dense[NX * N:, NX * N:]
-        rest = np.diag(Pw)[nuv:]
-        if np.count_nonzero(Pw[nuv:, :] - np.hstack([np.zeros((b.n_w - nuv, nuv)),
-                                                     np.diag(rest)])) or np.any(rest <= 0):
-            raise ValueError("the condensed MPC-CBF needs a positive diagonal cost on omega "
-                             "and the slacks, uncoupled from the inputs")
-        b.d = np.sqrt(rest)
-        b.A_c = np.zeros((b.n_gen, b.n_w))             # the general rows in w
-        # persistent DAQP arrays in v: simple bounds first, then the input rows, then the rest
-        b.A_v = np.zeros((nuv + b.n_gen, b.n_w))
-        b.bl = np.empty(b.n_w + nuv + b.n_gen)
-        b.bu = np.empty(b.n_w + nuv + b.n_gen)
-        INF = 1e30
-        b.bl[:nuv], b.bu[:nuv] = -INF, INF             # v_U: bounded through the input rows
-        b.bl[nuv:b.n_w] = np.maximum(lo[nuv:] * b.d, -INF)
-        b.bu[nuv:b.n_w] = np.minimum(hi[nuv:] * b.d, INF)
-        b.bl[b.n_w:b.n_w + nuv], b.bu[b.n_w:b.n_w + nuv] = lo[:nuv], hi[:nuv]
-        b.model = None
-
-    def _condense(self, lin, x0):
-        """Free response ``X0`` (N, 6) and input sensitivity ``S`` (6 N, 2 N) of the LTV
-        model: ``x_{k+1} = X0_k + sum_j S_kj u_j``."""
-        N = self.N
-        X0 = np.empty((N, NX))
-        S = np.zeros((N, NX, N * NU))
-        x = x0
-        for k in range(N):
-            x = lin.A[k] @ x + lin.C[k]
-            X0[k] = x
-            if k > 0:
-                S[k, :, :NU * k] = lin.A[k] @ S[k - 1, :, :NU * k]
-            S[k, :, NU * k:NU * (k + 1)] = lin.B[k]
-        return X0, S.reshape(N * NX, N * NU)
-
     def _solve_sqp(self, b, x0, lin, ref, ods, oey, oc, actv, ur, u_prev):
         """SQP on OSQP (problem ``b``): the barrier linearized at the iterate, the exact-cost
         Hessian (convex).
@@ -282,13 +223,19 @@ class MPCCBF(NLPBackend):
         Xb = ref.copy()
         Wb = np.ones((N, M))
         rc = b.rows["cbf"]
-        act_rows = np.flatnonzero(np.tile(actv > 0, N))
+        on = actv > 0
+        act_rows = np.flatnonzero(np.tile(on, N))
+        Xp = np.empty((N + 1, NX))                      # x_0 .. x_N at the iterate
+        Xp[0] = x0
         t_total, nit, info = 0.0, 0, {"success": False, "status": "not solved", "nit": 0}
         z = None
         cb = b.n_dyn
         for it in range(max(1, int(p.max_iter))):
-            g1s, g1e, g0s, g0e, gw, rhs = self._barrier_rows(x0, Xb, Wb, ods, oey, oc, actv)
-            lin_lo = rhs.ravel()
+            Xp[1:] = Xb
+            g1s, g1e, g0s, g0e, gw, gval = self._barrier_lin(Xp, Wb, ods, oey, oc, on)
+            # the row is g . (vars) + nu >= rhs; x_0 (no variable) has zero gradients
+            lin_lo = (g1s * Xp[1:, 4:5] + g1e * Xp[1:, 5:6] + gw * Wb - gval
+                      + g0s * Xp[:-1, 4:5] + g0e * Xp[:-1, 5:6]).ravel()
             ones = np.ones_like(g1s)                                     # barrier slack
             first = np.column_stack([g1s[0], g1e[0], gw[0], ones[0]])    # (M, 4)
             rest = np.stack([g1s[1:], g1e[1:], g0s[1:], g0e[1:], gw[1:], ones[1:]],
@@ -326,215 +273,40 @@ class MPCCBF(NLPBackend):
         n = np.shape(epsi)
         return np.broadcast_to(rho2, n), np.broadcast_to(r2, n)
 
-    def _barrier_rows(self, x0, Xb, Wb, ods, oey, oc, actv):
+    def _barrier_lin(self, Xp, Wb, ods, oey, oc, on):
         """The barrier rows ``h_i(x_{k+1}) - gamma w_ki h_i(x_k) >= 0`` linearized at the
-        iterate ``(Xb, Wb)``: gradients on ``s_{k+1}, e_y,k+1, s_k, e_y,k, w_ki`` (each
-        (N, M); absent opponents get zeros) and the right-hand side (the row is
-        ``g . (vars) + nu_ki >= rhs_ki``, ``x_0`` moved to the right)."""
-        p = self.params
-        Xprev = np.empty((Xb.shape[0] + 1, NX))   # x_0..x_N at the iterate
-        Xprev[0] = x0
-        Xprev[1:] = Xb
-        ds = Xprev[:, 4][None, :] - ods           # (M, N+1): ego - opponent
-        de = Xprev[:, 5][None, :] - oey
-        rho2, r2 = self._shape(Xprev[:, 3])        # (N+1,) each, at the iterate's heading
-        hval = rho2 * (oc * ds) ** 2 + de ** 2 - r2  # (M, N+1)
-        dhs = 2 * rho2 * oc ** 2 * ds               # dh/ds
-        # gradients of g_ki = h_i(x_{k+1}) - gamma w_ki h_i(x_k), k = 0..N-1, (N, M) each
-        g1s, g1e = dhs[:, 1:].T, 2 * de[:, 1:].T
-        gW = p.gamma * Wb
-        g0s, g0e = -gW * dhs[:, :-1].T, -gW * 2 * de[:, :-1].T
-        gw = -p.gamma * hval[:, :-1].T
-        gval = hval[:, 1:].T - gW * hval[:, :-1].T
-        rhs = (g1s * Xprev[1:, 4:5] + g1e * Xprev[1:, 5:6] + gw * Wb - gval
-               + g0s * Xprev[:-1, 4:5] + g0e * Xprev[:-1, 5:6])   # k = 0: x_0 is fixed
-        rhs[0] -= g0s[0] * Xprev[0, 4] + g0e[0] * Xprev[0, 5]   # x_0 is not a variable
-        off = actv <= 0          # absent opponents: free rows with zero coefficients
-        for g_ in (g1s, g1e, g0s, g0e, gw):
-            g_[:, off] = 0.0
-        rhs[:, off] = -np.inf
-        return g1s, g1e, g0s, g0e, gw, rhs
-
-    def _barrier_holds(self, x0, X, W, ods, oey, oc, on, tol) -> bool:
-        """Every guarded car's CBF row ``h(x_{k+1}) - gamma w_k h(x_k)`` above ``tol`` at
-        ``(X, W)``."""
-        Xp = np.empty((X.shape[0] + 1, NX))
-        Xp[0] = x0
-        Xp[1:] = X
+        iterate ``Xp`` (``x_0 .. x_N``, (N+1, 6)) and ``Wb`` (N, M): the gradients on
+        ``s_{k+1}, e_y,k+1, s_k, e_y,k, w_ki`` and the rows' values there, each (N, M).
+        ``x_0`` is not a variable (its gradients are 0); the opponents not ``on`` get zero
+        gradients (their rows are left free by the caller)."""
+        gam = self.params.gamma
         rho2, r2 = self._shape(Xp[:, 3])
-        h = rho2 * (oc[on] * (Xp[:, 4][None, :] - ods[on])) ** 2 \
-            + (Xp[:, 5][None, :] - oey[on]) ** 2 - r2
-        g = h[:, 1:] - self.params.gamma * W[:, on].T * h[:, :-1]
-        return bool(g.min(initial=np.inf) > tol)
-
-    def _solve_sqp_condensed(self, b, x0, lin, ref, ods, oey, oc, actv, u_prev):
-        """The SQP of :meth:`_solve_sqp` on the condensed QP (:meth:`_build_condensed`),
-        solved by DAQP (a dual active-set method: exact, hot-started from its last working
-        set).  Measured on the QPs where OSQP stopped at its 4000-iteration cap (m_shape,
-        three opponents at 4-5 m/s; 15-25 ms each): DAQP solves them in 0.2-0.35 ms.
-
-        It stops at a step below ``tol``, or as soon as every barrier row is slack at the
-        QP's solution and the barrier holds there (:attr:`MPCCBFParams.inactive_tol`): the
-        QP linearized at that point would return it again."""
-        import daqp
-
-        p, N, M = self.params, self.N, b.M
-        nuv, nw = NU * N, N * M
-        iw, ie, inu = nuv, nuv + nw, nuv + nw + N
-        X0, S = self._condense(lin, x0)
-        X0f = X0.reshape(-1)
-        Px = b.P_dense[:NX * N, :NX * N]
-        Pw = b.P_dense[NX * N:, NX * N:]
-        qx = -2.0 * (ref * np.asarray(p.Q)).ravel()
-        px = np.diag(Px)                                    # the state cost is diagonal
-        St_px = S.T * px
-        HU = Pw[:nuv, :nuv] + St_px @ S                    # the inputs' block of the Hessian
-        Lc, info_c = _lapack.dpotrf(HU, lower=1)            # HU = L L^T
-        Linv, info_i = _lapack.dtrtri(Lc, lower=1)
-        if info_c or info_i:
-            raise np.linalg.LinAlgError("the MPC-CBF's input Hessian is not positive definite")
-        T = Linv.T                                          # U = T v_U, T^T HU T = I
-        d = b.d
-        f = np.zeros(b.n_w)
-        f[:nuv] = St_px @ X0f + S.T @ qx
-        f[:NU] += -2.0 * np.asarray(p.R_rate) * u_prev
-        f[iw:ie] = -2.0 * p.p_omega
-        f[ie:inu] = 10.0 * p.track_slack_weight
-        f[inu:] = 10.0 * p.barrier_slack_weight
-        Ss, Se, Sv = S[4::NX], S[5::NX], S[0::NX]          # (N, 2N): rows of s, e_y, v_x
-        A = b.A_c
-        A[:] = 0.0
-        lim = self.limits
-        ey_lim = self.track.half_width - p.ey_margin
-        r_t, r_v = nw, nw + 2 * N                           # track rows, speed rows
-        lo_g = np.empty(b.n_gen)
-        hi_g = np.empty(b.n_gen)
-        if p.footprint_bound:
-            # the footprint's reach, linearized at the reference's heading:
-            # e_y - c e_psi + eps >= -lat and e_y + c e_psi - eps <= lat
-            c, lat = footprint_rows(self.vehicle, ref[:, 3], ey_lim)
-            Sp = S[3::NX]
-            A[r_t:r_v:2, :nuv] = Se - c[:, None] * Sp
-            A[r_t + 1:r_v:2, :nuv] = Se + c[:, None] * Sp
-            y_lo, y_hi = X0[:, 5] - c * X0[:, 3], X0[:, 5] + c * X0[:, 3]
-        else:
-            A[r_t:r_v:2, :nuv] = Se
-            A[r_t + 1:r_v:2, :nuv] = Se
-            lat, y_lo, y_hi = ey_lim, X0[:, 5], X0[:, 5]
-        A[r_t:r_v:2, ie:inu] = np.eye(N)                   # ... + eps >= -lat
-        A[r_t + 1:r_v:2, ie:inu] = -np.eye(N)              # ... - eps <= lat
-        A[r_v:, :nuv] = Sv
-        lo_g[r_t:r_v:2], hi_g[r_t:r_v:2] = -lat - y_lo, np.inf
-        lo_g[r_t + 1:r_v:2], hi_g[r_t + 1:r_v:2] = -np.inf, lat - y_hi
-        lo_g[r_v:], hi_g[r_v:] = lim.vx_min - X0[:, 0], lim.vx_max - X0[:, 0]
-        hi_g[:nw] = np.inf
-        rows = np.arange(nw)
-        A[rows, inu + rows] = 1.0                           # + nu_ki
-        INF = 1e30
-        g0 = b.n_w + nuv                                    # first general row in b.bl
-        # the rows that do not change between iterations: clipped and scaled once
-        b.bl[g0 + nw:] = np.clip(lo_g[nw:], -INF, INF)
-        b.bu[g0:] = np.clip(hi_g, -INF, INF)
-        Av = b.A_v
-        Av[:nuv, :nuv] = T                                  # the input bounds' rows
-        Av[nuv + nw:, :nuv] = A[nw:, :nuv] @ T
-        Av[nuv + nw:, nuv:] = A[nw:, nuv:] / d
-        fv = np.concatenate([T.T @ f[:nuv], f[nuv:] / d])
-        cols_w = iw + rows
-        on = actv > 0
-        # the opponents' predictions in (N + 1, M), and the free response from x_0
-        odsT, oeyT, ocT = ods.T, oey.T, oc.T
+        ocT = oc.T
         oc2 = ocT * ocT
-        gam = p.gamma
-        X0p = np.empty((N + 1, NX))
-        X0p[0] = x0
-        X0p[1:] = X0
-        Xp = np.empty((N + 1, NX))
-        Xp[0] = x0
-        absent = np.flatnonzero(~on)                        # opponents switched off
-        off_rows = (np.arange(N)[:, None] * M + absent[None, :]).ravel() if absent.size \
-            else None
-        Xb = ref.copy()
-        Wb = np.ones((N, M))
-        t_total, nit = 0.0, 0
-        info = {"success": False, "status": "not solved", "nit": 0, "cost": np.nan}
-        U = None
-        for it in range(max(1, int(p.max_iter))):
-            # the rows h_i(x_{k+1}) - gamma w_ki h_i(x_k) + nu_ki >= 0 linearized at the
-            # iterate (as _barrier_rows), written in U: X = X0 + S U
-            Xp[1:] = Xb
-            rho2, r2 = self._shape(Xp[:, 3])
-            ds = Xp[:, 4:5] - odsT                          # (N + 1, M): ego - opponent
-            de = Xp[:, 5:6] - oeyT
-            h = rho2 * oc2 * ds * ds + de * de - r2
-            dhs = 2.0 * rho2 * oc2 * ds                     # dh/ds, dh/de_y = 2 de
-            dhe = 2.0 * de
-            gW = gam * Wb
-            g1s, g1e = dhs[1:], dhe[1:]
-            g0s, g0e = -gW * dhs[:-1], -gW * dhe[:-1]
-            g0s[0] = g0e[0] = 0.0                           # x_0 is not a variable
-            gw = -gam * h[:-1]
-            cu = g1s[:, :, None] * Ss[:, None, :] + g1e[:, :, None] * Se[:, None, :]
-            cu[1:] += g0s[1:, :, None] * Ss[:-1, None, :] + g0e[1:, :, None] * Se[:-1, None, :]
-            A[:nw, :nuv] = cu.reshape(nw, nuv)
-            A[rows, cols_w] = gw.ravel()
-            # right-hand side: the linearization's constant, from the deviation of the
-            # iterate from the free response
-            D = Xp - X0p
-            lo = (g1s * D[1:, 4:5] + g1e * D[1:, 5:6] + g0s * D[:-1, 4:5] + g0e * D[:-1, 5:6]
-                  + gw * Wb - (h[1:] - gW * h[:-1])).ravel()
-            if off_rows is not None:                        # absent opponents: free rows
-                lo[off_rows] = -INF
-                A[off_rows, :nuv] = 0.0
-                A[off_rows, cols_w[off_rows]] = 0.0
-            lo_g[:nw] = np.clip(lo, -INF, INF)
-            b.bl[g0:g0 + nw] = lo_g[:nw]
-            Av[nuv:nuv + nw, :nuv] = A[:nw, :nuv] @ T
-            Av[nuv:nuv + nw, nuv:] = A[:nw, nuv:] / d
-            t0 = time.perf_counter()
-            if b.model is None:
-                b.model = daqp.Model()
-                b.model.setup(np.eye(b.n_w), fv, Av, b.bu, b.bl,
-                              np.zeros(b.bu.size, dtype=np.int32))
-                settings = b.model.settings
-                settings["iter_limit"] = 2000
-                b.model.settings = settings
-            elif it == 0:
-                b.model.update(f=fv, A=Av, bupper=b.bu, blower=b.bl)
-            else:
-                b.model.update(A=Av, bupper=b.bu, blower=b.bl)
-            vsol, fval, flag, dinfo = b.model.solve()
-            t_total += time.perf_counter() - t0
-            nit += 1
-            ok = flag == 1 and vsol is not None and bool(np.isfinite(vsol).all())
-            info = {"success": bool(ok), "status": _DAQP_STATUS.get(int(flag), f"exitflag {flag}"),
-                    "nit": nit, "cost": float(fval) if ok else np.nan}
-            if not ok:
-                b.model = None               # never carry a failed working set on
-                U = None
-                break
-            vsol = np.asarray(vsol, dtype=float)
-            wsol = np.concatenate([T @ vsol[:nuv], vsol[nuv:] / d])
-            U = wsol[:nuv]
-            Xn = (X0f + S @ U).reshape(N, NX)
-            Wn = wsol[iw:ie].reshape(N, M)
-            step = max(float(np.abs(Xn[:, 4:6] - Xb[:, 4:6]).max()),
-                       float(np.abs(Wn - Wb).max()))
-            # converged, or every barrier row slack at the solution and the barrier itself
-            # holding there (a row linearized at Xn is exact at Xn, so the QP linearized there
-            # has this same solution: the iteration that would confirm it is skipped)
-            done = step < p.tol or (
-                it + 1 < p.max_iter
-                and bool((A[:nw] @ wsol - lo_g[:nw]).reshape(N, M)[:, on].min(
-                    initial=np.inf) > p.inactive_tol)
-                and self._barrier_holds(x0, Xn, Wn, ods, oey, oc, on, p.inactive_tol))
-            Xb, Wb = Xn, Wn
-            if done:
-                break
-        info["solve_time"] = t_total
-        if U is None:
-            return None, None, None, info
-        return U.reshape(N, NU), Wb, Xb, info
+        ds = Xp[:, 4:5] - ods.T                         # (N + 1, M): ego - opponent
+        de = Xp[:, 5:6] - oey.T
+        h = rho2 * oc2 * ds * ds + de * de - r2
+        dhs = 2.0 * rho2 * oc2 * ds                     # dh/ds, dh/de_y = 2 de
+        dhe = 2.0 * de
+        gW = gam * Wb
+        g0s, g0e = -gW * dhs[:-1], -gW * dhe[:-1]
+        g0s[0] = g0e[0] = 0.0
+        g1s, g1e = dhs[1:], dhe[1:]
+        gw = -gam * h[:-1]
+        gval = h[1:] - gW * h[:-1]
+        off = ~on
+        if off.any():
+            for g_ in (g1s, g1e, g0s, g0e, gw):
+                g_[:, off] = 0.0
+        return g1s, g1e, g0s, g0e, gw, gval
+
+    def _cbf_values(self, X, W, ods, oey, oc):
+        """The barrier ``h`` (M, N+1) along ``X`` (``x_0 .. x_N``) and eq. (8)'s CBF rows
+        ``h(x_{k+1}) - gamma w_k h(x_k)`` (M, N) with ``W`` (N, M)."""
+        rho2, r2 = self._shape(X[:, 3])
+        h = (rho2 * (oc * (ods - X[:, 4][None, :])) ** 2
+             + (oey - X[:, 5][None, :]) ** 2 - r2)
+        return h, h[:, 1:] - self.params.gamma * W.T * h[:, :-1]
 
     # ------------------------------------------------------------------ build once: nlpsol
     def reset(self) -> None:
@@ -637,10 +409,7 @@ class MPCCBF(NLPBackend):
             return res
         Xfull = np.vstack([x0, X])
         # the barrier along the prediction, and the worst violation of eq. (8)'s CBF rows
-        rho2, r2 = self._shape(Xfull[:, 3])
-        hv = (rho2 * (oc * (ods - Xfull[:, 4][None, :])) ** 2
-              + (oey - Xfull[:, 5][None, :]) ** 2 - r2)            # (M, N+1)
-        cbf = hv[:, 1:] - p.gamma * om.T * hv[:, :-1]
+        hv, cbf = self._cbf_values(Xfull, om, ods, oey, oc)
         viol = float(np.max(-cbf[actv > 0], initial=0.0))
         res.constraint_violation = viol
         res.barrier_relaxed = bool(viol > p.barrier_tol)

@@ -1,0 +1,246 @@
+"""The MPC-CBF's default QP form (``MPCCBFParams.qp_solver = "daqp"``): each SQP iteration's QP
+condensed (the states eliminated through the LTV model), scaled so that DAQP's Hessian is the
+identity, and solved by DAQP hot-started from its last working set.  :class:`CondensedBackend`
+is a part of :class:`racepaper.controllers.mpc_cbf.MPCCBF` (its attributes ``params``, ``N``,
+``limits``, ``track``, ``vehicle``, and its barrier helpers ``_barrier_lin``, ``_cbf_values``);
+the sparse OSQP form and the problem records stay there."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from scipy.linalg import lapack as _lapack
+
+from ..params import NU, NX
+from ..qp import _DAQP_STATUS
+from .base import footprint_rows
+
+__all__ = ["CondensedBackend"]
+
+
+class CondensedBackend:
+    """The condensed DAQP half of :class:`racepaper.controllers.mpc_cbf.MPCCBF`."""
+
+    def _build_condensed(self, b) -> None:
+        """The condensed QP of one SQP iteration for DAQP: the states are eliminated through
+        the LTV model (``X = X0 + S U``, once per step), the variables are ``w = [U, omega,
+        eps, nu]``, the general rows the barrier (``N M``), the soft track bound (``2 N``)
+        and the speed bound (``N``) rows.  The cost and rows are those of the sparse form
+        (:meth:`_build_sqp`), only the states are gone.
+
+        DAQP is given the QP in scaled variables ``v = [L^T U, d * (omega, eps, nu)]``, with
+        ``L L^T`` the inputs' block of the Hessian (dense: it holds ``S^T Q S``) and ``d^2``
+        the diagonal of the rest: the Hessian in ``v`` is the identity, the same at every
+        step, so DAQP never refactors it, and its rows are only scaled (measured: 40 us per
+        update instead of 130 us for new rows and 470 us with a new Hessian).  The input
+        bounds become ``2 N`` general rows; the other bounds stay simple."""
+        p, N, M = self.params, self.N, b.M
+        nuv, nw = NU * N, N * M
+        b.n_w = nuv + nw + N + nw
+        b.P_dense = b.P.toarray()
+        Px = b.P_dense[:NX * N, :NX * N]
+        if np.count_nonzero(Px - np.diag(np.diag(Px))):
+            raise ValueError("the condensed MPC-CBF needs a diagonal state cost")
+        b.n_gen = nw + 2 * N + N
+        lim = self.limits
+        lo = np.concatenate([np.tile(lim.u_min, N), np.zeros(nw), np.zeros(N), np.zeros(nw)])
+        hi = np.concatenate([np.tile(lim.u_max, N), np.ones(nw), np.full(N, np.inf),
+                             np.full(nw, np.inf)])
+        b.w_lo, b.w_hi = lo, hi
+        Pw = b.P_dense[NX * N:, NX * N:]
+        rest = np.diag(Pw)[nuv:]
+        if np.count_nonzero(Pw[nuv:, :] - np.hstack([np.zeros((b.n_w - nuv, nuv)),
+                                                     np.diag(rest)])) or np.any(rest <= 0):
+            raise ValueError("the condensed MPC-CBF needs a positive diagonal cost on omega "
+                             "and the slacks, uncoupled from the inputs")
+        b.d = np.sqrt(rest)
+        b.A_c = np.zeros((b.n_gen, b.n_w))             # the general rows in w
+        # persistent DAQP arrays in v: simple bounds first, then the input rows, then the rest
+        b.A_v = np.zeros((nuv + b.n_gen, b.n_w))
+        b.bl = np.empty(b.n_w + nuv + b.n_gen)
+        b.bu = np.empty(b.n_w + nuv + b.n_gen)
+        INF = 1e30
+        b.bl[:nuv], b.bu[:nuv] = -INF, INF             # v_U: bounded through the input rows
+        b.bl[nuv:b.n_w] = np.maximum(lo[nuv:] * b.d, -INF)
+        b.bu[nuv:b.n_w] = np.minimum(hi[nuv:] * b.d, INF)
+        b.bl[b.n_w:b.n_w + nuv], b.bu[b.n_w:b.n_w + nuv] = lo[:nuv], hi[:nuv]
+        b.model = None
+
+    def _condense(self, lin, x0):
+        """Free response ``X0`` (N, 6) and input sensitivity ``S`` (6 N, 2 N) of the LTV
+        model: ``x_{k+1} = X0_k + sum_j S_kj u_j``."""
+        N = self.N
+        X0 = np.empty((N, NX))
+        S = np.zeros((N, NX, N * NU))
+        x = x0
+        for k in range(N):
+            x = lin.A[k] @ x + lin.C[k]
+            X0[k] = x
+            if k > 0:
+                S[k, :, :NU * k] = lin.A[k] @ S[k - 1, :, :NU * k]
+            S[k, :, NU * k:NU * (k + 1)] = lin.B[k]
+        return X0, S.reshape(N * NX, N * NU)
+
+    def _barrier_holds(self, x0, X, W, ods, oey, oc, on, tol) -> bool:
+        """Every guarded car's CBF row ``h(x_{k+1}) - gamma w_k h(x_k)`` above ``tol`` at
+        ``(X, W)``."""
+        Xp = np.empty((X.shape[0] + 1, NX))
+        Xp[0] = x0
+        Xp[1:] = X
+        g = self._cbf_values(Xp, W, ods, oey, oc)[1]
+        return bool(g[on].min(initial=np.inf) > tol)
+
+    def _solve_sqp_condensed(self, b, x0, lin, ref, ods, oey, oc, actv, u_prev):
+        """The SQP of :meth:`_solve_sqp` on the condensed QP (:meth:`_build_condensed`),
+        solved by DAQP (a dual active-set method: exact, hot-started from its last working
+        set).  Measured on the QPs where OSQP stopped at its 4000-iteration cap (m_shape,
+        three opponents at 4-5 m/s; 15-25 ms each): DAQP solves them in 0.2-0.35 ms.
+
+        It stops at a step below ``tol``, or as soon as every barrier row is slack at the
+        QP's solution and the barrier holds there (:attr:`MPCCBFParams.inactive_tol`): the
+        QP linearized at that point would return it again."""
+        import daqp
+
+        p, N, M = self.params, self.N, b.M
+        nuv, nw = NU * N, N * M
+        iw, ie, inu = nuv, nuv + nw, nuv + nw + N
+        X0, S = self._condense(lin, x0)
+        X0f = X0.reshape(-1)
+        Px = b.P_dense[:NX * N, :NX * N]
+        Pw = b.P_dense[NX * N:, NX * N:]
+        qx = -2.0 * (ref * np.asarray(p.Q)).ravel()
+        px = np.diag(Px)                                    # the state cost is diagonal
+        St_px = S.T * px
+        HU = Pw[:nuv, :nuv] + St_px @ S                    # the inputs' block of the Hessian
+        Lc, info_c = _lapack.dpotrf(HU, lower=1)            # HU = L L^T
+        Linv, info_i = _lapack.dtrtri(Lc, lower=1)
+        if info_c or info_i:
+            raise np.linalg.LinAlgError("the MPC-CBF's input Hessian is not positive definite")
+        T = Linv.T                                          # U = T v_U, T^T HU T = I
+        d = b.d
+        f = np.zeros(b.n_w)
+        f[:nuv] = St_px @ X0f + S.T @ qx
+        f[:NU] += -2.0 * np.asarray(p.R_rate) * u_prev
+        f[iw:ie] = -2.0 * p.p_omega
+        f[ie:inu] = 10.0 * p.track_slack_weight
+        f[inu:] = 10.0 * p.barrier_slack_weight
+        Ss, Se, Sv = S[4::NX], S[5::NX], S[0::NX]          # (N, 2N): rows of s, e_y, v_x
+        A = b.A_c
+        A[:] = 0.0
+        lim = self.limits
+        ey_lim = self.track.half_width - p.ey_margin
+        r_t, r_v = nw, nw + 2 * N                           # track rows, speed rows
+        lo_g = np.empty(b.n_gen)
+        hi_g = np.empty(b.n_gen)
+        if p.footprint_bound:
+            # the footprint's reach, linearized at the reference's heading:
+            # e_y - c e_psi + eps >= -lat and e_y + c e_psi - eps <= lat
+            c, lat = footprint_rows(self.vehicle, ref[:, 3], ey_lim)
+            Sp = S[3::NX]
+            A[r_t:r_v:2, :nuv] = Se - c[:, None] * Sp
+            A[r_t + 1:r_v:2, :nuv] = Se + c[:, None] * Sp
+            y_lo, y_hi = X0[:, 5] - c * X0[:, 3], X0[:, 5] + c * X0[:, 3]
+        else:
+            A[r_t:r_v:2, :nuv] = Se
+            A[r_t + 1:r_v:2, :nuv] = Se
+            lat, y_lo, y_hi = ey_lim, X0[:, 5], X0[:, 5]
+        A[r_t:r_v:2, ie:inu] = np.eye(N)                   # ... + eps >= -lat
+        A[r_t + 1:r_v:2, ie:inu] = -np.eye(N)              # ... - eps <= lat
+        A[r_v:, :nuv] = Sv
+        lo_g[r_t:r_v:2], hi_g[r_t:r_v:2] = -lat - y_lo, np.inf
+        lo_g[r_t + 1:r_v:2], hi_g[r_t + 1:r_v:2] = -np.inf, lat - y_hi
+        lo_g[r_v:], hi_g[r_v:] = lim.vx_min - X0[:, 0], lim.vx_max - X0[:, 0]
+        hi_g[:nw] = np.inf
+        rows = np.arange(nw)
+        A[rows, inu + rows] = 1.0                           # + nu_ki
+        INF = 1e30
+        g0 = b.n_w + nuv                                    # first general row in b.bl
+        # the rows that do not change between iterations: clipped and scaled once
+        b.bl[g0 + nw:] = np.clip(lo_g[nw:], -INF, INF)
+        b.bu[g0:] = np.clip(hi_g, -INF, INF)
+        Av = b.A_v
+        Av[:nuv, :nuv] = T                                  # the input bounds' rows
+        Av[nuv + nw:, :nuv] = A[nw:, :nuv] @ T
+        Av[nuv + nw:, nuv:] = A[nw:, nuv:] / d
+        fv = np.concatenate([T.T @ f[:nuv], f[nuv:] / d])
+        cols_w = iw + rows
+        on = actv > 0
+        # the free response from x_0
+        X0p = np.empty((N + 1, NX))
+        X0p[0] = x0
+        X0p[1:] = X0
+        Xp = np.empty((N + 1, NX))
+        Xp[0] = x0
+        absent = np.flatnonzero(~on)                        # opponents switched off
+        off_rows = (np.arange(N)[:, None] * M + absent[None, :]).ravel() if absent.size \
+            else None
+        Xb = ref.copy()
+        Wb = np.ones((N, M))
+        t_total, nit = 0.0, 0
+        info = {"success": False, "status": "not solved", "nit": 0, "cost": np.nan}
+        U = None
+        for it in range(max(1, int(p.max_iter))):
+            # the rows h_i(x_{k+1}) - gamma w_ki h_i(x_k) + nu_ki >= 0 linearized at the
+            # iterate (MPCCBF._barrier_lin), written in U: X = X0 + S U
+            Xp[1:] = Xb
+            g1s, g1e, g0s, g0e, gw, gval = self._barrier_lin(Xp, Wb, ods, oey, oc, on)
+            cu = g1s[:, :, None] * Ss[:, None, :] + g1e[:, :, None] * Se[:, None, :]
+            cu[1:] += g0s[1:, :, None] * Ss[:-1, None, :] + g0e[1:, :, None] * Se[:-1, None, :]
+            A[:nw, :nuv] = cu.reshape(nw, nuv)
+            A[rows, cols_w] = gw.ravel()
+            # right-hand side: the linearization's constant, from the deviation of the
+            # iterate from the free response
+            D = Xp - X0p
+            lo = (g1s * D[1:, 4:5] + g1e * D[1:, 5:6] + g0s * D[:-1, 4:5] + g0e * D[:-1, 5:6]
+                  + gw * Wb - gval).ravel()
+            if off_rows is not None:                        # absent opponents: free rows
+                lo[off_rows] = -INF
+            lo_g[:nw] = np.clip(lo, -INF, INF)
+            b.bl[g0:g0 + nw] = lo_g[:nw]
+            Av[nuv:nuv + nw, :nuv] = A[:nw, :nuv] @ T
+            Av[nuv:nuv + nw, nuv:] = A[:nw, nuv:] / d
+            t0 = time.perf_counter()
+            if b.model is None:
+                b.model = daqp.Model()
+                b.model.setup(np.eye(b.n_w), fv, Av, b.bu, b.bl,
+                              np.zeros(b.bu.size, dtype=np.int32))
+                settings = b.model.settings
+                settings["iter_limit"] = 2000
+                b.model.settings = settings
+            elif it == 0:
+                b.model.update(f=fv, A=Av, bupper=b.bu, blower=b.bl)
+            else:
+                b.model.update(A=Av, bupper=b.bu, blower=b.bl)
+            vsol, fval, flag, dinfo = b.model.solve()
+            t_total += time.perf_counter() - t0
+            nit += 1
+            ok = flag == 1 and vsol is not None and bool(np.isfinite(vsol).all())
+            info = {"success": bool(ok), "status": _DAQP_STATUS.get(int(flag), f"exitflag {flag}"),
+                    "nit": nit, "cost": float(fval) if ok else np.nan}
+            if not ok:
+                b.model = None               # never carry a failed working set on
+                U = None
+                break
+            vsol = np.asarray(vsol, dtype=float)
+            wsol = np.concatenate([T @ vsol[:nuv], vsol[nuv:] / d])
+            U = wsol[:nuv]
+            Xn = (X0f + S @ U).reshape(N, NX)
+            Wn = wsol[iw:ie].reshape(N, M)
+            step = max(float(np.abs(Xn[:, 4:6] - Xb[:, 4:6]).max()),
+                       float(np.abs(Wn - Wb).max()))
+            # converged, or every barrier row slack at the solution and the barrier itself
+            # holding there (a row linearized at Xn is exact at Xn, so the QP linearized there
+            # has this same solution: the iteration that would confirm it is skipped)
+            done = step < p.tol or (
+                it + 1 < p.max_iter
+                and bool((A[:nw] @ wsol - lo_g[:nw]).reshape(N, M)[:, on].min(
+                    initial=np.inf) > p.inactive_tol)
+                and self._barrier_holds(x0, Xn, Wn, ods, oey, oc, on, p.inactive_tol))
+            Xb, Wb = Xn, Wn
+            if done:
+                break
+        info["solve_time"] = t_total
+        if U is None:
+            return None, None, None, info
+        return U.reshape(N, NU), Wb, Xb, info
