@@ -643,3 +643,45 @@ def test_the_planners_lateral_bound_follows_the_footprint_when_asked(track, plan
     np.testing.assert_allclose(fp._lateral_limit(s), want, rtol=1e-12)
     assert fp._lateral_limit(s).max() <= p.ey_limit + 1e-12
     assert fp._lateral_limit(s).min() < p.ey_limit - 0.05       # the hairpin's heading
+
+
+def test_mpc_cbf_linearizes_along_its_last_prediction(track, monkeypatch):
+    """``linearize_on="previous"`` (the default): the second step's model is linearized at
+    the measured state, then along the first step's prediction shifted by one step (its
+    inputs too); ``"plan"`` (the paper's, variant ``plan_linearization``) along the plan.  After ``reset_warm_start`` (a new pass), or when
+    the measured ``s`` is not where the last prediction put it (a step skipped), along the
+    plan again.  An unknown value is refused."""
+    x = np.array([3.0, 0.0, 0.0, 0.0, 2.0, 0.2])
+    xr = np.zeros((13, 6))
+    xr[:, 0] = 3.0
+    xr[:, 4] = 2.0 + 0.3 * np.arange(13)
+    xr[:, 5] = np.linspace(0.2, 0.5, 13)
+    ur = np.full((12, 2), 0.1)
+    seen = []
+    for mode in ("plan", "previous"):
+        c = MPCCBF(track, MPCCBFParams(linearize_on=mode))
+        orig = c.model.linearize_on_track
+        monkeypatch.setattr(c.model, "linearize_on_track",
+                            lambda tr, xl, u, *a: (seen.append((xl.copy(), u.copy())),
+                                                   orig(tr, xl, u, *a))[1])
+        first = c.solve(x, xr, ur)
+        assert first.success
+        x1 = first.x[1].copy()
+        xr1 = np.vstack([xr[1:], xr[-1:] + [0, 0, 0, 0, 0.3, 0]])
+        c.solve(x1, xr1, ur)                                 # the next step
+        xl, u = seen[-1]
+        np.testing.assert_array_equal(xl[0], x1)
+        if mode == "plan":
+            np.testing.assert_array_equal(xl[1:], xr1[1:10])
+            np.testing.assert_array_equal(u, ur[:10])
+        else:
+            np.testing.assert_array_equal(xl[1:], first.x[2:11])
+            np.testing.assert_array_equal(u[:-1], first.u[1:])
+            c.reset_warm_start()
+            c.solve(x1, xr1, ur)
+            np.testing.assert_array_equal(seen[-1][0][1:], xr1[1:10])
+            second = c.solve(x1, xr1, ur)                    # the same step again: s not moved
+            assert second.success
+            np.testing.assert_array_equal(seen[-1][0][1:], xr1[1:10])
+    with pytest.raises(ValueError, match="linearize_on"):
+        MPCCBF(track, MPCCBFParams(linearize_on="prediction"))

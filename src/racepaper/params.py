@@ -500,6 +500,17 @@ class MPCCBFParams:
     at the left edge, ``e_y = 0.83`` at ``e_psi = -0.4`` rad."""
     track_slack_weight: float = 1e4
     """Quadratic (and 10x that linear) penalty on the lateral bound's slack."""
+    linearize_on: str = "previous"
+    """Where the model is linearized beyond the measured state: ``"previous"`` (default)
+    along this controller's own prediction of the last step, shifted by one step
+    (real-time-iteration style), when the last step was an overtaking step it solved (else
+    along the plan); ``"plan"`` (the paper's way, variant ``plan_linearization``) along the
+    planned trajectory.  The prediction follows the model from the measured state, so a car
+    that slides (``v_y``, ``w_z`` far from the plan's) is linearized where it is, not where the
+    plan would have it.  Measured on the development seeds (Table III seed 7, Table II seed 8),
+    m_shape_icra2022: Table III departure cases 5 -> 1, deadlocks 2 -> 0, success 0.996 ->
+    0.999; Table II departures 6 -> 0; l_shape Table III success 0.738 -> 0.758, 0 collisions
+    either way."""
     solver: str = "sqp"
     """``"sqp"``: our SQP, each iteration one QP built once (the barrier linearized at the
     iterate; default, the fastest measured), solved by :attr:`qp_solver`; or a CasADi

@@ -373,6 +373,11 @@ class RacingStrategy:
 #: engagement, the planner started by the range of eq. (5) only and seeing only the cars in
 #: it.  ``paper_barrier``: the paper's barrier, a circle of radius sqrt(l^2 + d^2) = 0.447 m,
 #: with the planner's lateral separation (0.5 m) that keeps planned passes outside it.
+#: ``plan_linearization``: the MPC-DCBF's model linearized along the plan (the paper's), not
+#: along its own last prediction.  ``paper``: the paper's strategy as published wherever ours
+#: departs from it by a switch: its engagement, barrier and separation, the corridor judged
+#: by its width, no heading in the separation, no commit rule, plain Frenet ``ds`` in the
+#: barrier and the plan's linearization.
 VARIANTS = {
     "full": (True, {}, {}, {}),
     "mpc_cbf_only": (False, {}, {}, {}),
@@ -382,6 +387,12 @@ VARIANTS = {
                                "plan_around_others": False}, {}),
     "paper_barrier": (True, {"separation_margin": 0.3}, {}, {"barrier": "circle",
                                                              "margin": 0.0}),
+    "plan_linearization": (True, {}, {}, {"linearize_on": "plan"}),
+    "paper": (True, {"separation_margin": 0.3, "corridor_rule": "width",
+                     "separation_heading": False},
+              {"engage_at_stopping_distance": False, "plan_around_others": False,
+               "commit_slack": None},
+              {"barrier": "circle", "margin": 0.0, "metric_ds": False, "linearize_on": "plan"}),
 }
 
 
@@ -404,7 +415,7 @@ def make_racer(track, data, config=None, planner_params=None, cbf_params=None,
     variant : str
         One of :data:`VARIANTS`: ``"full"`` (the paper's strategy with our safety rules),
         ``"mpc_cbf_only"``, ``"single_region"``, ``"no_switch_penalty"``, ``"paper_range"``,
-        ``"paper_barrier"`` (ablations).
+        ``"paper_barrier"``, ``"plan_linearization"``, ``"paper"`` (ablations).
     """
     from dataclasses import replace
     if variant not in VARIANTS:

@@ -84,6 +84,9 @@ class MPCCBF(NLPBackend, CondensedBackend):
                              f"got {p.solver!r}")
         if p.qp_solver not in ("daqp", "osqp"):
             raise ValueError(f"MPCCBFParams.qp_solver must be daqp or osqp, got {p.qp_solver!r}")
+        if p.linearize_on not in ("plan", "previous"):
+            raise ValueError(f"MPCCBFParams.linearize_on must be plan or previous, "
+                             f"got {p.linearize_on!r}")
         if int(p.max_opponents) < 1:
             raise ValueError(f"MPCCBFParams.max_opponents must be >= 1, got {p.max_opponents}")
         self.N = int(p.N)
@@ -317,9 +320,12 @@ class MPCCBF(NLPBackend, CondensedBackend):
         self.n_failures = 0
         self.n_solves = 0
         self.n_relaxed = 0
+        self._last = None
 
     def reset_warm_start(self) -> None:
-        """Forget the previous solution of the ``nlpsol`` problems (keeps the counters)."""
+        """Forget the previous solution (the ``nlpsol`` warm starts and the prediction
+        :attr:`MPCCBFParams.linearize_on` uses; keeps the counters)."""
+        self._last = None
         for b in self._problems.values():
             if isinstance(b, _NLPProblem):
                 b.w0 = None
@@ -362,6 +368,12 @@ class MPCCBF(NLPBackend, CondensedBackend):
             ur = np.vstack([ur, np.repeat(ur[-1:], N - ur.shape[0], axis=0)])
         xl = xr[:N].copy()
         xl[0] = x
+        if p.linearize_on == "previous" and self._last is not None:
+            X_last, U_last = self._last            # the last step's prediction, one step on
+            # only if it predicted this step (not a step or more skipped in between)
+            if abs(X_last[1, 4] - s0) < 0.5 * max(abs(x[0]), 1.0) * self.dt:
+                xl[1:] = X_last[2:N + 1]
+                ur = np.vstack([U_last[1:], U_last[-1:]])
         # linearize at v_x >= 0.1 m/s: at v_x = vy = wz = 0 the slip angles' atan2 has no
         # derivative (NaN Jacobians; measured: a follow reference at standstill did this)
         xl[:, 0] = np.maximum(xl[:, 0], 0.1)
@@ -404,6 +416,7 @@ class MPCCBF(NLPBackend, CondensedBackend):
         self.n_solves += 1
         res = SolveResult(success=bool(ok), status=status, solve_time=dt, nit=nit,
                           cost=cost if ok else np.nan, fallback="")
+        self._last = None
         if X is None:
             res.success = False
             return res
@@ -423,6 +436,8 @@ class MPCCBF(NLPBackend, CondensedBackend):
         Xfull[:, 4] += s0
         res.x = Xfull
         res.u = u
+        if res.success:
+            self._last = (Xfull, u)
         res.omega = om[:, :n]
         res.h = hv[:n].T
         return res
