@@ -443,10 +443,20 @@ def test_following_brakes_in_time_matches_speeds_along_s_and_picks_the_lane(trac
                      [x[4] + 3.9, x[5] + 0.05, 0.0]])   # stopped ahead, in the lane
     assert abs(near[0, 1] - x[5]) > lane > abs(near[1, 1] - x[5])
     xr, _ = racer._follow_reference(x, near)
-    gap = 3.9 - racer.controller.vehicle.length - racer.planner.params.separation_margin
+    overlap = racer.controller.vehicle.length + racer.planner.params.separation_margin
+    far4 = near + [[0.0, 0, 0], [0.3, 0, 0]]            # the lane car 4.2 m ahead
+    gap = 4.2 - overlap - racer.follow_margin
     v = np.sqrt(2 * a_min * gap)
     assert v < 0.8 * gap and v < racer.planner.time_optimal.vx_at(x[4])
-    assert xr[1, 0] == pytest.approx(v, rel=1e-9)      # the lane car, braking-limited
+    assert racer._follow_reference(x, far4)[0][1, 0] == pytest.approx(v, rel=1e-9)  # braking
+    # the gap it settles at: follow_margin (0.3 m) beyond the planner's overlap distance, so
+    # that a corridor can open from it (at the overlap distance every one needs the full
+    # lateral separation at once)
+    assert racer.follow_margin == pytest.approx(0.3)
+    at = np.array([[x[4] + overlap + racer.follow_margin, x[5], 0.4]])
+    assert racer._follow_reference(x, at)[0][1, 0] == pytest.approx(0.4, abs=1e-12)
+    closer = at - [[0.2, 0, 0]]
+    assert racer._follow_reference(x, closer)[0][1, 0] == pytest.approx(0.4 - 0.8 * 0.2)
     # a car alongside (0.25 m ahead, 0.35 m to the side: in the lane's width) is not followed
     beside = np.array([[x[4] + 0.25, x[5] + 0.35, 0.2]])
     assert racer._in_lane(x, beside)[0] and not racer._lane_ahead(x, beside, [0.25])[0]

@@ -92,6 +92,14 @@ class RacingStrategy:
         it: the selected candidate is then tracked instead, if its corridor is open and its
         separation slack is at most this (a pass that is nearly feasible).  None: always
         follow."""
+        self.follow_margin = 0.3
+        """[m] Following keeps the car ahead this much farther than the planner's overlap
+        distance ``l + separation_margin`` (0.55 m centre to centre).  At that distance the
+        ego counts as alongside already (eq. (7)'s rule,
+        :func:`racepaper.planning.geometry.corridor_segments`), so every
+        corridor needs the full lateral separation at once and none opens while it follows
+        (measured: l_shape deadlocks behind slow cars, the ego 0.5 m behind one for 8 s).
+        0: the gap before."""
         self.stopping_hysteresis = 1.0
         """[m] See :meth:`_within_stopping_distance`."""
         self.plan_around_others = True
@@ -232,7 +240,7 @@ class RacingStrategy:
 
     def _follow_reference(self, x, near):
         """Stay in the lane behind the opponent ahead in it: its speed along ``s``, the gap
-        closing gently to ``l + separation_margin``.
+        closing gently to ``l + separation_margin + follow_margin``.
 
         The opponent followed is the nearest ahead *in the ego's lane* (:meth:`_in_lane`);
         with none there the ego keeps its lane at the time-optimal
@@ -255,7 +263,7 @@ class RacingStrategy:
         if ahead.any():
             j = int(np.argmin(np.where(ahead, ds, np.inf)))
             gap = self._metric_gap(x, near[j], ds[j]) - veh.length \
-                - self.planner.params.separation_margin
+                - self.planner.params.separation_margin - self.follow_margin
             # close the gap gently (0.8 1/s), never faster than the ego can still brake to
             # the opponent's speed within it (a far gap at 5 m/s asks for 4 m/s^2 otherwise)
             closing = 0.8 * gap if gap <= 0 else min(

@@ -489,23 +489,3 @@ def sweep_corridor(ey0: float, segments: list, ey: list, sides: list, *, sep: fl
         grow = 0.25 * lateral_accel * dt * dt
         reach = _intersect([(lo - grow, hi + grow) for lo, hi in reach], allowed)
     return True
-    e0 = float(np.clip(ey0, -ey_limit, ey_limit))
-    reach = [(max(e0 - start_tol, -ey_limit), min(e0 + start_tol, ey_limit))]
-    times = sorted({0.0, *[w[0] for w in windows], *[w[1] for w in windows]})
-    for ta, tb in zip(times[:-1], times[1:]):
-        allowed = [(-ey_limit, ey_limit)]
-        for t_in, t_out, ey, side in windows:
-            if t_in <= ta and t_out >= tb:
-                if side > 0:
-                    allowed = _intersect(allowed, [(ey + sep, np.inf)])
-                elif side < 0:
-                    allowed = _intersect(allowed, [(-np.inf, ey - sep)])
-                else:
-                    allowed = _intersect(allowed, [(-np.inf, ey - sep), (ey + sep, np.inf)])
-        allowed = [(lo, hi) for lo, hi in allowed if hi - lo >= min_width]
-        reach = _intersect(reach, allowed)
-        if not reach:
-            return False
-        grow = 0.25 * lateral_accel * (tb - ta) ** 2
-        reach = _intersect([(lo - grow, hi + grow) for lo, hi in reach], allowed)
-    return True
