@@ -618,7 +618,7 @@ def test_mpc_cbf_keeps_the_footprint_on_the_track(track):
     """A reference along the left edge (e_y = 0.8, the centre's bound) turned 0.5 rad towards
     it, from e_y = 0.5: with ``footprint_bound`` the predicted body corners stay within
     half_width - ey_margin + d/2 = 0.9 m of the centre line (measured 0.897); with the
-    centre's bound alone they reach 0.918 m."""
+    centre's bound alone (``footprint_bound=False``) they reach 0.918 m."""
     x = np.array([2.0, 0.0, 0.0, 0.5, 12.3, 0.5])
     xr = np.zeros((13, 6))
     xr[:, 0] = 2.0
@@ -631,8 +631,8 @@ def test_mpc_cbf_keeps_the_footprint_on_the_track(track):
         e = res.x[1:]
         return e[:, 5] + 0.5 * veh.length * np.abs(np.sin(e[:, 3])) + 0.5 * veh.width * np.cos(e[:, 3])
 
-    on = MPCCBF(track, MPCCBFParams(footprint_bound=True)).solve(x, xr)
-    off = MPCCBF(track).solve(x, xr)                        # the default: the centre only
+    on = MPCCBF(track).solve(x, xr)                         # the default: the footprint
+    off = MPCCBF(track, MPCCBFParams(footprint_bound=False)).solve(x, xr)   # the centre only
     assert on.success and off.success
     assert corner(on).max() <= 0.9 + 0.002
     assert corner(off).max() > 0.91

@@ -486,18 +486,17 @@ class MPCCBFParams:
     ey_margin: float = 0.2
     """Soft lateral bound ``|e_y| <= half_width - ey_margin`` [m] (the footprint reaches
     0.10-0.16 m beyond the centre at the headings of a pass)."""
-    footprint_bound: bool = False
+    footprint_bound: bool = True
     """Bound the footprint, as the LMPC does (:func:`racepaper.controllers.base.footprint_rows`):
     ``|e_y| + l/2 |sin e_psi| + d/2 cos e_psi <= half_width - ey_margin + d/2``, linearized
     in ``e_psi`` at the reference's heading; at ``e_psi = 0`` the centre's bound.  On the
-    condensed QP (``qp_solver="daqp"``); the sparse and NLP forms bound the centre.  Off by
-    default: measured on the development seeds (Table III seed 7, Table II seed 8) it cut
-    m_shape_icra2022's departure cases from 5 to 1 (Table III) and 6 to 2 (Table II), but
-    brought a collision back (Table III case 1183: a pass on the inside of the first corner
-    entry that the bound squeezes against the car being passed), and on l_shape took
-    departures from 1 to 3 and deadlocks from 3 to 5.  The planner does not know this bound
-    yet; with the default off, 14 of the 15 Table II departures on the table seeds are passes
-    at the left edge, ``e_y = 0.83`` at ``e_psi = -0.4`` rad."""
+    condensed QP (``qp_solver="daqp"``); the sparse and NLP forms bound the centre.  False:
+    the centre only (variant ``centre_bound``).  Measured on the development seeds (Table III
+    seed 7, Table II seed 8) with the linearization along the prediction and the follow
+    margin: m_shape_icra2022's Table III departure cases 1 -> 0 (success 0.999 -> 1.000;
+    deadlocks 0 -> 2, both passed in the end), its Table II 0 either way, l_shape Table III
+    0.759 either way; 0 collisions.  Linearized along the plan it had cut the departures
+    5 -> 1 and 6 -> 2 but brought a collision back (Table III case 1183), hence off then."""
     track_slack_weight: float = 1e4
     """Quadratic (and 10x that linear) penalty on the lateral bound's slack."""
     linearize_on: str = "previous"

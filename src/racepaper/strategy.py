@@ -385,7 +385,9 @@ class RacingStrategy:
 #: along its own last prediction.  ``paper``: the paper's strategy as published wherever ours
 #: departs from it by a switch: its engagement, barrier and separation, the corridor judged
 #: by its width, no heading in the separation, no commit rule, plain Frenet ``ds`` in the
-#: barrier and the plan's linearization.
+#: barrier, the centre's lateral bound and the plan's linearization.  ``centre_bound``: the
+#: MPC-DCBF bounds the car's centre, not its footprint.  ``no_follow_margin``: following at
+#: the planner's overlap distance.
 VARIANTS = {
     "full": (True, {}, {}, {}),
     "mpc_cbf_only": (False, {}, {}, {}),
@@ -396,11 +398,14 @@ VARIANTS = {
     "paper_barrier": (True, {"separation_margin": 0.3}, {}, {"barrier": "circle",
                                                              "margin": 0.0}),
     "plan_linearization": (True, {}, {}, {"linearize_on": "plan"}),
+    "centre_bound": (True, {}, {}, {"footprint_bound": False}),
+    "no_follow_margin": (True, {}, {"follow_margin": 0.0}, {}),
     "paper": (True, {"separation_margin": 0.3, "corridor_rule": "width",
                      "separation_heading": False},
               {"engage_at_stopping_distance": False, "plan_around_others": False,
                "commit_slack": None},
-              {"barrier": "circle", "margin": 0.0, "metric_ds": False, "linearize_on": "plan"}),
+              {"barrier": "circle", "margin": 0.0, "metric_ds": False, "linearize_on": "plan",
+               "footprint_bound": False}),
 }
 
 
@@ -423,7 +428,8 @@ def make_racer(track, data, config=None, planner_params=None, cbf_params=None,
     variant : str
         One of :data:`VARIANTS`: ``"full"`` (the paper's strategy with our safety rules),
         ``"mpc_cbf_only"``, ``"single_region"``, ``"no_switch_penalty"``, ``"paper_range"``,
-        ``"paper_barrier"``, ``"plan_linearization"``, ``"paper"`` (ablations).
+        ``"paper_barrier"``, ``"plan_linearization"``, ``"centre_bound"``,
+        ``"no_follow_margin"``, ``"paper"`` (ablations).
     """
     from dataclasses import replace
     if variant not in VARIANTS:

@@ -64,10 +64,12 @@ __all__ = [
 #: The campaign CSVs the tables read (``make campaigns``).
 CAMPAIGN_NAMES = ("table2", "table3", "ablation_mpc_cbf_only", "ablation_single_region",
                   "ablation_no_switch_penalty", "ablation_paper_range", "ablation_paper_barrier",
-                  "ablation_plan_linearization", "ablation_paper")
+                  "ablation_plan_linearization", "ablation_centre_bound",
+                  "ablation_no_follow_margin", "ablation_paper")
 #: The ablation variants, in table order (``full`` is the Table III campaign).
 ABLATION_VARIANTS = ("full", "mpc_cbf_only", "single_region", "no_switch_penalty",
-                     "paper_range", "paper_barrier", "plan_linearization", "paper")
+                     "paper_range", "paper_barrier", "plan_linearization", "centre_bound",
+                     "no_follow_margin", "paper")
 
 DEFINITIONS = (
     "Every gap between two cars is taken on the circle of the lap (an opponent drawn more than "
@@ -122,10 +124,13 @@ CAPTIONS = {
                  "and with the paper's barrier (paper_barrier: a circle of radius "
                  "sqrt(l^2 + d^2) around each opponent, the planner's lateral separation "
                  "0.5 m), with the MPC-DCBF linearized along the plan as in the paper "
-                 "instead of along its last prediction (plan_linearization) and with all of "
+                 "instead of along its last prediction (plan_linearization), bounding the "
+                 "car's centre instead of its footprint (centre_bound), following at the "
+                 "planner's overlap distance (no_follow_margin) and with all of "
                  "the paper's choices at once (paper: its engagement, barrier and "
                  "separation, corridors judged by their width, no commit rule, plain Frenet "
-                 "ds in the barrier, the plan's linearization), on the paper's track. "
+                 "ds in the barrier, the centre's bound, the plan's linearization), on the "
+                 "paper's track. "
                  "collision_<cause>: collision "
                  "cases by the cause of their first contact (ego_into_opponent: the ego's "
                  "front into the opponent's rear; opponent_from_behind: the opponent's front "
