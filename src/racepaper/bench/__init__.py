@@ -103,7 +103,7 @@ DESCRIPTIONS: dict[str, str] = {
     "planner_ms_n3_all_regions": "as planner_ms_n3, all 4 region QPs solved (closed corridors too)",
     "planner_ms_n1_threads": "as planner_ms_n1_all_regions, on a persistent 2-thread pool",
     "planner_ms_n3_threads": "as planner_ms_n3_all_regions, on a persistent 2-thread pool",
-    "mpc_cbf_ms_n3": "MPCCBF.solve (SQP on OSQP), 3 opponents in range, closed loop",
+    "mpc_cbf_ms_n3": "MPCCBF.solve (SQP on DAQP, the whole call), 3 opponents in range, closed loop",
     "planner_ms_n3_rebuild_ipopt": "planner step, each region problem rebuilt (Opti) + IPOPT",
     "race_step_ms": "one 0.1 s control step of a safety-set race, everything included",
     "campaign_case_s": "one Table III case on the paper's track, one worker, racer reused [per case]",
