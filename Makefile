@@ -38,7 +38,8 @@ PAPER_TRACK := m_shape_icra2022
 TABLE_TRACKS := m_shape_icra2022 l_shape
 ABLATIONS := ablation_mpc_cbf_only ablation_single_region ablation_no_switch_penalty \
              ablation_paper_range ablation_paper_barrier ablation_plan_linearization \
-             ablation_centre_bound ablation_no_follow_margin ablation_paper
+             ablation_centre_bound ablation_no_follow_margin ablation_width_corridor \
+             ablation_no_separation_heading ablation_frenet_ds ablation_paper
 # <track>/<campaign>: one per-case CSV each
 CAMPAIGN_RUNS := $(foreach t,$(TABLE_TRACKS),$(t)/table2 $(t)/table3) $(ABLATIONS:%=$(PAPER_TRACK)/%)
 PER_CELL_table2_full := 100

@@ -387,7 +387,10 @@ class RacingStrategy:
 #: by its width, no heading in the separation, no commit rule, plain Frenet ``ds`` in the
 #: barrier, the centre's lateral bound and the plan's linearization.  ``centre_bound``: the
 #: MPC-DCBF bounds the car's centre, not its footprint.  ``no_follow_margin``: following at
-#: the planner's overlap distance.
+#: the planner's overlap distance.  ``width_corridor``: a corridor judged open by the gap
+#: between its two bounding cars (``PlannerParams.corridor_rule="width"``).
+#: ``no_separation_heading``: eq. (7)'s separation without the racing line's heading.
+#: ``frenet_ds``: the barrier's ``ds`` in plain Frenet ``s`` (``MPCCBFParams.metric_ds``).
 VARIANTS = {
     "full": (True, {}, {}, {}),
     "mpc_cbf_only": (False, {}, {}, {}),
@@ -400,6 +403,9 @@ VARIANTS = {
     "plan_linearization": (True, {}, {}, {"linearize_on": "plan"}),
     "centre_bound": (True, {}, {}, {"footprint_bound": False}),
     "no_follow_margin": (True, {}, {"follow_margin": 0.0}, {}),
+    "width_corridor": (True, {"corridor_rule": "width"}, {}, {}),
+    "no_separation_heading": (True, {"separation_heading": False}, {}, {}),
+    "frenet_ds": (True, {}, {}, {"metric_ds": False}),
     "paper": (True, {"separation_margin": 0.3, "corridor_rule": "width",
                      "separation_heading": False},
               {"engage_at_stopping_distance": False, "plan_around_others": False,
@@ -429,7 +435,8 @@ def make_racer(track, data, config=None, planner_params=None, cbf_params=None,
         One of :data:`VARIANTS`: ``"full"`` (the paper's strategy with our safety rules),
         ``"mpc_cbf_only"``, ``"single_region"``, ``"no_switch_penalty"``, ``"paper_range"``,
         ``"paper_barrier"``, ``"plan_linearization"``, ``"centre_bound"``,
-        ``"no_follow_margin"``, ``"paper"`` (ablations).
+        ``"no_follow_margin"``, ``"width_corridor"``, ``"no_separation_heading"``,
+        ``"frenet_ds"``, ``"paper"`` (ablations).
     """
     from dataclasses import replace
     if variant not in VARIANTS:

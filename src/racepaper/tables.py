@@ -65,11 +65,13 @@ __all__ = [
 CAMPAIGN_NAMES = ("table2", "table3", "ablation_mpc_cbf_only", "ablation_single_region",
                   "ablation_no_switch_penalty", "ablation_paper_range", "ablation_paper_barrier",
                   "ablation_plan_linearization", "ablation_centre_bound",
-                  "ablation_no_follow_margin", "ablation_paper")
+                  "ablation_no_follow_margin", "ablation_width_corridor",
+                  "ablation_no_separation_heading", "ablation_frenet_ds", "ablation_paper")
 #: The ablation variants, in table order (``full`` is the Table III campaign).
 ABLATION_VARIANTS = ("full", "mpc_cbf_only", "single_region", "no_switch_penalty",
                      "paper_range", "paper_barrier", "plan_linearization", "centre_bound",
-                     "no_follow_margin", "paper")
+                     "no_follow_margin", "width_corridor", "no_separation_heading", "frenet_ds",
+                     "paper")
 
 DEFINITIONS = (
     "Every gap between two cars is taken on the circle of the lap (an opponent drawn more than "
@@ -126,7 +128,10 @@ CAPTIONS = {
                  "0.5 m), with the MPC-DCBF linearized along the plan as in the paper "
                  "instead of along its last prediction (plan_linearization), bounding the "
                  "car's centre instead of its footprint (centre_bound), following at the "
-                 "planner's overlap distance (no_follow_margin) and with all of "
+                 "planner's overlap distance (no_follow_margin), with corridors judged by "
+                 "the gap between their bounding cars (width_corridor), without the racing "
+                 "line's heading in eq. (7)'s separation (no_separation_heading), with the "
+                 "barrier's ds in plain Frenet s (frenet_ds) and with all of "
                  "the paper's choices at once (paper: its engagement, barrier and "
                  "separation, corridors judged by their width, no commit rule, plain Frenet "
                  "ds in the barrier, the centre's bound, the plan's linearization), on the "
