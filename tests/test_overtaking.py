@@ -658,9 +658,9 @@ def test_the_planners_lateral_bound_follows_the_footprint_when_asked(track, plan
 def test_mpc_cbf_linearizes_along_its_last_prediction(track, monkeypatch):
     """``linearize_on="previous"`` (the default): the second step's model is linearized at
     the measured state, then along the first step's prediction shifted by one step (its
-    inputs too); ``"plan"`` (the paper's, variant ``plan_linearization``) along the plan.  After ``reset_warm_start`` (a new pass), or when
-    the measured ``s`` is not where the last prediction put it (a step skipped), along the
-    plan again.  An unknown value is refused."""
+    inputs too); ``"plan"`` (the paper's, variant ``plan_linearization``) along the plan.
+    After ``reset_warm_start`` (a new pass), or when the measured ``s`` is not where the last
+    prediction put it (a step skipped), along the plan again.  An unknown value is refused."""
     x = np.array([3.0, 0.0, 0.0, 0.0, 2.0, 0.2])
     xr = np.zeros((13, 6))
     xr[:, 0] = 3.0

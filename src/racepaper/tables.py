@@ -51,6 +51,7 @@ from .campaign_rows import (_BASE_COLS, _bin_index, _count, _flag, _numeric, _ou
                             _per_track, _rate, _require, _wilson, bin_label)
 from .paper import PAPER_CASES, PAPER_SOLVE_MS, PAPER_TABLE1, PAPER_TABLE2, PAPER_TABLE3
 from .sim import COLLISION_CAUSES
+from .strategy import VARIANTS
 from .table_writers import DECIMALS, latex_table, markdown_table, write_table
 from .track import PAPER_TRACK
 
@@ -61,17 +62,12 @@ __all__ = [
     "markdown_table", "latex_table", "write_table", "bin_label",
 ]
 
+#: The ablation variants, in table order (``full`` is the Table III campaign): those of
+#: :data:`racepaper.strategy.VARIANTS`, declared there once.
+ABLATION_VARIANTS = tuple(VARIANTS)
 #: The campaign CSVs the tables read (``make campaigns``).
-CAMPAIGN_NAMES = ("table2", "table3", "ablation_mpc_cbf_only", "ablation_single_region",
-                  "ablation_no_switch_penalty", "ablation_paper_range", "ablation_paper_barrier",
-                  "ablation_plan_linearization", "ablation_centre_bound",
-                  "ablation_no_follow_margin", "ablation_width_corridor",
-                  "ablation_no_separation_heading", "ablation_frenet_ds", "ablation_paper")
-#: The ablation variants, in table order (``full`` is the Table III campaign).
-ABLATION_VARIANTS = ("full", "mpc_cbf_only", "single_region", "no_switch_penalty",
-                     "paper_range", "paper_barrier", "plan_linearization", "centre_bound",
-                     "no_follow_margin", "width_corridor", "no_separation_heading", "frenet_ds",
-                     "paper")
+CAMPAIGN_NAMES = ("table2", "table3") + tuple(f"ablation_{v}" for v in ABLATION_VARIANTS
+                                              if v != "full")
 
 DEFINITIONS = (
     "Every gap between two cars is taken on the circle of the lap (an opponent drawn more than "

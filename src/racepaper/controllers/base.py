@@ -7,14 +7,21 @@ import numpy as np
 
 from ..params import Limits
 
-__all__ = ["Fallback", "footprint_rows"]
+__all__ = ["Fallback", "footprint_reach", "footprint_rows"]
+
+
+def footprint_reach(vehicle, epsi):
+    """How far the body reaches beyond its centre across the track [m] at heading errors
+    ``epsi``, on either side: ``l/2 |sin e_psi| + d/2 cos e_psi``."""
+    e = np.asarray(epsi, float)
+    return 0.5 * vehicle.length * np.abs(np.sin(e)) + 0.5 * vehicle.width * np.cos(e)
 
 
 def footprint_rows(vehicle, epsi_bar, ey_max: float):
     """The lateral rows of a footprint bound, linearized in ``e_psi``.
 
-    The body reaches ``r(e_psi) = l/2 |sin e_psi| + d/2 cos e_psi`` beyond its centre across
-    the track, on either side.  Linearized at ``epsi_bar``, ``r ~ r0 + c e_psi``, the bound
+    The body reaches ``r(e_psi)`` (:func:`footprint_reach`) beyond its centre across the track,
+    on either side.  Linearized at ``epsi_bar``, ``r ~ r0 + c e_psi``, the bound
     ``|e_y| + r(e_psi) <= ey_max + d/2`` becomes ``e_y + c e_psi <= H - r0`` and
     ``e_y - c e_psi >= -(H - r0)`` with ``H = ey_max + d/2``: at ``e_psi = 0`` it is
     ``|e_y| <= ey_max``, the bound of the centre alone.
@@ -27,7 +34,7 @@ def footprint_rows(vehicle, epsi_bar, ey_max: float):
     e = np.asarray(epsi_bar, float)
     sgn = np.sign(np.sin(e))
     c = 0.5 * vehicle.length * sgn * np.cos(e) - 0.5 * vehicle.width * np.sin(e)
-    r0 = 0.5 * vehicle.length * np.abs(np.sin(e)) + 0.5 * vehicle.width * np.cos(e) - c * e
+    r0 = footprint_reach(vehicle, e) - c * e
     return c, ey_max + 0.5 * vehicle.width - r0
 
 

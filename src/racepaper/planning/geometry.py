@@ -422,10 +422,6 @@ def corridor_traversable(ey0: float, vx: float, cars, sides, *, sep: float, lon:
     sides = np.asarray(sides, dtype=int).reshape(-1)
     if len(sides) != len(c):
         raise ValueError(f"{len(c)} cars but {len(sides)} sides")
-    c = np.asarray(cars, dtype=float).reshape(-1, 3)
-    sides = np.asarray(sides, dtype=int).reshape(-1)
-    if len(sides) != len(c):
-        raise ValueError(f"{len(c)} cars but {len(sides)} sides")
     segments = corridor_segments(vx, c, lon=lon, horizon=horizon)
     return sweep_corridor(ey0, segments, c[:, 1].tolist(), sides.tolist(), sep=sep,
                           ey_limit=ey_limit, min_width=min_width,

@@ -61,6 +61,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from ..controllers.base import footprint_reach
 from ..params import NU, NX, Limits, PlannerParams, VehicleParams
 from ..qp import DenseQP, SparseQP
 from ..results import SolveResult
@@ -330,14 +331,12 @@ class TrajectoryPlanner:
         """The soft lateral bound on the ego's centre at each step [m]: ``ey_limit``, or with
         :attr:`PlannerParams.footprint_limit` the bound that keeps the footprint turned by the
         time-optimal lap's heading error within ``ey_limit + d/2``
-        (:func:`racepaper.controllers.base.footprint_rows` at that heading, its reach
-        ``l/2 |sin e_psi| + d/2 cos e_psi``)."""
+        (the reach of :func:`racepaper.controllers.base.footprint_reach` at that heading)."""
         p, veh = self.params, self.vehicle
         if not p.footprint_limit:
             return np.full(len(s_guess), p.ey_limit)
         epsi = self.time_optimal.epsi_at(s_guess)
-        return (p.ey_limit + 0.5 * veh.width - 0.5 * veh.length * np.abs(np.sin(epsi))
-                - 0.5 * veh.width * np.cos(epsi))
+        return p.ey_limit + 0.5 * veh.width - footprint_reach(veh, epsi)
 
     def _horizon(self, x, o) -> dict:
         """What one step's problems share: the constant-speed guess ``s_ck``, the time-optimal
