@@ -97,6 +97,27 @@ def test_wilson_interval_known_values():
     assert lo == pytest.approx(0.4901625, abs=1e-6) and hi == pytest.approx(0.9433178, abs=1e-6)
     lo, hi = wilson_interval(0, 20)
     assert lo == pytest.approx(0.0, abs=1e-12) and hi == pytest.approx(0.1611252, abs=1e-6)
+    lo, hi = wilson_interval(np.array([0, 3]), np.array([0, 4]))
+    assert np.isnan(lo[0]) and np.isnan(hi[0]) and lo[1] == pytest.approx(0.30064, abs=1e-5)
+    with pytest.raises(ValueError, match="0 <= k <= n"):
+        wilson_interval(5, 4)
+
+
+def _old_wilson(k, n, z=1.959963984540054):
+    """The hand-written interval scipy's replaced (kept here to compare against)."""
+    p = k / n
+    den = 1 + z ** 2 / n
+    centre = (p + z ** 2 / (2 * n)) / den
+    half = z * np.sqrt(p * (1 - p) / n + z ** 2 / (4 * n ** 2)) / den
+    return centre - half, centre + half
+
+
+def test_wilson_interval_from_scipy_equals_the_hand_written_one():
+    k, n = np.meshgrid(np.arange(0, 101), np.arange(1, 101), indexing="ij")
+    ok = k <= n
+    lo, hi = wilson_interval(k[ok], n[ok])
+    lo0, hi0 = _old_wilson(k[ok].astype(float), n[ok].astype(float))
+    assert np.max(np.abs(lo - lo0)) < 1e-14 and np.max(np.abs(hi - hi0)) < 1e-14
 
 
 @pytest.fixture(scope="module")
@@ -215,3 +236,72 @@ def test_workers_get_one_blas_thread_unless_the_user_chose(monkeypatch):
         assert os.environ["OMP_NUM_THREADS"] == "3"
     assert "OPENBLAS_NUM_THREADS" not in os.environ and "MKL_NUM_THREADS" not in os.environ
     assert os.environ["OMP_NUM_THREADS"] == "3"
+
+
+_SCRIPT_POOL = """
+import sys
+from racepaper.campaign import run_campaign, table3_cases
+cases = table3_cases(15, seed=11, counts=(1, 2), track="m_shape_icra2022",
+                     data_dir=sys.argv[1])       # 120 cases: half a minute on 2 workers
+run_campaign(cases, sys.argv[1], cache_dir=sys.argv[2], workers=2, progress=False)
+"""
+
+
+def _children(pid):
+    """Pids whose parent is ``pid`` (from /proc)."""
+    out = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                stat = (d / "stat").read_text()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
+                out.append(int(d.name))
+    return out
+
+
+def _alive(pid):
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return stat.rsplit(")", 1)[1].split()[0] != "Z"
+
+
+@needs_data
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs /proc")
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT], ids=["kill-9", "ctrl-c"])
+def test_killing_the_campaign_leaves_no_worker_behind(tmp_path, sig):
+    """kill -9 of the campaign's process, or a Ctrl-C that reaches it alone (as a kernel's
+    interrupt does): within a few seconds no worker is left, and nothing writes to the cache."""
+    cache = tmp_path / "cache"
+    proc = subprocess.Popen([sys.executable, "-c", _SCRIPT_POOL, str(DATA), str(cache)],
+                            start_new_session=True)
+    workers = []
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline and len(list(cache.glob("*.json"))) < 1:
+            time.sleep(0.05)
+            assert proc.poll() is None, "the campaign ended before it could be killed"
+        workers = [p for p in _children(proc.pid) if _alive(p)]
+        assert len(workers) >= 2            # the pool's workers (and its resource tracker)
+    finally:
+        os.kill(proc.pid, sig)              # the parent only: its workers must follow alone
+        try:
+            proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+            pytest.fail(f"the campaign's process outlived {sig.name} by 5 s")
+    deadline = time.time() + 5.0
+    while time.time() < deadline and any(_alive(p) for p in workers):
+        time.sleep(0.1)
+    left = [p for p in workers if _alive(p)]
+    for p in left:                          # do not leave them to the rest of the suite
+        os.kill(p, signal.SIGKILL)
+    assert not left, f"workers {left} outlived the campaign's process"
+    n = len(list(cache.glob("*.json")))
+    time.sleep(1.0)
+    assert len(list(cache.glob("*.json"))) == n       # nobody writes to the cache any more

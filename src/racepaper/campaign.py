@@ -26,7 +26,8 @@ every solver).
 
 **Cache.**  Every finished case is written at once to ``cache_dir/<key>.json`` (write to a
 temporary file, then an atomic rename), keyed by the case (campaign, index, seed, scenario,
-variant, stop rule) and a fingerprint of the code (its parameters and sources) and of the
+variant, stop rule) and a fingerprint of the racing code (its parameters and the sources a race
+imports, :mod:`racepaper.sources`: an edit of a figure or a table keeps the cache) and of the
 LMPC data.  A
 campaign killed at any moment (even ``kill -9``) resumes where it stopped: finished cases are
 read back, never recomputed; the others run.  A progress bar shows cases done, rate and time
@@ -218,14 +219,18 @@ def campaign_cases(name: str, per_cell: int, seed: int, track: str = PAPER_TRACK
     raise ValueError(f"unknown campaign {name!r}: use table2, table3 or ablation_<variant>")
 
 
-def code_fingerprint(data_dir, track: str) -> str:
-    """Hash of the code (every default parameter and the package's sources) and of the LMPC
-    data the races use: a cached case is reused only if nothing that decides it changed."""
+def code_fingerprint(data_dir, track: str, package_dir=None) -> str:
+    """Hash of what decides a case: every default parameter, the sources of the racing code
+    (the package files a case's race imports, :data:`racepaper.sources.RACING`; not the
+    figures, tables, benchmark or notebooks, whose edits keep every cached case) and the LMPC
+    data the races use.  ``package_dir``: the package folder to hash (default: this one)."""
     from . import params as P
+    from .sources import PACKAGE_DIR, RACING, closure
+    pkg = Path(package_dir).resolve() if package_dir is not None else PACKAGE_DIR
     parts = [repr(cls()) for cls in (P.Config, P.LMPCParams, P.PlannerParams, P.MPCCBFParams)]
-    pkg = Path(__file__).resolve().parent
-    for f in sorted(pkg.rglob("*.py")):
-        parts.append(f"{f.relative_to(pkg)}:{hashlib.sha256(f.read_bytes()).hexdigest()}")
+    for f in closure(RACING, pkg):
+        digest = hashlib.sha256(f.read_bytes()).hexdigest()
+        parts.append(f"{f.relative_to(pkg).as_posix()}:{digest}")
     folder = Path(data_dir) / track
     for name in ("laps.csv", "time_optimal.csv", "ocp.csv"):
         f = folder / name
@@ -350,7 +355,8 @@ def run_campaign(cases, data_dir, cache_dir=None, workers: int | None = None,
         A Dask scheduler address; default: the environment variable ``RACEPAPER_DASK_SCHEDULER``
         if set.  The cases then run on that cluster (which must see ``data_dir``).
     progress : bool
-        Show a progress bar (cases done, rate, time left).
+        Show a progress bar (cases done, rate, time left) in the terminal, also when called
+        from a notebook run by papermill (:mod:`racepaper.progress`).
     """
     from .offline import load_offline
     cases = list(cases)
@@ -381,9 +387,10 @@ def run_campaign(cases, data_dir, cache_dir=None, workers: int | None = None,
         raise ValueError(f"workers must be >= 1, got {workers}")
     bar = None
     if progress:
-        from tqdm.auto import tqdm
-        bar = tqdm(total=len(cases), initial=n_cached, desc=cases[0].campaign, unit="case",
-                   smoothing=0.1)
+        from .progress import bar as progress_bar
+        names = sorted({f"{c.track}/{c.campaign}" for c in cases})
+        bar = progress_bar(len(cases), names[0] if len(names) == 1 else f"{len(names)} campaigns",
+                           "case", initial=n_cached)
     engine = "dask" if scheduler else ("serial" if workers == 1 or len(todo) <= 1 else "local")
     cdir = None if cache is None else str(cache)
 
@@ -398,11 +405,18 @@ def run_campaign(cases, data_dir, cache_dir=None, workers: int | None = None,
                 done(run_case(c, data_dir, cdir, fp[c.track]))
         elif engine == "local":
             import multiprocessing as mp
-            with _single_threaded_blas(), ProcessPoolExecutor(
-                    max_workers=min(workers, len(todo)), mp_context=mp.get_context("spawn")) as ex:
+            with _single_threaded_blas():
+                ex = ProcessPoolExecutor(
+                    max_workers=min(workers, len(todo)), mp_context=mp.get_context("spawn"),
+                    initializer=_die_with_parent, initargs=(os.getpid(),))
+            try:
                 futs = [ex.submit(run_case, c, data_dir, cdir, fp[c.track]) for c in todo]
                 for f in as_completed(futs):
                     done(f.result())
+            except BaseException:
+                _stop_pool(ex)                  # Ctrl-C, a failed case: nothing races on
+                raise
+            ex.shutdown(wait=True)
         else:
             from distributed import Client, as_completed as das_completed
             with Client(scheduler) as client:
@@ -426,6 +440,47 @@ def run_campaign(cases, data_dir, cache_dir=None, workers: int | None = None,
                                          for r in ordered]))
     return CampaignResult(table, n_cached, len(todo), time.perf_counter() - t0, engine,
                           sorted(c.index for c in todo), steps)
+
+
+def _stop_pool(ex: ProcessPoolExecutor) -> None:
+    """Stop a pool now: queued cases are cancelled and the running workers killed (their
+    finished cases are already in the cache), instead of ``shutdown(wait=True)`` racing every
+    queued case after a Ctrl-C."""
+    procs = list((getattr(ex, "_processes", None) or {}).values())
+    ex.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        if p.is_alive():
+            p.kill()
+    for p in procs:
+        p.join(timeout=5.0)
+
+
+def _die_with_parent(parent_pid: int) -> None:
+    """Worker initializer: the worker ends when the campaign's process does, however that
+    ends (``kill -9`` included), so that no orphan goes on racing and writing to the cache.
+
+    On Linux the kernel sends the worker SIGKILL when its parent exits (``PR_SET_PDEATHSIG``);
+    elsewhere, or if that call fails, a daemon thread checks the parent's pid once a second."""
+    import signal
+    import sys
+    import threading
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+            libc = ctypes.CDLL(None, use_errno=True)
+            if libc.prctl(1, int(signal.SIGKILL), 0, 0, 0) == 0:     # PR_SET_PDEATHSIG = 1
+                if os.getppid() != parent_pid:                        # it died before the call
+                    os._exit(1)
+                return
+        except (OSError, AttributeError):
+            pass
+
+    def watch():
+        while os.getppid() == parent_pid:
+            time.sleep(1.0)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="die-with-parent", daemon=True).start()
 
 
 #: Thread-count variables of the BLAS libraries numpy and scipy may load.
@@ -456,18 +511,25 @@ def deterministic_columns(df: pd.DataFrame) -> list[str]:
                                           or c.endswith("_ms_max") or c == "wall_s")]
 
 
-def wilson_interval(k, n, z: float = 1.959963984540054):
-    """Wilson score interval of a binomial proportion ``k / n`` (95 % by default).
+def wilson_interval(k, n, confidence_level: float = 0.95):
+    """Wilson score interval of a binomial proportion ``k / n`` (95 % by default), from
+    ``scipy.stats.binomtest(k, n).proportion_ci(method="wilson")``; ``k`` and ``n`` may be
+    arrays of the same shape.
 
-    Returns ``(low, high)``; ``(nan, nan)`` for ``n = 0``.
+    Returns ``(low, high)`` (floats, or arrays shaped like ``k``); ``(nan, nan)`` where
+    ``n = 0``.
     """
-    k = np.asarray(k, dtype=float)
-    n = np.asarray(n, dtype=float)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        p = k / n
-        den = 1 + z ** 2 / n
-        centre = (p + z ** 2 / (2 * n)) / den
-        half = z * np.sqrt(p * (1 - p) / n + z ** 2 / (4 * n ** 2)) / den
-    lo = np.where(n > 0, centre - half, np.nan)
-    hi = np.where(n > 0, centre + half, np.nan)
+    from scipy.stats import binomtest
+    k_arr, n_arr = np.broadcast_arrays(np.asarray(k), np.asarray(n))
+    lo = np.full(k_arr.shape, np.nan)
+    hi = np.full(k_arr.shape, np.nan)
+    for idx in np.ndindex(k_arr.shape):
+        ki, ni = k_arr[idx], n_arr[idx]
+        if float(ki) != int(ki) or float(ni) != int(ni) or not 0 <= int(ki) <= int(ni):
+            raise ValueError(f"wilson_interval needs integers 0 <= k <= n, got k={ki}, n={ni}")
+        if int(ni) > 0:
+            ci = binomtest(int(ki), int(ni)).proportion_ci(confidence_level, method="wilson")
+            lo[idx], hi[idx] = ci.low, ci.high
+    if lo.ndim == 0:
+        return float(lo), float(hi)
     return lo, hi

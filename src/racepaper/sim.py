@@ -496,8 +496,8 @@ def run_closed_loop(sim: Simulator, controller: Controller, x0, opponents: Seque
     lap_start_t, laps_done = 0.0, 0
     bar = None
     if progress:
-        from tqdm import tqdm
-        bar = tqdm(total=n_laps, desc="laps", unit="lap")
+        from .progress import bar as progress_bar
+        bar = progress_bar(n_laps, f"{sim.track.name} laps", "lap")
     wall0 = time.perf_counter()
     n_steps = int(math.ceil(t_max / dt - 1e-9))
     t = 0.0
