@@ -39,3 +39,35 @@ def test_notebook_is_clean(path):
 
     tagged = [i for i, c in code_cells if "parameters" in c.get("metadata", {}).get("tags", [])]
     assert tagged, f"{path.name}: no code cell tagged 'parameters' (needed by papermill -p)"
+
+
+def _source(cell):
+    src = cell.get("source", "")
+    return "".join(src) if isinstance(src, list) else src
+
+
+def test_make_strip_clears_what_the_hand_written_stripper_cleared(tmp_path):
+    """`make strip` runs `jupyter nbconvert --clear-output`: on an executed copy it leaves the
+    committed notebook (sources, metadata, no outputs, no execution counts), as the stripper it
+    replaced did."""
+    import subprocess
+    import sys
+    src = NOTEBOOK_DIR / "05_tables.ipynb"
+    nb = json.loads(src.read_text(encoding="utf-8"))
+    dirty = json.loads(src.read_text(encoding="utf-8"))
+    for i, cell in enumerate(dirty["cells"]):
+        if cell["cell_type"] == "code":
+            cell["execution_count"] = i + 1
+            cell["outputs"] = [{"name": "stdout", "output_type": "stream", "text": ["x\n"]}]
+    path = tmp_path / "dirty.ipynb"
+    path.write_text(json.dumps(dirty), encoding="utf-8")
+    subprocess.run([sys.executable, "-m", "jupyter", "nbconvert", "--clear-output", "--inplace",
+                    "--log-level=WARN", str(path)], check=True)
+    clean = json.loads(path.read_text(encoding="utf-8"))
+    assert [_source(c) for c in clean["cells"]] == [_source(c) for c in nb["cells"]]
+    assert [c["cell_type"] for c in clean["cells"]] == [c["cell_type"] for c in nb["cells"]]
+    for c in clean["cells"]:
+        if c["cell_type"] == "code":
+            assert c["outputs"] == [] and c["execution_count"] is None
+    assert [c.get("metadata", {}).get("tags") for c in clean["cells"]] == \
+        [c.get("metadata", {}).get("tags") for c in nb["cells"]]

@@ -349,8 +349,8 @@ def test_markdown_formatter_escapes_and_aligns():
                        "ok": [True, False]})
     md = T.markdown_table(df, decimals=2)
     lines = md.splitlines()
-    assert lines[0] == "| name |    x |   n | ok  |"
-    assert lines[3] == "| c    |      |  20 | no  |"           # NaN: an empty cell
+    assert lines[0] == "| name   |    x |   n | ok   |"
+    assert lines[3] == "| c      |      |  20 | no   |"         # NaN: an empty cell
     assert r"a\|b" in md and "1.23" in md and "yes" in md and "no" in md
     assert lines[1].split("|")[2].strip().endswith(":")      # numeric column right-aligned
     assert not lines[1].split("|")[1].strip().endswith(":")  # text column left-aligned
@@ -376,20 +376,25 @@ def papermill():
 
 def test_tables_notebook_writes_every_table(papermill, tmp_path):
     out = tmp_path / "tables"
+    timings = tmp_path / "timings"
     _run(papermill, "05_tables", tmp_path, campaign_dir=str(SMOKE), table_dir=str(out),
-         profile="smoke")
-    for stem in ("table2", "table3", "solve_time", "table1", "ablation"):
-        for ext in ("csv", "md", "tex"):
-            f = out / f"{stem}.{ext}"
-            assert f.is_file() and f.stat().st_size > 300, f
+         timing_dir=str(timings), profile="smoke")
+    # the deterministic tables in table_dir, the wall-clock ones (this machine's) apart
+    for folder, stems in ((out, ("table2", "table3", "ablation")),
+                          (timings, ("solve_time", "table1"))):
+        for stem in stems:
+            for ext in ("csv", "md", "tex"):
+                f = folder / f"{stem}.{ext}"
+                assert f.is_file() and f.stat().st_size > 300, f
+    assert not list(out.glob("solve_time.*")) and not list(out.glob("table1.*"))
     t3 = pd.read_csv(out / "table3.csv")
     assert len(t3) == 24 and (t3["cases"] > 0).all()
     assert list(t3["track"].iloc[[0, 12]]) == list(TRACKS)
     assert t3["success_rate"].between(0, 1).all() and t3["bound"].between(0, 1).all()
     t2 = pd.read_csv(out / "table2.csv")
     assert len(t2) == 8 and {"bound_time_mean_s", "bound_time_min_s"} <= set(t2.columns)
-    assert len(pd.read_csv(out / "solve_time.csv")) == 6
-    assert len(pd.read_csv(out / "table1.csv")) == 14
+    assert len(pd.read_csv(timings / "solve_time.csv")) == 6
+    assert len(pd.read_csv(timings / "table1.csv")) == 14
     ab = pd.read_csv(out / "ablation.csv")
     assert {"collision_ego_into_opponent", "collision_side_contact"} <= set(ab.columns)
     # the deterministic tables are exactly what the package writes from the same inputs
@@ -427,3 +432,49 @@ def test_the_makefile_races_every_ablation_variant():
     block = re.search(r"^ABLATIONS := (.*?)(?<!\\)\n", text, re.S | re.M).group(1)
     assert block.replace("\\", " ").split() == [n for n in T.CAMPAIGN_NAMES
                                                  if n.startswith("ablation_")]
+
+
+def _old_markdown_table(df, decimals, caption=None):
+    """The hand-written pipe table that pandas' to_markdown (tabulate) replaced, kept here to
+    compare against."""
+    from racepaper.table_writers import _cell
+
+    def esc(s):
+        return str(s).replace("|", r"\|").replace("\n", " ")
+
+    header = [esc(c) for c in df.columns]
+    body = [[esc(_cell(v, decimals)) for v in row] for row in df.itertuples(index=False)]
+    numeric = [pd.api.types.is_numeric_dtype(df[c]) and not pd.api.types.is_bool_dtype(df[c])
+               for c in df.columns]
+    width = [max([len(h), 3, *(len(r[j]) for r in body)]) for j, h in enumerate(header)]
+
+    def line(cells):
+        return "| " + " | ".join(c.rjust(w) if num else c.ljust(w)
+                                 for c, w, num in zip(cells, width, numeric)) + " |"
+
+    sep = "| " + " | ".join(("-" * (w - 1) + ":") if num else ("-" * w)
+                            for w, num in zip(width, numeric)) + " |"
+    text = "\n".join([line(header), sep, *(line(r) for r in body)]) + "\n"
+    return f"Table: {esc(caption)}\n\n" + text if caption else text
+
+
+def _pipe_cells(md):
+    """(caption, header, alignment per column, rows) of a pipe table."""
+    import re
+    caption = md.split("\n\n")[0] if md.startswith("Table: ") else None
+    rows = [r for r in md.splitlines() if r.startswith("|")]
+    split = [[c.strip() for c in re.split(r"(?<!\\)\|", r)[1:-1]] for r in rows]
+    return caption, split[0], ["right" if c.endswith(":") else "left" for c in split[1]], split[2:]
+
+
+def test_markdown_tables_from_tabulate_read_as_the_hand_written_ones():
+    from racepaper.table_writers import DECIMALS, _rounded, markdown_table
+    frames = [pd.DataFrame({"track": ["a|b", "c\nd", None], "n": [1, 2, 3],
+                            "rate": [0.5, np.nan, -0.00001], "ok": [True, False, True]})]
+    for stem in ("table2", "table3", "ablation"):
+        frames.append(pd.read_csv(ROOT / "tables" / f"{stem}.csv"))
+    for df in frames:
+        df = _rounded(df, DECIMALS)
+        new = markdown_table(df, DECIMALS, "cap | tion")
+        assert new.endswith("\n") and not new.endswith("\n\n")
+        assert _pipe_cells(new) == _pipe_cells(_old_markdown_table(df, DECIMALS, "cap | tion"))

@@ -36,8 +36,21 @@ def _cell(v, decimals: int) -> str:
     return str(v)
 
 
+def _shown(df: pd.DataFrame, decimals: int) -> pd.DataFrame:
+    """The cells as text (:func:`_cell`), the column names as strings."""
+    shown = pd.DataFrame({str(c): [_cell(v, decimals) for v in df[c]] for c in df.columns},
+                         columns=[str(c) for c in df.columns])
+    return shown
+
+
+def _numeric(df: pd.DataFrame) -> list[bool]:
+    return [pd.api.types.is_numeric_dtype(df[c]) and not pd.api.types.is_bool_dtype(df[c])
+            for c in df.columns]
+
+
 def markdown_table(df: pd.DataFrame, decimals: int = DECIMALS, caption: str | None = None) -> str:
-    """A GitHub/pandoc pipe table of ``df`` (no dependency on ``tabulate``).
+    """A GitHub/pandoc pipe table of ``df``, written by :meth:`pandas.DataFrame.to_markdown`
+    (``tabulate``), numeric columns right-aligned.
 
     Parameters
     ----------
@@ -56,20 +69,11 @@ def markdown_table(df: pd.DataFrame, decimals: int = DECIMALS, caption: str | No
     def esc(s):
         return str(s).replace("|", r"\|").replace("\n", " ")
 
-    header = [esc(c) for c in df.columns]
-    body = [[esc(_cell(v, decimals)) for v in row] for row in df.itertuples(index=False)]
-    numeric = [pd.api.types.is_numeric_dtype(df[c]) and not pd.api.types.is_bool_dtype(df[c])
-               for c in df.columns]
-    width = [max([len(h), 3, *(len(r[j]) for r in body)]) for j, h in enumerate(header)]
-
-    def line(cells):
-        return "| " + " | ".join(c.rjust(w) if num else c.ljust(w)
-                                 for c, w, num in zip(cells, width, numeric)) + " |"
-
-    sep = "| " + " | ".join(("-" * (w - 1) + ":") if num else ("-" * w)
-                            for w, num in zip(width, numeric)) + " |"
-    lines = [line(header), sep, *(line(r) for r in body)]
-    text = "\n".join(lines) + "\n"
+    shown = _shown(df, decimals).map(esc)
+    shown.columns = [esc(c) for c in shown.columns]
+    align = ["right" if num else "left" for num in _numeric(df)]
+    text = shown.to_markdown(index=False, tablefmt="pipe", colalign=align, disable_numparse=True)
+    text = text.rstrip("\n") + "\n"
     if caption:
         text = f"Table: {esc(caption)}\n\n" + text
     return text
@@ -85,7 +89,8 @@ def _latex_escape(s: str) -> str:
 
 
 def latex_table(df: pd.DataFrame, caption: str, label: str, decimals: int = DECIMALS) -> str:
-    """A LaTeX ``table`` (booktabs) of ``df`` with ``caption`` and ``label``.
+    """A LaTeX ``table`` (booktabs) of ``df`` with ``caption`` and ``label``, written by
+    :meth:`pandas.DataFrame.to_latex` (its ``Styler``, jinja2).
 
     Parameters
     ----------
@@ -102,34 +107,14 @@ def latex_table(df: pd.DataFrame, caption: str, label: str, decimals: int = DECI
     -------
     str
         The LaTeX text.
-
-    Notes
-    -----
-    Uses :meth:`pandas.DataFrame.to_latex` (which needs jinja2) and falls back to a small
-    formatter of our own when jinja2 is missing; both give the same ``tabular`` body.
     """
-    shown = df.copy()
-    for c in shown.columns:                      # the same cell text as the Markdown table
-        shown[c] = [_cell(v, decimals) for v in shown[c]]
-    shown.columns = [str(c) for c in shown.columns]
-    align = "".join("r" if pd.api.types.is_numeric_dtype(df[c])
-                    and not pd.api.types.is_bool_dtype(df[c]) else "l" for c in df.columns)
-    cap = _latex_escape(caption)
-    try:
-        import jinja2  # noqa: F401  (to_latex's Styler needs it)
-        # cells are strings (already formatted); escape them and the header ourselves
-        esc = shown.map(_latex_escape)
-        esc.columns = [_latex_escape(c) for c in shown.columns]
-        return esc.to_latex(index=False, escape=False, caption=cap, label=label,
-                            column_format=align)
-    except ImportError:
-        lines = [r"\begin{table}", rf"\caption{{{cap}}}", rf"\label{{{label}}}",
-                 rf"\begin{{tabular}}{{{align}}}", r"\toprule",
-                 " & ".join(_latex_escape(c) for c in shown.columns) + r" \\", r"\midrule"]
-        for row in shown.itertuples(index=False):
-            lines.append(" & ".join(_latex_escape(v) for v in row) + r" \\")
-        lines += [r"\bottomrule", r"\end{tabular}", r"\end{table}"]
-        return "\n".join(lines) + "\n"
+    shown = _shown(df, decimals)                 # the same cell text as the Markdown table
+    align = "".join("r" if num else "l" for num in _numeric(df))
+    # cells are strings (already formatted); escape them and the header ourselves
+    esc = shown.map(_latex_escape)
+    esc.columns = [_latex_escape(c) for c in shown.columns]
+    return esc.to_latex(index=False, escape=False, caption=_latex_escape(caption), label=label,
+                        column_format=align)
 
 
 def write_table(df: pd.DataFrame, stem, caption: str, decimals: int = DECIMALS) -> dict[str, Path]:
