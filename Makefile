@@ -11,24 +11,74 @@ MAKEFLAGS += --no-builtin-rules
 PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
-PROFILE ?= full
 BUILD := build
+# Public variables (`make help` lists them with their defaults; a bad value stops make before
+# anything is written).
+PROFILE ?= full
+DATA_PROFILE ?= $(PROFILE)
+SEED ?= 0
+SCHEDULER ?=
 PYTEST_ARGS ?=
+PROFILES := full smoke
+ifeq ($(filter $(PROFILE),$(PROFILES)),)
+$(error PROFILE=$(PROFILE) is not a profile: use one of $(PROFILES))
+endif
+ifeq ($(filter $(DATA_PROFILE),$(PROFILES)),)
+$(error DATA_PROFILE=$(DATA_PROFILE) is not a profile: use one of $(PROFILES))
+endif
+ifneq ($(words $(PROFILE) $(DATA_PROFILE)),2)
+$(error PROFILE and DATA_PROFILE take one word each)
+endif
+ifeq ($(shell [[ '$(SEED)' =~ ^[0-9]+$$ ]] && echo ok),)
+$(error SEED=$(SEED) is not a non-negative integer)
+endif
+# When this make started (the closing summary marks the stages run since).
+RUN_START := $(shell date +%s)
 
 # Written last by the venv recipe: its presence means .venv is complete.
 STAMP := $(VENV)/.installed
+# The project's Jupyter kernel (its app-level warnings silenced: see the recipe).
+KERNEL := $(VENV)/share/jupyter/kernels/racepaper/kernel.json
 # The setuptools pin from environment.txt, installed before the editable install needs it.
 SETUPTOOLS_PIN := $(shell grep -E '^setuptools==' environment.txt 2>/dev/null)
+# papermill quiet (no cell counter, no INFO lines): the stages' own bars and a line per stage
+# say what runs; a failing cell still prints its traceback.
+PAPERMILL := $(VENV)/bin/papermill -k racepaper --cwd notebooks --no-progress-bar --log-level WARNING
+
+# Each profile has its own folders.  The full profile on the full data writes data/, tables/
+# and figures/; any other combination writes under build/<profile>[/data-smoke]/ only, so a
+# smoke run never touches the full profile's files.  Machine-specific timings (solve times,
+# Table I's measured rate) always go to build/: the committed tables hold only what the seeds
+# decide, so a run that changes no result leaves `git status` clean.
+DATA_DIR_full := data
+DATA_DIR_smoke := $(BUILD)/data-smoke
+DATA_DIR := $(DATA_DIR_$(DATA_PROFILE))
+OUT := $(BUILD)/$(PROFILE)$(if $(filter smoke,$(DATA_PROFILE)),/data-smoke)
+ifeq ($(PROFILE)$(DATA_PROFILE),fullfull)
+TABLE_DIR := tables
+FIG_DIR := figures
+else
+TABLE_DIR := $(OUT)/tables
+FIG_DIR := $(OUT)/figures
+endif
+TIMING_DIR := $(OUT)/timings
+NB_DIR := $(OUT)/notebooks
+DATA_NB_DIR := $(BUILD)/data-$(DATA_PROFILE)-notebooks
 
 # Stage 1, `make data`: offline LMPC laps per track, written by notebooks/00_offline_lmpc.ipynb.
 TRACKS := l_shape m_shape goggle ellipse m_shape_icra2022
 N_LMPC_LAPS_full := 15
 N_LMPC_LAPS_smoke := 4
-# The LMPC data's profile; the smoke campaigns of `make test` race on the full data.
-DATA_PROFILE ?= $(PROFILE)
 N_LMPC_LAPS := $(N_LMPC_LAPS_$(DATA_PROFILE))
-SEED ?= 0
-DATA_FILES := $(TRACKS:%=data/%/laps.csv)
+DATA_FILES := $(TRACKS:%=$(DATA_DIR)/%/laps.csv)
+# The suite races on the full data whatever DATA_PROFILE says.
+FULL_DATA_FILES := $(TRACKS:%=$(DATA_DIR_full)/%/laps.csv)
+# The sources each stage's results depend on (racepaper.sources: the import closure of the
+# racing code, of the offline data), so an edit of a figure or a table reruns neither races
+# nor data; every source for the figure notebooks.
+PACKAGE_SOURCES := $(shell find src -name '*.py' 2>/dev/null)
+RACING_SOURCES := $(shell $(PYTHON) src/racepaper/sources.py racing 2>/dev/null || find src -name '*.py')
+DATA_SOURCES := $(shell $(PYTHON) src/racepaper/sources.py data 2>/dev/null || find src -name '*.py')
 
 # Stage 2, `make campaigns`: the Monte Carlo campaigns of Tables II, III and the ablations, one
 # papermill run of notebooks/04_campaign.ipynb each (per-case rows; cached per case, resumable).
@@ -53,64 +103,84 @@ SEED_table3 := 2023
 SEED_ablation := 2023
 # campaign name -> its size/seed class (table2, table3, ablation)
 kind = $(if $(filter ablation_%,$(1)),ablation,$(1))
-CAMPAIGN_DIR := $(BUILD)/$(PROFILE)/campaigns
-CACHE_DIR := $(BUILD)/$(PROFILE)/cache
+CAMPAIGN_DIR := $(OUT)/campaigns
+CACHE_DIR := $(OUT)/cache
 CAMPAIGN_FILES := $(CAMPAIGN_RUNS:%=$(CAMPAIGN_DIR)/%.csv)
-# Optional Dask scheduler for the campaigns (also read from RACEPAPER_DASK_SCHEDULER).
-SCHEDULER ?=
-# Stage 3, `make tables`: full tables into tables/, the smoke profile's into build/smoke/tables.
-TABLE_DIR_full := tables
-TABLE_DIR_smoke := $(BUILD)/smoke/tables
-TABLE_DIR := $(TABLE_DIR_$(PROFILE))
+# Stage 3, `make tables`: the deterministic tables into $(TABLE_DIR), the timings into
+# $(TIMING_DIR).
 TABLE_STAMP := $(TABLE_DIR)/table3.csv
 
-# Notebooks executed by `make figures`; each writes its figures into figures/.
+# Notebooks executed by `make figures`; each writes its figures into $(FIG_DIR).
 FIGURE_NOTEBOOKS := notebooks/01_tracks_and_tracking.ipynb notebooks/02_lmpc.ipynb \
                     notebooks/03_overtaking.ipynb notebooks/06_campaign_figures.ipynb
-EXECUTED_NOTEBOOKS := $(patsubst notebooks/%.ipynb,$(BUILD)/notebooks/%.ipynb,$(FIGURE_NOTEBOOKS))
-PACKAGE_SOURCES := $(shell find src -name '*.py' 2>/dev/null)
-# Holds the PROFILE of the last `make figures`; rewritten only when PROFILE changes.
-PROFILE_FILE := $(BUILD)/.profile
-DATA_PROFILE_FILE := $(BUILD)/.data_profile
+EXECUTED_NOTEBOOKS := $(patsubst notebooks/%.ipynb,$(NB_DIR)/%.ipynb,$(FIGURE_NOTEBOOKS))
+SUMMARY := $(OUT)/summary.txt
 
-.PHONY: help venv test bench data campaigns tables smoke-tables figures strip clean distclean FORCE
+.PHONY: help venv dask-venv test bench data campaigns tables smoke-tables figures lab strip clean distclean
 
 help: ## show this help (default goal)
-	@echo "Usage: make <target> [PROFILE=$(PROFILE)] [PYTEST_ARGS=...]"
+	@echo "Usage: make <target> [VARIABLE=value ...]"
 	@echo
-	@printf '  %-10s %s\n' target description ------ -----------
+	@printf '  %-14s %s\n' target description ------ -----------
 	@grep -hE '^[a-zA-Z_-]+:.*## ' $(MAKEFILE_LIST) \
-		| awk 'BEGIN {FS = ":.*## "} {printf "  %-10s %s\n", $$1, $$2}'
+		| awk 'BEGIN {FS = ":.*## "} {printf "  %-14s %s\n", $$1, $$2}'
+	@echo
+	@printf '  %-14s %-10s %s\n' variable default meaning -------- ------- -------
+	@printf '  %-14s %-10s %s\n' PROFILE full "full: the paper's experiment (100 cases per cell); smoke: a few (CI)" \
+		DATA_PROFILE '$$(PROFILE)' "LMPC data: full (15 LMPC laps, data/) or smoke (4, build/data-smoke/)" \
+		SEED 0 "seed of the offline LMPC laps (the campaigns keep 2022 / 2023)" \
+		SCHEDULER '(none)' "Dask scheduler address for the campaigns (installs the dask extra)" \
+		PYTEST_ARGS '(none)' "extra pytest flags for make test, e.g. \"-m 'not slow'\"" \
+		PYTHON python3 "the interpreter that creates .venv" \
+		LAB_ARGS '(none)' "extra jupyter lab flags for make lab, e.g. --no-browser --port=8890"
+	@echo
+	@echo "  outputs of PROFILE=$(PROFILE) DATA_PROFILE=$(DATA_PROFILE): data $(DATA_DIR)/, tables $(TABLE_DIR)/, figures $(FIG_DIR)/, the rest $(OUT)/"
 
-venv: $(STAMP) ## create/refresh .venv (from environment.txt, editable install, Jupyter kernel)
+venv: $(STAMP) $(KERNEL) ## create/refresh .venv (from environment.txt, editable install, Jupyter kernel)
 
 $(STAMP): environment.txt pyproject.toml
 	@if [ ! -x $(PY) ]; then echo "creating $(VENV) with $(PYTHON)"; $(PYTHON) -m venv $(VENV); fi
 	$(PY) -m pip install --upgrade pip $(SETUPTOOLS_PIN)
 	$(PY) -m pip install -r environment.txt
 	$(PY) -m pip install --no-deps --no-build-isolation -e .
-	$(PY) -m ipykernel install --sys-prefix --name racepaper --display-name "racepaper (.venv)"
 	touch $@
+
+# The kernel papermill runs: the venv's python, its app-level log at ERROR (it otherwise warns
+# once per notebook that the local kernel talks over TCP without encryption).
+$(KERNEL): $(STAMP)
+	$(PY) -m ipykernel install --sys-prefix --name racepaper --display-name "racepaper (.venv)"
+	$(PY) -c "import json, sys; p = sys.argv[1]; k = json.load(open(p)); \
+		a = '--IPKernelApp.log_level=ERROR'; k['argv'] += [] if a in k['argv'] else [a]; \
+		json.dump(k, open(p, 'w'), indent=1)" $@
+
+# The Dask extra (campaigns on a cluster, its dashboard): installed only when asked for.
+DASK_STAMP := $(VENV)/.dask-installed
+$(DASK_STAMP): $(STAMP) environment-dask.txt
+	$(PY) -m pip install -r environment-dask.txt
+	touch $@
+dask-venv: $(DASK_STAMP) ## install the optional Dask extra (dask, distributed, bokeh) into .venv
+CAMPAIGN_DEPS := $(STAMP) $(if $(SCHEDULER)$(RACEPAPER_DASK_SCHEDULER),$(DASK_STAMP))
 
 # The overtaking tests race on the stored l_shape laps, the LMPC tests check every track's
 # stored laps against its limit, and the suite checks the smoke tables (every cell, rates in
 # [0, 1], zero collisions, same seed -> same bytes): all are made first.
-test: $(STAMP) $(DATA_FILES) smoke-tables ## run the test suite (extra pytest flags: PYTEST_ARGS=...)
+test: $(STAMP) $(FULL_DATA_FILES) smoke-tables | $(KERNEL) ## run the test suite (extra pytest flags: PYTEST_ARGS=...)
 	$(VENV)/bin/pytest -q $(PYTEST_ARGS)
 
-bench: $(STAMP) data/l_shape/laps.csv ## print benchmark medians (+ the safety set) into build/bench.json
+bench: $(STAMP) $(DATA_DIR_full)/l_shape/laps.csv ## print benchmark medians (+ the safety set) into build/bench.json
 	@mkdir -p $(BUILD)
 	$(PY) -m racepaper.bench --profile $(PROFILE) --out $(BUILD)/bench.json
 
-data: $(DATA_FILES) ## offline LMPC laps + minimum-lap-time limit per track into data/
+data: $(DATA_FILES) ## offline LMPC laps + minimum-lap-time limit per track into data/ (DATA_PROFILE=smoke: build/data-smoke/)
 
-# One papermill run per track; each writes only data/<track>/ (and its executed copy): -j2 safe.
-data/%/laps.csv: notebooks/00_offline_lmpc.ipynb $(STAMP) $(PACKAGE_SOURCES) $(DATA_PROFILE_FILE)
-	@if [ -z "$(N_LMPC_LAPS)" ]; then echo "unknown PROFILE=$(DATA_PROFILE) (use full or smoke)"; exit 2; fi
-	@mkdir -p $(BUILD)/notebooks data/$*
-	$(VENV)/bin/papermill -k racepaper --cwd notebooks --execution-timeout 1800 \
+# One papermill run per track; each writes only $(DATA_DIR)/<track>/ (and its executed copy):
+# -j2 safe.
+$(DATA_DIR)/%/laps.csv: notebooks/00_offline_lmpc.ipynb $(STAMP) $(DATA_SOURCES) | $(KERNEL)
+	@mkdir -p $(DATA_NB_DIR) $(@D)
+	@echo "data      $*: $(N_LMPC_LAPS) LMPC laps -> $(@D)/"
+	@$(PAPERMILL) --execution-timeout 1800 \
 		-p track_name $* -p n_lmpc_laps $(N_LMPC_LAPS) -p seed $(SEED) -p profile $(DATA_PROFILE) \
-		$< $(BUILD)/notebooks/00_offline_lmpc_$*.ipynb
+		-p data_dir ../$(DATA_DIR) $< $(DATA_NB_DIR)/00_offline_lmpc_$*.ipynb
 
 campaigns: $(CAMPAIGN_FILES) ## race the Monte Carlo campaigns (PROFILE=full: 100 per cell; SCHEDULER=dask address)
 
@@ -118,58 +188,67 @@ campaigns: $(CAMPAIGN_FILES) ## race the Monte Carlo campaigns (PROFILE=full: 10
 # copy: -j2 safe.  $* is "<track>/<campaign>".
 run_track = $(patsubst %/,%,$(dir $(1)))
 run_name = $(notdir $(1))
-$(CAMPAIGN_DIR)/%.csv: notebooks/04_campaign.ipynb $(STAMP) $(PACKAGE_SOURCES) $(DATA_FILES)
-	@if [ -z "$(PER_CELL_$(call kind,$(call run_name,$*))_$(PROFILE))" ]; then echo "unknown PROFILE=$(PROFILE) (use full or smoke)"; exit 2; fi
-	@mkdir -p $(BUILD)/$(PROFILE)/notebooks $(CAMPAIGN_DIR)/$(call run_track,$*)
-	$(VENV)/bin/papermill -k racepaper --cwd notebooks --execution-timeout 7200 \
+$(CAMPAIGN_DIR)/%.csv: notebooks/04_campaign.ipynb $(CAMPAIGN_DEPS) $(RACING_SOURCES) $(DATA_FILES) | $(KERNEL)
+	@mkdir -p $(NB_DIR) $(CAMPAIGN_DIR)/$(call run_track,$*)
+	@echo "campaign  $*: $(PER_CELL_$(call kind,$(call run_name,$*))_$(PROFILE)) per cell -> $@"
+	@$(PAPERMILL) --execution-timeout 7200 \
 		-p campaign $(call run_name,$*) -p track_name $(call run_track,$*) \
 		-p per_cell $(PER_CELL_$(call kind,$(call run_name,$*))_$(PROFILE)) \
 		-p seed $(SEED_$(call kind,$(call run_name,$*))) -p profile $(PROFILE) \
-		-p out_dir ../$(CAMPAIGN_DIR)/$(call run_track,$*) \
+		-p data_dir ../$(DATA_DIR) -p out_dir ../$(CAMPAIGN_DIR)/$(call run_track,$*) \
 		-p cache_dir ../$(CACHE_DIR)/$(call run_track,$*) -p scheduler "$(SCHEDULER)" \
-		$< $(BUILD)/$(PROFILE)/notebooks/04_campaign_$(subst /,_,$*).ipynb
+		$< $(NB_DIR)/04_campaign_$(subst /,_,$*).ipynb
 
 tables: $(TABLE_STAMP) ## write Tables I-III, solve times, ablation (csv, md, tex) from the campaigns
 
-$(TABLE_STAMP): notebooks/05_tables.ipynb $(CAMPAIGN_FILES)
-	@mkdir -p $(BUILD)/$(PROFILE)/notebooks $(TABLE_DIR)
-	$(VENV)/bin/papermill -k racepaper --cwd notebooks --execution-timeout 1800 \
-		-p campaign_dir ../$(CAMPAIGN_DIR) -p table_dir ../$(TABLE_DIR) -p profile $(PROFILE) \
-		$< $(BUILD)/$(PROFILE)/notebooks/05_tables.ipynb
+$(TABLE_STAMP): notebooks/05_tables.ipynb $(STAMP) $(PACKAGE_SOURCES) $(CAMPAIGN_FILES) | $(KERNEL)
+	@mkdir -p $(NB_DIR) $(TABLE_DIR) $(TIMING_DIR)
+	@echo "tables    -> $(TABLE_DIR)/, timings -> $(TIMING_DIR)/"
+	@$(PAPERMILL) --execution-timeout 1800 \
+		-p campaign_dir ../$(CAMPAIGN_DIR) -p table_dir ../$(TABLE_DIR) \
+		-p timing_dir ../$(TIMING_DIR) -p profile $(PROFILE) \
+		$< $(NB_DIR)/05_tables.ipynb
 
-smoke-tables: ## the smoke profile's campaigns and tables (what CI checks), into build/smoke/
-	$(MAKE) --no-print-directory tables PROFILE=smoke DATA_PROFILE=$(DATA_PROFILE)
+smoke-tables: ## the smoke profile's campaigns and tables on the full data (what CI checks), into build/smoke/
+	$(MAKE) --no-print-directory tables PROFILE=smoke DATA_PROFILE=full
 
-figures: $(EXECUTED_NOTEBOOKS) $(TABLE_STAMP) ## regenerate every figure with papermill (PROFILE=full|smoke): data -> campaigns -> tables -> figures
+figures: $(SUMMARY) ## regenerate every figure with papermill (PROFILE=full|smoke): data -> campaigns -> tables -> figures
+
+# The closing summary: every stage with its wall time (those run by this make marked), the
+# campaigns' cases raced and read from the cache, where everything was written.
+$(SUMMARY): $(EXECUTED_NOTEBOOKS) $(TABLE_STAMP) src/racepaper/run_summary.py
+	@$(PY) -m racepaper.run_summary --since $(RUN_START) --out $@ \
+		--notebooks $(DATA_NB_DIR) $(NB_DIR) --campaigns $(CAMPAIGN_DIR) \
+		--written $(DATA_DIR) $(TABLE_DIR) $(TIMING_DIR) $(FIG_DIR)
+
+# The figure notebooks that read the LMPC data get its folder.
+nb_data = $(if $(filter 02_% 03_%,$(1)),-p data_dir ../$(DATA_DIR))
 
 # One recipe per notebook, each writing only its own executed copy (and its own figures): -j2 safe.
-# A failed run is kept as build/notebooks/X.failed.ipynb for inspection, never as the target.
-$(BUILD)/notebooks/%.ipynb: notebooks/%.ipynb $(STAMP) $(PACKAGE_SOURCES) $(PROFILE_FILE) $(DATA_FILES)
-	@mkdir -p $(BUILD)/notebooks figures
-	$(VENV)/bin/papermill -k racepaper --cwd notebooks --execution-timeout 1800 \
-		-p profile $(PROFILE) $< $@ \
+# A failed run is kept as <notebooks>/X.failed.ipynb for inspection, never as the target.
+$(NB_DIR)/%.ipynb: notebooks/%.ipynb $(STAMP) $(PACKAGE_SOURCES) $(DATA_FILES) | $(KERNEL)
+	@mkdir -p $(NB_DIR) $(FIG_DIR)
+	@echo "figures   $*.ipynb -> $(FIG_DIR)/"
+	@$(PAPERMILL) --execution-timeout 1800 \
+		-p profile $(PROFILE) $(call nb_data,$*) -p fig_dir ../$(FIG_DIR) $< $@ \
 		|| { status=$$?; [ -f $@ ] && mv -f $@ $(basename $@).failed.ipynb; exit $$status; }
 
-# The campaign figures read the profile's campaigns.
-$(BUILD)/notebooks/06_campaign_figures.ipynb: notebooks/06_campaign_figures.ipynb $(STAMP) $(CAMPAIGN_FILES) $(PROFILE_FILE)
-	@mkdir -p $(BUILD)/notebooks figures
-	$(VENV)/bin/papermill -k racepaper --cwd notebooks --execution-timeout 1800 \
-		-p profile $(PROFILE) -p campaign_dir ../$(CAMPAIGN_DIR) $< $@ \
+# The campaign figures read the profile's campaigns (and no LMPC data).
+$(NB_DIR)/06_campaign_figures.ipynb: notebooks/06_campaign_figures.ipynb $(STAMP) $(PACKAGE_SOURCES) $(CAMPAIGN_FILES) | $(KERNEL)
+	@mkdir -p $(NB_DIR) $(FIG_DIR)
+	@echo "figures   06_campaign_figures.ipynb -> $(FIG_DIR)/"
+	@$(PAPERMILL) --execution-timeout 1800 \
+		-p profile $(PROFILE) -p campaign_dir ../$(CAMPAIGN_DIR) -p fig_dir ../$(FIG_DIR) $< $@ \
 		|| { status=$$?; [ -f $@ ] && mv -f $@ $(basename $@).failed.ipynb; exit $$status; }
 
-$(PROFILE_FILE): FORCE
-	@mkdir -p $(@D)
-	@if [ "$$(cat $@ 2>/dev/null)" != "$(PROFILE)" ]; then echo "$(PROFILE)" > $@; fi
+LAB_ARGS ?=
+lab: $(STAMP) $(KERNEL) ## open JupyterLab on the project's kernel (headless: make lab LAB_ARGS=--no-browser)
+	$(VENV)/bin/jupyter lab --notebook-dir=. $(LAB_ARGS)
 
-$(DATA_PROFILE_FILE): FORCE
-	@mkdir -p $(@D)
-	@if [ "$$(cat $@ 2>/dev/null)" != "$(DATA_PROFILE)" ]; then echo "$(DATA_PROFILE)" > $@; fi
-
-FORCE:
-
-strip: ## strip outputs from committed notebooks
+strip: $(STAMP) ## strip outputs and execution counts from the committed notebooks (nbconvert --clear-output)
 	@nbs="$(wildcard notebooks/*.ipynb)"; \
-	if [ -z "$$nbs" ]; then echo "no notebooks in notebooks/"; else $(PYTHON) tools/strip_notebooks.py $$nbs; fi
+	if [ -z "$$nbs" ]; then echo "no notebooks in notebooks/"; \
+	else $(VENV)/bin/jupyter nbconvert --clear-output --inplace --log-level=WARN $$nbs; fi
 
 clean: ## remove build outputs, keep .venv
 	rm -rf $(BUILD) .pytest_cache src/*.egg-info
