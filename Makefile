@@ -19,7 +19,13 @@ DATA_PROFILE ?= $(PROFILE)
 SEED ?= 0
 SCHEDULER ?=
 PYTEST_ARGS ?=
-PROFILES := full smoke
+# Tracks, profiles and campaigns come from the registry (src/racepaper/registry.py, standard
+# library only, so it is read before .venv exists): one make word per assignment.
+REGISTRY_VARS := $(shell $(PYTHON) src/racepaper/registry.py make)
+ifeq ($(REGISTRY_VARS),)
+$(error could not read src/racepaper/registry.py with $(PYTHON) (>= 3.11 needed))
+endif
+$(foreach v,$(REGISTRY_VARS),$(eval $(v)))
 ifeq ($(filter $(PROFILE),$(PROFILES)),)
 $(error PROFILE=$(PROFILE) is not a profile: use one of $(PROFILES))
 endif
@@ -43,6 +49,11 @@ KERNEL := $(VENV)/share/jupyter/kernels/racepaper/kernel.json
 SETUPTOOLS_PIN := $(shell grep -E '^setuptools==' environment.txt 2>/dev/null)
 # papermill quiet (no cell counter, no INFO lines): the stages' own bars and a line per stage
 # say what runs; a failing cell still prints its traceback.
+# A make word list as a YAML list, for papermill's -y: "a b" -> [a, b]
+comma := ,
+empty :=
+space := $(empty) $(empty)
+yaml_list = [$(subst $(space),$(comma)$(space),$(strip $(1)))]
 PAPERMILL := $(VENV)/bin/papermill -k racepaper --cwd notebooks --no-progress-bar --log-level WARNING
 
 # Each profile has its own folders.  The full profile on the full data writes data/, tables/
@@ -65,10 +76,8 @@ TIMING_DIR := $(OUT)/timings
 NB_DIR := $(OUT)/notebooks
 DATA_NB_DIR := $(BUILD)/data-$(DATA_PROFILE)-notebooks
 
-# Stage 1, `make data`: offline LMPC laps per track, written by notebooks/00_offline_lmpc.ipynb.
-TRACKS := l_shape m_shape goggle ellipse m_shape_icra2022
-N_LMPC_LAPS_full := 15
-N_LMPC_LAPS_smoke := 4
+# Stage 1, `make data`: offline LMPC laps per track (the registry's TRACKS, N_LMPC_LAPS_<profile>),
+# written by notebooks/00_offline_lmpc.ipynb.
 N_LMPC_LAPS := $(N_LMPC_LAPS_$(DATA_PROFILE))
 DATA_FILES := $(TRACKS:%=$(DATA_DIR)/%/laps.csv)
 # The suite races on the full data whatever DATA_PROFILE says.
@@ -81,28 +90,11 @@ RACING_SOURCES := $(shell $(PYTHON) src/racepaper/sources.py racing 2>/dev/null 
 DATA_SOURCES := $(shell $(PYTHON) src/racepaper/sources.py data 2>/dev/null || find src -name '*.py')
 
 # Stage 2, `make campaigns`: the Monte Carlo campaigns of Tables II, III and the ablations, one
-# papermill run of notebooks/04_campaign.ipynb each (per-case rows; cached per case, resumable).
-# Tables II and III run on both configurations: the paper's track (m_shape as it was when the
-# paper was written, racepaper.track.PAPER_TRACK) and l_shape; the ablations on the paper's.
-PAPER_TRACK := m_shape_icra2022
-TABLE_TRACKS := m_shape_icra2022 l_shape
-ABLATIONS := ablation_mpc_cbf_only ablation_single_region ablation_no_switch_penalty \
-             ablation_paper_range ablation_paper_barrier ablation_plan_linearization \
-             ablation_centre_bound ablation_no_follow_margin ablation_width_corridor \
-             ablation_no_separation_heading ablation_frenet_ds ablation_paper
-# <track>/<campaign>: one per-case CSV each
-CAMPAIGN_RUNS := $(foreach t,$(TABLE_TRACKS),$(t)/table2 $(t)/table3) $(ABLATIONS:%=$(PAPER_TRACK)/%)
-PER_CELL_table2_full := 100
-PER_CELL_table2_smoke := 2
-PER_CELL_table3_full := 100
-PER_CELL_table3_smoke := 2
-PER_CELL_ablation_full := 25
-PER_CELL_ablation_smoke := 1
-SEED_table2 := 2022
-SEED_table3 := 2023
-SEED_ablation := 2023
-# campaign name -> its size/seed class (table2, table3, ablation)
-kind = $(if $(filter ablation_%,$(1)),ablation,$(1))
+# papermill run of notebooks/04_campaign.ipynb per <track>/<campaign> of the registry's
+# CAMPAIGN_RUNS, PER_CELL_<campaign>_<profile> cases per cell, seed SEED_<campaign> (per-case
+# rows; cached per case, resumable).  Tables II and III run on the registry's TABLE_TRACKS (the
+# paper's track, m_shape as it was when the paper was written, and l_shape); the ablations on
+# the paper's.
 CAMPAIGN_DIR := $(OUT)/campaigns
 CACHE_DIR := $(OUT)/cache
 CAMPAIGN_FILES := $(CAMPAIGN_RUNS:%=$(CAMPAIGN_DIR)/%.csv)
@@ -190,11 +182,11 @@ run_track = $(patsubst %/,%,$(dir $(1)))
 run_name = $(notdir $(1))
 $(CAMPAIGN_DIR)/%.csv: notebooks/04_campaign.ipynb $(CAMPAIGN_DEPS) $(RACING_SOURCES) $(DATA_FILES) | $(KERNEL)
 	@mkdir -p $(NB_DIR) $(CAMPAIGN_DIR)/$(call run_track,$*)
-	@echo "campaign  $*: $(PER_CELL_$(call kind,$(call run_name,$*))_$(PROFILE)) per cell -> $@"
+	@echo "campaign  $*: $(PER_CELL_$(call run_name,$*)_$(PROFILE)) per cell -> $@"
 	@$(PAPERMILL) --execution-timeout 7200 \
 		-p campaign $(call run_name,$*) -p track_name $(call run_track,$*) \
-		-p per_cell $(PER_CELL_$(call kind,$(call run_name,$*))_$(PROFILE)) \
-		-p seed $(SEED_$(call kind,$(call run_name,$*))) -p profile $(PROFILE) \
+		-p per_cell $(PER_CELL_$(call run_name,$*)_$(PROFILE)) \
+		-p seed $(SEED_$(call run_name,$*)) -p profile $(PROFILE) \
 		-p data_dir ../$(DATA_DIR) -p out_dir ../$(CAMPAIGN_DIR)/$(call run_track,$*) \
 		-p cache_dir ../$(CACHE_DIR)/$(call run_track,$*) -p scheduler "$(SCHEDULER)" \
 		$< $(NB_DIR)/04_campaign_$(subst /,_,$*).ipynb
@@ -206,7 +198,7 @@ $(TABLE_STAMP): notebooks/05_tables.ipynb $(STAMP) $(PACKAGE_SOURCES) $(CAMPAIGN
 	@echo "tables    -> $(TABLE_DIR)/, timings -> $(TIMING_DIR)/"
 	@$(PAPERMILL) --execution-timeout 1800 \
 		-p campaign_dir ../$(CAMPAIGN_DIR) -p table_dir ../$(TABLE_DIR) \
-		-p timing_dir ../$(TIMING_DIR) -p profile $(PROFILE) \
+		-p timing_dir ../$(TIMING_DIR) -p profile $(PROFILE) -y "tracks: $(call yaml_list,$(TABLE_TRACKS))" \
 		$< $(NB_DIR)/05_tables.ipynb
 
 smoke-tables: ## the smoke profile's campaigns and tables on the full data (what CI checks), into build/smoke/
@@ -221,8 +213,8 @@ $(SUMMARY): $(EXECUTED_NOTEBOOKS) $(TABLE_STAMP) src/racepaper/run_summary.py
 		--notebooks $(DATA_NB_DIR) $(NB_DIR) --campaigns $(CAMPAIGN_DIR) \
 		--written $(DATA_DIR) $(TABLE_DIR) $(TIMING_DIR) $(FIG_DIR)
 
-# The figure notebooks that read the LMPC data get its folder.
-nb_data = $(if $(filter 02_% 03_%,$(1)),-p data_dir ../$(DATA_DIR))
+# The figure notebooks that read the LMPC data get its folder; 02 draws every track's laps.
+nb_data = $(if $(filter 02_% 03_%,$(1)),-p data_dir ../$(DATA_DIR)) $(if $(filter 02_%,$(1)),-y "tracks: $(call yaml_list,$(TRACKS))")
 
 # One recipe per notebook, each writing only its own executed copy (and its own figures): -j2 safe.
 # A failed run is kept as <notebooks>/X.failed.ipynb for inspection, never as the target.
@@ -238,7 +230,8 @@ $(NB_DIR)/06_campaign_figures.ipynb: notebooks/06_campaign_figures.ipynb $(STAMP
 	@mkdir -p $(NB_DIR) $(FIG_DIR)
 	@echo "figures   06_campaign_figures.ipynb -> $(FIG_DIR)/"
 	@$(PAPERMILL) --execution-timeout 1800 \
-		-p profile $(PROFILE) -p campaign_dir ../$(CAMPAIGN_DIR) -p fig_dir ../$(FIG_DIR) $< $@ \
+		-p profile $(PROFILE) -p campaign_dir ../$(CAMPAIGN_DIR) -p fig_dir ../$(FIG_DIR) \
+		-y "tracks: $(call yaml_list,$(TABLE_TRACKS))" $< $@ \
 		|| { status=$$?; [ -f $@ ] && mv -f $@ $(basename $@).failed.ipynb; exit $$status; }
 
 LAB_ARGS ?=

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from racepaper.campaign import code_fingerprint
-from racepaper.sources import DATA, PACKAGE_DIR, RACING, closure
+from racepaper.sources import DATA, NOT_RACING, PACKAGE_DIR, RACING, closure
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -54,7 +54,8 @@ def test_closure_follows_function_level_and_absolute_imports(tmp_path):
 def test_the_cli_prints_the_closure_without_the_venv():
     out = subprocess.run([sys.executable, "-I", "src/racepaper/sources.py", "racing"], cwd=ROOT,
                          check=True, capture_output=True, text=True).stdout.split()
-    assert out == [str(f.relative_to(ROOT)) for f in closure(RACING)]
+    assert out == [str(f.relative_to(ROOT)) for f in closure(RACING, exclude=NOT_RACING)]
+    assert "src/racepaper/registry.py" not in out      # which cases exist decides no race
     bad = subprocess.run([sys.executable, "-I", "src/racepaper/sources.py", "figures"], cwd=ROOT,
                          capture_output=True, text=True)
     assert bad.returncode == 2 and "usage" in bad.stderr

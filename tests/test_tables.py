@@ -423,17 +423,6 @@ def test_campaign_figures_notebook_writes_its_figures(papermill, tmp_path):
             assert (tmp_path / f"{stem}.{ext}").stat().st_size > 5000
 
 
-def test_the_makefile_races_every_ablation_variant():
-    """The Makefile's ABLATIONS are the ablation campaigns of ``tables.CAMPAIGN_NAMES`` (which
-    come from ``strategy.VARIANTS``), in the same order: adding a variant there and not here
-    fails."""
-    import re
-    text = (Path(__file__).resolve().parent.parent / "Makefile").read_text()
-    block = re.search(r"^ABLATIONS := (.*?)(?<!\\)\n", text, re.S | re.M).group(1)
-    assert block.replace("\\", " ").split() == [n for n in T.CAMPAIGN_NAMES
-                                                 if n.startswith("ablation_")]
-
-
 def _old_markdown_table(df, decimals, caption=None):
     """The hand-written pipe table that pandas' to_markdown (tabulate) replaced, kept here to
     compare against."""

@@ -202,21 +202,26 @@ def table3_cases(n_per_cell: int = 100, seed: int = 2023, counts=(1, 2, 3), bins
                   _check_track(track), data_dir)
 
 
-def campaign_cases(name: str, per_cell: int, seed: int, track: str = PAPER_TRACK, *,
-                   data_dir, bins=SPEED_BINS) -> list[Case]:
-    """The cases of a named campaign: ``table2``, ``table3`` or ``ablation_<variant>``.
+def campaign_cases(name: str, per_cell: int, seed: int | None = None,
+                   track: str = PAPER_TRACK, *, data_dir, bins=SPEED_BINS,
+                   campaigns=None) -> list[Case]:
+    """The cases of a campaign of the registry (:data:`racepaper.registry.CAMPAIGNS`, or
+    ``campaigns``): its kind's cases (:func:`table2_cases` or :func:`table3_cases`) with its
+    strategy variant, ``per_cell`` per cell, on ``track`` (one of the campaign's tracks).
 
-    An ablation runs the Table III scenarios (same seed, hence the same opponents) with
-    another strategy variant.
+    ``seed`` defaults to the campaign's.  An ablation races the Table III scenarios (same seed,
+    hence the same opponents) with another strategy variant.
     """
-    if name == "table2":
-        return table2_cases(per_cell, seed, bins=bins, track=track, data_dir=data_dir)
-    if name == "table3":
-        return table3_cases(per_cell, seed, bins=bins, track=track, data_dir=data_dir)
-    if name.startswith("ablation_"):
-        return table3_cases(per_cell, seed, bins=bins, track=track, data_dir=data_dir,
-                            variant=name[len("ablation_"):])
-    raise ValueError(f"unknown campaign {name!r}: use table2, table3 or ablation_<variant>")
+    from .registry import campaign
+    spec = campaign(name, campaigns)
+    _check_track(track)
+    if track not in spec.tracks:
+        raise ValueError(f"campaign {name!r} runs on {', '.join(spec.tracks)}, not on {track!r}")
+    seed = spec.seed if seed is None else seed
+    make = {"table2": table2_cases, "table3": table3_cases}.get(spec.kind)
+    if make is None:
+        raise ValueError(f"campaign {name!r}: unknown kind {spec.kind!r} (table2 or table3)")
+    return make(per_cell, seed, bins=bins, track=track, data_dir=data_dir, variant=spec.variant)
 
 
 def code_fingerprint(data_dir, track: str, package_dir=None) -> str:
@@ -225,10 +230,10 @@ def code_fingerprint(data_dir, track: str, package_dir=None) -> str:
     figures, tables, benchmark or notebooks, whose edits keep every cached case) and the LMPC
     data the races use.  ``package_dir``: the package folder to hash (default: this one)."""
     from . import params as P
-    from .sources import PACKAGE_DIR, RACING, closure
+    from .sources import NOT_RACING, PACKAGE_DIR, RACING, closure
     pkg = Path(package_dir).resolve() if package_dir is not None else PACKAGE_DIR
     parts = [repr(cls()) for cls in (P.Config, P.LMPCParams, P.PlannerParams, P.MPCCBFParams)]
-    for f in closure(RACING, pkg):
+    for f in closure(RACING, pkg, exclude=NOT_RACING):
         digest = hashlib.sha256(f.read_bytes()).hexdigest()
         parts.append(f"{f.relative_to(pkg).as_posix()}:{digest}")
     folder = Path(data_dir) / track

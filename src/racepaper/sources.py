@@ -22,7 +22,7 @@ import ast
 import sys
 from pathlib import Path
 
-__all__ = ["PACKAGE_DIR", "RACING", "DATA", "closure", "module_file"]
+__all__ = ["PACKAGE_DIR", "RACING", "DATA", "NOT_RACING", "closure", "module_file"]
 
 #: The package's folder (``src/racepaper``).
 PACKAGE_DIR = Path(__file__).resolve().parent
@@ -30,6 +30,9 @@ PACKAGE_DIR = Path(__file__).resolve().parent
 RACING: tuple[str, ...] = ("campaign",)
 #: Entry modules of ``make data`` (the offline LMPC laps and the minimum-lap-time limit).
 DATA: tuple[str, ...] = ("offline", "ocp")
+#: Modules a case's code imports that decide no result: the registry only says which cases
+#: exist, and every case carries its own seed, index, variant and track into its cache key.
+NOT_RACING: tuple[str, ...] = ("registry",)
 
 
 def module_file(name: str, package_dir: Path = PACKAGE_DIR) -> Path | None:
@@ -75,17 +78,18 @@ def _imports(path: Path, name: str, package_dir: Path, top: str) -> set[str]:
     return out
 
 
-def closure(entries, package_dir: Path | str = PACKAGE_DIR) -> list[Path]:
+def closure(entries, package_dir: Path | str = PACKAGE_DIR, exclude=()) -> list[Path]:
     """Every package file that the modules ``entries`` (dotted, package-relative) import,
     directly or not, themselves and the ``__init__.py`` of every package on the way included;
-    sorted.  An entry that does not exist is a ``ValueError``."""
+    sorted.  Modules in ``exclude`` are neither listed nor followed.  An entry that does not
+    exist is a ``ValueError``."""
     package_dir = Path(package_dir).resolve()
     top = package_dir.name
     todo = list(entries)
     for e in todo:
         if module_file(e, package_dir) is None:
             raise ValueError(f"no module {top}.{e} in {package_dir}")
-    seen: set[str] = set()
+    seen: set[str] = set(exclude)
     files: set[Path] = set()
     while todo:
         name = todo.pop()
@@ -106,12 +110,13 @@ def closure(entries, package_dir: Path | str = PACKAGE_DIR) -> list[Path]:
 
 
 def main(argv: list[str]) -> int:
-    sets = {"racing": RACING, "data": DATA}
+    sets = {"racing": (RACING, NOT_RACING), "data": (DATA, NOT_RACING)}
     if len(argv) != 1 or argv[0] not in sets:
         print(f"usage: python3 {Path(__file__).name} {{{'|'.join(sets)}}}", file=sys.stderr)
         return 2
     cwd = Path.cwd().resolve()
-    for f in closure(sets[argv[0]]):
+    entries, exclude = sets[argv[0]]
+    for f in closure(entries, exclude=exclude):
         try:
             print(f.relative_to(cwd))
         except ValueError:

@@ -51,7 +51,7 @@ from .campaign_rows import (_BASE_COLS, _bin_index, _count, _flag, _numeric, _ou
                             _per_track, _rate, _require, _wilson, bin_label)
 from .paper import PAPER_CASES, PAPER_SOLVE_MS, PAPER_TABLE1, PAPER_TABLE2, PAPER_TABLE3
 from .sim import COLLISION_CAUSES
-from .strategy import VARIANTS
+from . import registry
 from .table_writers import DECIMALS, latex_table, markdown_table, write_table
 from .track import PAPER_TRACK
 
@@ -62,12 +62,12 @@ __all__ = [
     "markdown_table", "latex_table", "write_table", "bin_label",
 ]
 
-#: The ablation variants, in table order (``full`` is the Table III campaign): those of
-#: :data:`racepaper.strategy.VARIANTS`, declared there once.
-ABLATION_VARIANTS = tuple(VARIANTS)
-#: The campaign CSVs the tables read (``make campaigns``).
-CAMPAIGN_NAMES = ("table2", "table3") + tuple(f"ablation_{v}" for v in ABLATION_VARIANTS
-                                              if v != "full")
+#: The ablation variants, in table order (``full`` is the Table III campaign), from the
+#: registry (:data:`racepaper.registry.ABLATION_VARIANTS`).
+ABLATION_VARIANTS = ("full",) + registry.ABLATION_VARIANTS
+#: The campaign CSVs the tables read on the paper's track (``make campaigns``), from the
+#: registry (:func:`racepaper.registry.campaign_names`).
+CAMPAIGN_NAMES = registry.campaign_names(PAPER_TRACK)
 
 DEFINITIONS = (
     "Every gap between two cars is taken on the circle of the lap (an opponent drawn more than "
