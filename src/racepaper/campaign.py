@@ -232,7 +232,8 @@ def code_fingerprint(data_dir, track: str, package_dir=None) -> str:
     from . import params as P
     from .sources import NOT_RACING, PACKAGE_DIR, RACING, closure
     pkg = Path(package_dir).resolve() if package_dir is not None else PACKAGE_DIR
-    parts = [repr(cls()) for cls in (P.Config, P.LMPCParams, P.PlannerParams, P.MPCCBFParams)]
+    parts = [repr(cls()) for cls in (P.Config, P.LMPCParams, P.PlannerParams, P.MPCCBFParams,
+                                     P.StrategyParams)]
     for f in closure(RACING, pkg, exclude=NOT_RACING):
         digest = hashlib.sha256(f.read_bytes()).hexdigest()
         parts.append(f"{f.relative_to(pkg).as_posix()}:{digest}")

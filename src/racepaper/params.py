@@ -1,8 +1,8 @@
 """Every number of the project in one place: frozen dataclasses whose defaults are the paper's.
 
 The values come from the paper (He, Zeng, Sreenath, ICRA 2022) and, where the paper is
-silent, from the authors' public code as summarised in ``shared/DESIGN.md`` section 1.
-Each field is documented where it is declared.
+silent, from the authors' public code (each such field says so).  Each field is documented
+where it is declared; why a tuned value has its value is in ``docs/tuning.md``.
 """
 
 from __future__ import annotations
@@ -185,13 +185,7 @@ class LMPCParams:
     cost more than the steps it saves here: measured on l_shape, laps stay at 24-31 s."""
     R_rate: tuple[float, float] = (0.5, 2.0)
     """Input-rate weights on (a, delta), including the change from the last applied input.
-    Measured with the boundary-aware LTV model (``boundary_width``), 15 LMPC laps, noise on,
-    4 tracks x 12 seeds (0-11), with ``u_trust`` (1, 0.15): (0.5, 2) keeps every lap within
-    0.10 s of the best before it in 47 of 48 runs (worst 0.102 s); (0.1, 2) in 47 of 48 (worst
-    0.14 s, m_shape).  Seeds 0-2 with ``u_trust`` (2, 0.2): a steering-rate weight of 1 gives 9
-    of 12 runs within 0.1 s, 2 gives 9, 3 gives 10, 0.5 gives 9 with laps 1-3 % slower.
-    (Before ``boundary_width``, (0.1, 1) was best on l_shape: 4.85-4.88 s and 0.05 s, but
-    m_shape reached 0.21-0.54 s.)"""
+    Tuning history: ``docs/tuning.md``, LMPCParams.R_rate."""
     slack_weight: float = 1e4
     """Quadratic weight on the terminal-set slack (x_N - SS lambda)."""
     track_slack_weight: float = 1e3
@@ -201,10 +195,9 @@ class LMPCParams:
     footprint_bound: bool = True
     """Bound the footprint, not only the centre: ``|e_y| + l/2 |sin e_psi| + d/2 cos e_psi <=
     half_width - ey_margin + d/2``, linearized in ``e_psi`` along the linearization trajectory
-    (:meth:`racepaper.controllers.lmpc.LMPC._footprint_rows`); at ``e_psi = 0`` it is the
-    centre's bound.  Without it the racing line on m_shape_icra2022 enters its first arc at
-    ``e_y = 0.80``, ``e_psi = 0.68`` rad, a body corner 1.004 m from the centre line: 237 of
-    the 400 Table II races on the table seeds left the track there, in LMPC mode."""
+    (:meth:`racepaper.controllers.lmpc.LMPC._footprint_rows`); at ``e_psi = 0`` the centre's
+    bound.
+    Tuning history: ``docs/tuning.md``, LMPCParams.footprint_bound."""
     n_neighbors: int = 40
     """Data points per local regression of the (vx, vy, wz) dynamics (paper's eq. (4))."""
     data_model: bool = False
@@ -216,29 +209,13 @@ class LMPCParams:
     u_trust: tuple[float, float] | None = (1.0, 0.15)
     """Trust region ``|u_k - ubar_k| <= u_trust`` on (a, delta) around the inputs the LTV model
     is linearized at (the shifted previous plan); None: none.  Without it the QP exploits the
-    linearization in delta (the steering drag ``Fyf sin(delta)`` is convex in delta, so flipping
-    the steering looks like thrust): delta chatters +-0.5, the one-step prediction overestimates
-    vx by ~0.4 m/s, and l_shape laps plateau at 8-9.5 s (noise on, seed 0); with (2, 0.2)
-    (a unrestricted) they reach 5.4-5.9 s.  Measured: re-linearizing along the new plan and
-    re-solving once did not help further.  (These numbers predate evaluating the curvature
-    inside the sub-steps; with it and a steering-rate
-    weight of 0.1, 0.3 instead of 0.2 gave 5.09 s against 4.94 s.)  With ``boundary_width`` and
-    rate weights (0.1, 2), runs within 0.1 s of the best lap before (4 tracks x seeds): steering
-    0.15 with a 2: 21 of 24 (ellipse 0.27 s: a flips -0.44 -> 0.75 -> -0.79 at a corner entry),
-    with a 1: 47 of 48, with a 0.5: 21 of 24; steering 0.2: 9 of 12, 0.3: 5 of 12, 0.1: 23 of
-    24."""
+    linearization in delta (the steering drag ``Fyf sin(delta)`` is convex in delta).
+    Tuning history: ``docs/tuning.md``, LMPCParams.u_trust."""
     boundary_width: float | None = 0.005
     """Scale [m] of the logistic ramp that replaces each curvature jump in the LTV model's
     derivatives (:meth:`racepaper.dynamics.VehicleModel.linearize_on_track`; None: the plain
-    derivatives, which miss when a step crosses a segment boundary).  Measured, 15 LMPC laps,
-    seeds 0-2, with the tuning before it (steering-rate weight 1, trust region 0.2): the worst
-    lap slower than the best before it falls from 0.22-0.54 s to 0.04-0.18 s on m_shape and
-    from 0.12-0.16 s to 0.06-0.12 s on ellipse; best laps on m_shape 10.30-10.34 s (was
-    10.36-10.53), ellipse 5.88-5.90 s (was 5.99-6.01).  Without it, a slow lap is typically a
-    jump in ``delta`` and in ``a`` where the curvature jumps (on l_shape, delta -0.11 -> 0.50
-    rad and a -1 -> 1 -> -1 at the reversal from -0.70 to +0.70 1/m, losing 0.43 s in that
-    corner).  Costs about 1 ms per solve on one thread (:class:`racepaper.dynamics.VehicleModel`
-    uses 2)."""
+    derivatives, which miss when a step crosses a segment boundary).
+    Tuning history: ``docs/tuning.md``, LMPCParams.boundary_width."""
     qp_solver: str = "piqp"
     """The QP solver: ``"piqp"`` (:class:`racepaper.qp.InteriorPointQP`, the default) or
     ``"osqp"`` (:class:`racepaper.qp.SparseQP`, ADMM, the solver before; kept so that the change
@@ -256,7 +233,7 @@ class LMPCParams:
 
 @dataclass(frozen=True)
 class PlannerParams:
-    """Tuning of the overtaking planner's geometry (authors' code values, DESIGN.md section 1)."""
+    """Tuning of the overtaking planner's geometry (the values of the authors' public code)."""
 
     range_ahead_base: float = 1.8
     """epsilon * l [m]: an opponent ahead by at most this (plus the speed term) is in range
@@ -310,19 +287,15 @@ class PlannerParams:
     car cannot brake down to it in time (``v_x,0 + a_min k dt``), so it is always feasible."""
     separation_margin: float = 0.15
     """epsilon of eq. (7) [m]: lateral separation ``|e_y,i - e_y| >= d + epsilon`` whenever the
-    constant-speed guess overlaps opponent i longitudinally, ``|ds| < l + epsilon``.  The
-    authors' value: the planned lateral gap (0.35 m) is at least the controller's barrier
-    across the track (``MPCCBFParams.barrier``: sqrt(2) (d + margin) = 0.35 m), so a planned
-    pass does not violate the CBF it is tracked under.  With the paper's circular barrier
-    (radius ``sqrt(l^2 + d^2) = 0.447`` m) that needs 0.3 (variant ``paper_barrier``)."""
+    constant-speed guess overlaps opponent i longitudinally, ``|ds| < l + epsilon`` (the
+    authors' value; 0.3 with the paper's circular barrier, variant ``paper_barrier``).
+    Tuning history: ``docs/tuning.md``, PlannerParams.separation_margin."""
     footprint_limit: bool = False
     """Lower the soft lateral bound ``ey_limit`` at each step so that the footprint, turned by
     the time-optimal lap's heading error there, stays within ``ey_limit + d/2``
-    (:meth:`TrajectoryPlanner._lateral_limit`; with the MPC-CBF's
-    ``MPCCBFParams.footprint_bound``, the same bound as the LMPC's).  False (default):
-    ``|e_y| <= ey_limit`` for the centre.  Measured with both on (development seed 7,
-    m_shape_icra2022, Table III): success 0.990, 1 collision case, 11 departure cases, against
-    0.996 / 0 / 5 with both off: the racing line's heading is not the passing car's."""
+    (:meth:`TrajectoryPlanner._lateral_limit`).  False (default): ``|e_y| <= ey_limit`` for the
+    centre.
+    Tuning history: ``docs/tuning.md``, PlannerParams.footprint_limit."""
     separation_heading: bool = True
     """Widen the lateral separation of eq. (7) at each step by the ego's footprint turned
     by the time-optimal lap's heading error there (:meth:`TrajectoryPlanner._separation`;
@@ -354,14 +327,10 @@ class PlannerParams:
     """How a corridor is judged open.  ``"sequence"``: the ego can drive through the cars in
     the order it reaches them, on the region's side of each car in range and on either side
     of the cars ahead beyond the range, within :attr:`corridor_lookahead`
-    (:func:`racepaper.planning.geometry.corridor_traversable`): two cars side by side leave
-    the corridor's width between them, two cars metres apart leave time to move across
-    between them.  ``"width"``: the corridor's width between its two bounding cars only,
-    wherever they are along ``s`` (the rule before; measured on m_shape_icra2022, Table III
-    case 971: a right-hand pass of a car was declared closed by a car 8 m beyond it, the ego
-    swerved back in front of the first and hit it; on l_shape, case 964, a pass on the left
-    of a car was open while a car 1.5 m beyond it, out of range, closed it, and the ego was
-    caught alongside)."""
+    (:func:`racepaper.planning.geometry.corridor_traversable`).  ``"width"``: the corridor's
+    width between its two bounding cars only, wherever they are along ``s`` (variant
+    ``width_corridor``).
+    Tuning history: ``docs/tuning.md``, PlannerParams.corridor_rule."""
     corridor_lookahead: float = 2.5
     """[s] Cars (in range or not) whose overlap with the ego's constant-speed guess begins
     within this time make the corridor's sequence (``corridor_rule="sequence"``)."""
@@ -372,13 +341,10 @@ class PlannerParams:
     development seed 7 (Table III, 1,200 cases): 4.0 lost 0.011 of success on l_shape
     against 6.0, which matches the width rule there."""
     skip_closed: bool = True
-    """Solve the QPs of closed corridors (narrower than the car plus the separation margins on
-    both sides, :func:`racepaper.planning.geometry.homotopy_regions`) only when no open
-    corridor's QP succeeds: the selection never picks a closed corridor while an open one
-    succeeded, and with every corridor closed the strategy follows, whatever the QPs return.
-    The selected trajectory is therefore the one of solving all n+1.  Measured on the safety
-    set's planner steps: 51 of the 68 region QPs at 3 opponents in range and 373 of 1454 at 1
-    are closed ones.  False: always solve all n+1 (the figures of every candidate)."""
+    """Solve the QPs of closed corridors only when no open corridor's QP succeeds (the
+    selected trajectory is the one of solving all n+1).  False: always solve all n+1 (the
+    figures of every candidate).
+    Tuning history: ``docs/tuning.md``, PlannerParams.skip_closed."""
     condensed: bool = True
     """Solve the region QPs in the inputs and slacks only (the LTI model eliminates the
     states: every matrix stays constant, only vectors change).  False: the sparse form with
@@ -446,22 +412,13 @@ class MPCCBFParams:
     ``h = rho^2 ds^2 + de_y^2 - r^2`` (so h keeps the paper's units and scale):
 
     * ``"circle"``: the paper's ``h = ds^2 + de_y^2 - (l + margin)^2 - (d + margin)^2``, a
-      radius of 0.447 m with no margin: it asks 0.447 m of lateral gap between the centres
-      where the bodies need d = 0.2 m, so two cars side by side close every corridor;
+      radius of 0.447 m with no margin;
     * ``"ellipse"``: the smallest ellipse of the rectangles' aspect around the overlap set
       ``|ds| < l + margin, |de_y| < d + margin``: semi-axes sqrt(2) (l + margin) and
       sqrt(2) (d + margin);
     * ``"footprint"``: as ``"ellipse"`` with the ego's footprint turned by its heading error
-      at each step of the prediction (taken at the SQP iterate): half-extents
-      ``d/2 (1 + cos e_psi) + l/2 |sin e_psi|`` across and ``l/2 (1 + cos e_psi) +
-      d/2 |sin e_psi|`` along the track, each plus ``margin``.
-
-    Measured on the development seed 7 (m_shape_icra2022, Table III, 1,200 cases), success /
-    collision cases / departure cases / deadlocks: circle 0.942 / 2 / 54 / 29, ellipse
-    (margin 0.05) 0.990 / 1 / 11 / 0 (margin 0: 0.990 / 6 / 6 / 0), footprint (margin 0.05,
-    the planner's selection still on the circle) 0.985 / 1 / 17 / 0; with the planner's
-    lateral separation ``d + separation_margin`` = 0.35 m for the ellipses, 0.5 m for the
-    circle (variant ``paper_barrier``)."""
+      at each step of the prediction (taken at the SQP iterate).
+    Tuning history: ``docs/tuning.md``, MPCCBFParams.barrier."""
 
     def barrier_constants(self, vehicle: VehicleParams, epsi=0.0):
         """``(rho^2, r^2)`` of the barrier ``h = rho^2 ds^2 + de_y^2 - r^2`` (:attr:`barrier`)
@@ -487,16 +444,11 @@ class MPCCBFParams:
     """Soft lateral bound ``|e_y| <= half_width - ey_margin`` [m] (the footprint reaches
     0.10-0.16 m beyond the centre at the headings of a pass)."""
     footprint_bound: bool = True
-    """Bound the footprint, as the LMPC does (:func:`racepaper.controllers.base.footprint_rows`):
-    ``|e_y| + l/2 |sin e_psi| + d/2 cos e_psi <= half_width - ey_margin + d/2``, linearized
-    in ``e_psi`` at the reference's heading; at ``e_psi = 0`` the centre's bound.  On the
-    condensed QP (``qp_solver="daqp"``); the sparse and NLP forms bound the centre.  False:
-    the centre only (variant ``centre_bound``).  Measured on the development seeds (Table III
-    seed 7, Table II seed 8) with the linearization along the prediction and the follow
-    margin: m_shape_icra2022's Table III departure cases 1 -> 0 (success 0.999 -> 1.000;
-    deadlocks 0 -> 2, both passed in the end), its Table II 0 either way, l_shape Table III
-    0.759 either way; 0 collisions.  Linearized along the plan it had cut the departures
-    5 -> 1 and 6 -> 2 but brought a collision back (Table III case 1183), hence off then."""
+    """Bound the footprint, as the LMPC does (:func:`racepaper.controllers.base.footprint_rows`),
+    linearized in ``e_psi`` at the reference's heading, on the condensed QP
+    (``qp_solver="daqp"``; the sparse and NLP forms bound the centre).  False: the centre only
+    (variant ``centre_bound``).
+    Tuning history: ``docs/tuning.md``, MPCCBFParams.footprint_bound."""
     track_slack_weight: float = 1e4
     """Quadratic (and 10x that linear) penalty on the lateral bound's slack."""
     linearize_on: str = "previous"
@@ -504,12 +456,8 @@ class MPCCBFParams:
     along this controller's own prediction of the last step, shifted by one step
     (real-time-iteration style), when the last step was an overtaking step it solved (else
     along the plan); ``"plan"`` (the paper's way, variant ``plan_linearization``) along the
-    planned trajectory.  The prediction follows the model from the measured state, so a car
-    that slides (``v_y``, ``w_z`` far from the plan's) is linearized where it is, not where the
-    plan would have it.  Measured on the development seeds (Table III seed 7, Table II seed 8),
-    m_shape_icra2022: Table III departure cases 5 -> 1, deadlocks 2 -> 0, success 0.996 ->
-    0.999; Table II departures 6 -> 0; l_shape Table III success 0.738 -> 0.758, 0 collisions
-    either way."""
+    planned trajectory.
+    Tuning history: ``docs/tuning.md``, MPCCBFParams.linearize_on."""
     solver: str = "sqp"
     """``"sqp"``: our SQP, each iteration one QP built once (the barrier linearized at the
     iterate; default, the fastest measured), solved by :attr:`qp_solver`; or a CasADi
@@ -547,3 +495,44 @@ class MPCCBFParams:
     within the model the controller then minimises the violation (brakes and steers away)
     instead of failing into a blind fallback.  A step that needed it is counted
     (:attr:`MPCCBF.n_relaxed`) and reported in the result (``barrier_relaxed``)."""
+
+
+@dataclass(frozen=True)
+class StrategyParams:
+    """Tuning of the racing strategy (:class:`racepaper.strategy.RacingStrategy`): when the
+    planner engages, whom it plans around, how the ego follows, commits and hands back to the
+    LMPC.  Tuning history: ``docs/tuning.md``, StrategyParams."""
+
+    barrier_radius: float = 1.5
+    """[m] Opponents within this ``|ds|`` get a barrier in the MPC-CBF even when they are not
+    in the overtaking range (e.g. just passed, behind the ego), and the planner keeps the ego
+    on its side of them (``TrajectoryPlanner.plan(others=...)``)."""
+    rejoin_ey: float = 0.25
+    """[m] After the last opponent has left the range, the planner (with no opponent: one
+    Bezier back to the time-optimal lap) keeps driving until ``|e_y - e_y,T| <= rejoin_ey``
+    and ``|e_psi - e_psi,T| <= rejoin_epsi``; then the LMPC takes over."""
+    rejoin_epsi: float = 0.3
+    """[rad] See :attr:`rejoin_ey`."""
+    rejoin_max_steps: int = 30
+    """Hand over to the LMPC after this many rejoining steps in any case."""
+    commit_slack: float | None = 0.15
+    """[m] When the ego cannot stop behind the opponent ahead in its lane any more (its
+    braking distance ``v^2 / (2 |a_min|)`` exceeds the gap), the selected candidate is tracked
+    instead of following, if its corridor is open and its separation slack is at most this (a
+    pass that is nearly feasible).  None: always follow (the paper's)."""
+    follow_margin: float = 0.3
+    """[m] Following keeps the car ahead this much farther than the planner's overlap
+    distance ``l + separation_margin`` (at that distance the ego counts as alongside already,
+    eq. (7)'s rule, so no corridor opens while it follows).  0: the gap before."""
+    stopping_hysteresis: float = 1.0
+    """[m] See :meth:`racepaper.strategy.RacingStrategy._within_stopping_distance`."""
+    plan_around_others: bool = True
+    """The planner keeps the ego on its side of the cars out of range but within
+    :attr:`barrier_radius` (``TrajectoryPlanner.plan(others=...)``).  False: the paper's
+    planner, which sees only the cars in range."""
+    engage_at_stopping_distance: bool = True
+    """Plan around an opponent ahead as soon as the ego's stopping distance to it reaches
+    it, even before it is in the overtaking range of eq. (5) (``1.8 + 0.5 |dv|`` m ahead,
+    4.3 m at 5 m/s against a braking distance of 12.5 m at the car's 1 m/s^2).  The paper's
+    range stays the definition of an overtake's start (:mod:`racepaper.passing`).  False: the
+    paper's strategy."""

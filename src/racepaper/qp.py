@@ -5,7 +5,7 @@
 * :class:`SparseQP` (OSQP, ADMM): the sparsity of ``P`` and ``A`` is fixed at construction;
   each solve may change ``q``, ``l``, ``u`` and the *values* of ``A`` (same pattern).  OSQP is
   used directly because it is the fastest of the options measured here for our sparse QPs
-  (DESIGN.md section 2: 0.26 ms for an N = 10 tracking QP, against 1.4 ms through CasADi).
+  (measured here: 0.26 ms for an N = 10 tracking QP, against 1.4 ms through CasADi).
 * :class:`InteriorPointQP` (PIQP, a proximal interior-point method): the same interface as
   :class:`SparseQP` (fixed sparsity, new ``q``, ``l``, ``u`` and ``A`` values each solve).  Its
   iteration count hardly depends on the data (a median 12 on the LMPC's QPs), where ADMM needs

@@ -35,11 +35,13 @@ counted.  Every step's planner and controller times go to the log (``planner_ms`
 
 from __future__ import annotations
 
+from dataclasses import fields
+
 import numpy as np
 
 from .controllers.lmpc import LMPC
 from .controllers.mpc_cbf import MPCCBF
-from .params import NU
+from .params import NU, StrategyParams
 from .planning.trajectory import TrajectoryPlanner
 from .sim import ControlAction, RaceState
 
@@ -62,7 +64,7 @@ class RacingStrategy:
     """
 
     def __init__(self, track, lmpc: LMPC, planner: TrajectoryPlanner, controller: MPCCBF,
-                 use_planner: bool = True):
+                 use_planner: bool = True, params: StrategyParams | None = None):
         self.track = track
         self.use_planner = bool(use_planner)
         """False: the ablation "MPC-CBF alone" (the paper's [zeng2021safety] baseline): with
@@ -74,48 +76,12 @@ class RacingStrategy:
         self.max_opponents = min(int(planner.M_max), int(controller.max_opponents))
         """Most opponents a race may have: every one may be in range at once, and each one
         is planned around and guarded (:func:`racepaper.sim.run_closed_loop` refuses more)."""
-        self.barrier_radius = 1.5
-        """[m] Opponents within this ``|ds|`` get a barrier in the MPC-CBF even when they are
-        not in the overtaking range (e.g. just passed, behind the ego), and the planner keeps
-        the ego on its side of them (``TrajectoryPlanner.plan(others=...)``)."""
-        self.rejoin_ey = 0.25
-        """[m] After the last opponent has left the range, the planner (with no opponent: one
-        Bezier back to the time-optimal lap) keeps driving until ``|e_y - e_y,T| <= rejoin_ey``
-        and ``|e_psi - e_psi,T| <= rejoin_epsi``; then the LMPC takes over."""
-        self.rejoin_epsi = 0.3
-        """[rad] See :attr:`rejoin_ey`."""
-        self.rejoin_max_steps = 30
-        """Hand over to the LMPC after this many rejoining steps in any case."""
-        self.commit_slack = 0.15
-        """[m] When the ego cannot stop behind the opponent ahead in its lane any more (its
-        braking distance ``v^2 / (2 |a_min|)`` exceeds the gap), following means driving into
-        it: the selected candidate is then tracked instead, if its corridor is open and its
-        separation slack is at most this (a pass that is nearly feasible).  None: always
-        follow."""
-        self.follow_margin = 0.3
-        """[m] Following keeps the car ahead this much farther than the planner's overlap
-        distance ``l + separation_margin`` (0.55 m centre to centre).  At that distance the
-        ego counts as alongside already (eq. (7)'s rule,
-        :func:`racepaper.planning.geometry.corridor_segments`), so every
-        corridor needs the full lateral separation at once and none opens while it follows
-        (measured: l_shape deadlocks behind slow cars, the ego 0.5 m behind one for 8 s).
-        0: the gap before."""
-        self.stopping_hysteresis = 1.0
-        """[m] See :meth:`_within_stopping_distance`."""
-        self.plan_around_others = True
-        """The planner keeps the ego on its side of the cars out of range but within
-        :attr:`barrier_radius` (``TrajectoryPlanner.plan(others=...)``).  False: the paper's
-        planner, which sees only the cars in range (measured on m_shape_icra2022: it cut
-        across the nose of a car just behind in 4 of 14 collision races)."""
-        self.engage_at_stopping_distance = True
-        """Plan around an opponent ahead as soon as the ego's stopping distance to it
-        (:meth:`_within_stopping_distance`) reaches it, even before it is in the overtaking
-        range of eq. (5) (``1.8 + 0.5 |dv|`` m ahead, 4.3 m at 5 m/s against a braking
-        distance of 12.5 m at the car's 1 m/s^2).  The paper's range stays the definition of
-        an overtake's start (:mod:`racepaper.passing`).  Measured on m_shape_icra2022, where
-        the ego reaches slow cars at 5.2-5.5 m/s at the end of the start straight: without it
-        7 of 1,200 Table III races collided there, unable to stop behind cars it met too late;
-        False: the paper's strategy."""
+        self.params = params = params or StrategyParams()
+        """The strategy's tuning (:class:`racepaper.params.StrategyParams`); each field is
+        also an attribute of the strategy (``barrier_radius``, ``follow_margin``, ...), which a
+        caller may change between races."""
+        for f in fields(StrategyParams):
+            setattr(self, f.name, getattr(params, f.name))
         self.record = False
         """When True, every overtaking step appends a dict ``t, x, opponents, in_range,
         others, beyond, u_prev, mode, planner, controller`` (the :class:`PlannerResult` with every
@@ -416,7 +382,8 @@ VARIANTS = {
 
 
 def make_racer(track, data, config=None, planner_params=None, cbf_params=None,
-               lmpc_params=None, model=None, variant: str = "full") -> RacingStrategy:
+               lmpc_params=None, model=None, variant: str = "full",
+               strategy_params=None) -> RacingStrategy:
     """The whole racing stack for ``track`` from its offline data, built once.
 
     Parameters
@@ -427,8 +394,9 @@ def make_racer(track, data, config=None, planner_params=None, cbf_params=None,
         The stored LMPC laps (:func:`racepaper.offline.load_offline`).
     config : racepaper.params.Config, optional
         Vehicle and limits.
-    planner_params, cbf_params, lmpc_params : optional
-        Tuning of the planner, the MPC-CBF and the LMPC.
+    planner_params, cbf_params, lmpc_params, strategy_params : optional
+        Tuning of the planner, the MPC-CBF, the LMPC and the strategy
+        (:class:`racepaper.params.StrategyParams`; a variant changes some fields of each).
     model : racepaper.dynamics.VehicleModel, optional
         The one vehicle model to share.
     variant : str
@@ -456,8 +424,6 @@ def make_racer(track, data, config=None, planner_params=None, cbf_params=None,
     cbf = replace(cbf_params or MPCCBFParams(), **cbf_changes)
     ctrl = MPCCBF(track, cbf, config.limits, model, config.vehicle)
     planner.barrier = tuple(float(v) for v in cbf.barrier_constants(config.vehicle))
-    racer = RacingStrategy(track, lmpc, planner, ctrl, use_planner=use_planner)
-    for name, value in strategy_changes.items():
-        setattr(racer, name, value)
-    return racer
+    sp = replace(strategy_params or StrategyParams(), **strategy_changes)
+    return RacingStrategy(track, lmpc, planner, ctrl, use_planner=use_planner, params=sp)
 

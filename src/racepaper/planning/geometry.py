@@ -3,7 +3,8 @@
 Three steps, all in Frenet coordinates ``(s, e_y)`` (``e_y`` positive to the left):
 
 1. :func:`in_overtaking_range` -- which opponents the planner must consider, eq. (5) of the
-   paper with the authors' tuning (DESIGN.md section 1): an opponent is in range when it is
+   paper with the authors' tuning (their public code's values, in
+   :class:`racepaper.params.PlannerParams`): an opponent is in range when it is
    ahead by at most ``range_ahead_base + range_gamma * |dv_x|`` or behind by at most
    ``range_behind``; the difference of ``s`` is taken on the lap circle
    (:meth:`racepaper.track.Track.signed_ds`), so it is right across the finish line.
