@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .params import Config
+from .params import Config, VehicleParams
 from .passing import DEADLOCK_S, OvertakeMonitor, overtakes
 from .sim import Opponent, Simulator, first_overlap, run_closed_loop
 
@@ -65,8 +65,9 @@ class Scenario:
 
 
 def sample_scenario(rng: np.random.Generator, n_opponents: int, track, horizon: float,
-                    speed=(0.2, 1.4), start=(5.0, 15.0), ey=(-0.7, 0.7), length: float = 0.4,
-                    width: float = 0.2, seed: int = 0, label: str = "",
+                    speed=(0.2, 1.4), start=(5.0, 15.0), ey=(-0.7, 0.7),
+                    length: float | None = None, width: float | None = None, seed: int = 0,
+                    label: str = "",
                     max_tries: int = 1000, clear_ahead: float = 5.0, clear_behind: float = 1.0,
                     ego_pose=None, dt: float = 0.1) -> Scenario:
     """Draw a physically possible scenario: start ``U(start)`` ahead, ``e_y ~ U(ey)``, speed
@@ -98,8 +99,8 @@ def sample_scenario(rng: np.random.Generator, n_opponents: int, track, horizon: 
         [s] See above.
     speed, start, ey : (float, float)
         Uniform ranges of speed [m/s], start [m] and lateral offset [m].
-    length, width : float
-        Car size [m].
+    length, width : float, optional
+        Car size [m]; default :class:`racepaper.params.VehicleParams`'s.
     seed, label
         Stored in the scenario.
     max_tries : int
@@ -126,6 +127,9 @@ def sample_scenario(rng: np.random.Generator, n_opponents: int, track, horizon: 
         raise ValueError(f"speed range {speed} must be non-negative")
     if not (math.isfinite(float(horizon)) and float(horizon) >= 0.0):
         raise ValueError(f"horizon = {horizon!r} s must be finite and >= 0")
+    veh = VehicleParams()
+    length = veh.length if length is None else float(length)
+    width = veh.width if width is None else float(width)
     lap = float(track.lap_length)
     for tries in range(max_tries):
         s0 = rng.uniform(*start, size=n_opponents)
@@ -162,7 +166,7 @@ def safety_scenarios(track, horizon: float, n_per_count: int = 10, counts=(1, 2,
     return out
 
 
-def race_metrics(res, scenario: Scenario, track, length: float = 0.4, racer=None,
+def race_metrics(res, scenario: Scenario, track, length: float | None = None, racer=None,
                  planner_params=None, dt: float = 0.1, stop: str = "lap") -> dict:
     """Outcome of one race, one flat dict (definitions: :mod:`racepaper.passing`).
 
@@ -185,6 +189,7 @@ def race_metrics(res, scenario: Scenario, track, length: float = 0.4, racer=None
     """
     from .planning.geometry import in_overtaking_range
 
+    length = VehicleParams().length if length is None else float(length)
     ego_all = res.ego
     ego = ego_all[~ego_all["mode"].isin(["done", "timeout"])] if len(ego_all) > 1 else ego_all
     t_all = ego_all["t"].to_numpy()
