@@ -16,7 +16,8 @@ papermill = pytest.importorskip("papermill")
 ROOT = Path(__file__).resolve().parent.parent
 DATA = ROOT / "data"
 
-STEMS = ("overtake_snapshots_curve", "overtake_snapshots_straight", "planner_candidates",
+STEMS = ("strategy_diagram", "overtake_snapshots_curve", "overtake_snapshots_straight",
+         "planner_candidates",
          "bezier_control_points", "bezier_corner_case", "speed_ey_three_opponents")
 
 

@@ -15,7 +15,7 @@ Conventions
 Modules (every public name is re-exported here): :mod:`.base` (tracks, a lap, the styles,
 saving), :mod:`.lmpc` (Fig. 3, lap times), :mod:`.vehicles` (cars and the overtaking
 figures' helpers), :mod:`.selection` (which recorded steps a figure shows), :mod:`.overtaking`
-(Figs. 1, 4-8), :mod:`.animation` (the GIF) and :mod:`.campaigns` (solve times, success
+(Figs. 1, 4-8), :mod:`.strategy` (Fig. 2, the strategy diagram), :mod:`.animation` (the GIF) and :mod:`.campaigns` (solve times, success
 rates, overtaking times).
 """
 
@@ -33,6 +33,7 @@ from .overtaking import (plot_overtake_snapshot, plot_overtake_snapshots,
                          plot_planner_candidates, plot_bezier_control_points,
                          plot_bezier_corner_case, plot_speed_ey_comparison)
 from .animation import animate_overtake
+from .strategy import plot_strategy_diagram
 from .campaigns import (CAMPAIGN_STYLE, plot_solve_time_boxplot, plot_success_rates,
                         plot_overtaking_time_distributions)
 
@@ -44,4 +45,4 @@ __all__ = ["BOUNDARY_STYLE", "CENTERLINE_STYLE", "START_STYLE", "SPEED_CMAP", "d
            "plot_overtake_snapshot", "plot_overtake_snapshots", "plot_planner_candidates",
            "plot_bezier_control_points", "plot_bezier_corner_case", "plot_speed_ey_comparison",
            "animate_overtake", "CAMPAIGN_STYLE", "plot_solve_time_boxplot",
-           "plot_success_rates", "plot_overtaking_time_distributions"]
+           "plot_success_rates", "plot_overtaking_time_distributions", "plot_strategy_diagram"]
