@@ -200,6 +200,9 @@ $(TABLE_STAMP): notebooks/05_tables.ipynb $(STAMP) $(PACKAGE_SOURCES) $(CAMPAIGN
 		-p campaign_dir ../$(CAMPAIGN_DIR) -p table_dir ../$(TABLE_DIR) \
 		-p timing_dir ../$(TIMING_DIR) -p profile $(PROFILE) -y "tracks: $(call yaml_list,$(TABLE_TRACKS))" \
 		$< $(NB_DIR)/05_tables.ipynb
+ifeq ($(TABLE_DIR),tables)
+	@$(PY) -m racepaper.readme_results README.md $(TABLE_DIR)
+endif
 
 smoke-tables: ## the smoke profile's campaigns and tables on the full data (what CI checks), into build/smoke/
 	$(MAKE) --no-print-directory tables PROFILE=smoke DATA_PROFILE=full
