@@ -99,7 +99,7 @@ def test_planner_returns_n_plus_one_candidates_on_their_sides(planner_all):
 def test_planner_qps_agree_with_ipopt_on_the_rebuilt_problem(track, planner_all, opps):
     """DAQP (default), OSQP and IPOPT on the problem rebuilt from scratch give the same
     candidates: the built-once condensed QPs are eq. (7)."""
-    from racepaper.planning.ipopt_reference import plan_rebuilt_ipopt
+    from racepaper.bench.ipopt_reference import plan_rebuilt_ipopt
     opps = np.array(opps)
     x = planner_all.time_optimal.state_at(3.0)
     planner_all.reset()
@@ -695,3 +695,23 @@ def test_mpc_cbf_linearizes_along_its_last_prediction(track, monkeypatch):
             np.testing.assert_array_equal(seen[-1][0][1:], xr1[1:10])
     with pytest.raises(ValueError, match="linearize_on"):
         MPCCBF(track, MPCCBFParams(linearize_on="prediction"))
+
+
+def test_every_solver_reports_its_counters_through_stats(track, data):
+    """race_metrics reads the counters through stats() (controllers.base.SolverStats), not
+    through private attributes: each part's counters, prefixed, and zero after a reset."""
+    from racepaper.strategy import make_racer
+    racer = make_racer(track, data)
+    st = racer.stats()
+    assert list(st) == ["mode_switches", "lmpc_failures", "lmpc_fallback_shifted",
+                        "lmpc_fallback_brake", "planner_region_failures", "planner_no_candidate",
+                        "planner_fallback_steps", "cbf_failures", "cbf_barrier_relaxed",
+                        "cbf_fallback_shifted", "cbf_fallback_brake", "follow_steps"]
+    assert all(v == 0 for v in st.values())
+    racer.controller.n_failures += 2
+    racer.controller.fallback.counts["brake"] += 1
+    racer.planner.n_no_candidate += 3
+    st = racer.stats()
+    assert (st["cbf_failures"], st["cbf_fallback_brake"], st["planner_no_candidate"]) == (2, 1, 3)
+    racer.reset()
+    assert all(v == 0 for v in racer.stats().values())

@@ -257,20 +257,9 @@ def race_metrics(res, scenario: Scenario, track, length: float | None = None, ra
     out["success"] = bool(out["complete"] and out["collisions"] == 0 and out["departures"] == 0
                           and out["all_overtaken"])
     if racer is not None:
-        c = racer.controller
-        out.update({
-            "mode_switches": int(racer.n_mode_switches),
-            "lmpc_failures": int(racer.lmpc.n_failures),
-            "lmpc_fallback_shifted": int(racer.lmpc.fallback.counts["shifted"]),
-            "lmpc_fallback_brake": int(racer.lmpc.fallback.counts["brake"]),
-            "planner_region_failures": int(racer.planner.n_failed_solves),
-            "planner_no_candidate": int(racer.planner.n_no_candidate),
-            "planner_fallback_steps": int(racer.n_planner_failures),
-            "cbf_failures": int(c.n_failures),
-            "cbf_barrier_relaxed": int(c.n_relaxed),
-            "cbf_fallback_shifted": int(c.fallback.counts["shifted"]),
-            "cbf_fallback_brake": int(c.fallback.counts["brake"]),
-        })
+        # the counters through each solver's stats() (controllers.base.SolverStats), the
+        # log's follow_steps above kept
+        out.update({k: v for k, v in racer.stats().items() if k != "follow_steps"})
     return out
 
 

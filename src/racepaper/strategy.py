@@ -106,6 +106,18 @@ class RacingStrategy:
         self._engaged = None         # opponents engaged by the stopping distance
         self.records = []
 
+    def stats(self) -> dict[str, int]:
+        """Every counter of the stack since the last :meth:`reset`, one flat dict: the
+        strategy's (``mode_switches``, ``planner_fallback_steps``, ``follow_steps``) and each
+        solver's :meth:`stats`, prefixed ``lmpc_``, ``planner_``, ``cbf_``."""
+        out = {"mode_switches": int(self.n_mode_switches)}
+        out.update({f"lmpc_{k}": v for k, v in self.lmpc.stats().items()})
+        out.update({f"planner_{k}": v for k, v in self.planner.stats().items()})
+        out["planner_fallback_steps"] = int(self.n_planner_failures)
+        out.update({f"cbf_{k}": v for k, v in self.controller.stats().items()})
+        out["follow_steps"] = int(self.n_follow)
+        return out
+
     def _fallback_reference(self, x):
         """Reference when the planner has nothing: the last plan shifted, else straight on."""
         N = self.controller.N

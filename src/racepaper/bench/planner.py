@@ -134,7 +134,7 @@ def bench_planner_n3_rebuild_ipopt(profile: str = "full") -> list[float]:
     The built-once planner is timed on the same steps in the same run; the ratio of the
     medians goes to ``EXTRAS["planner_ms_n3_rebuild_ipopt"]``.
     """
-    from ..planning.ipopt_reference import plan_rebuilt_ipopt
+    from .ipopt_reference import plan_rebuilt_ipopt
     steps = _planner_steps(profile, 3)[: reps("planner_ms_n3_rebuild_ipopt", profile)["steps"]]
     if not steps:
         raise RuntimeError("the safety set recorded no planner step with 3 opponents in range")

@@ -3,11 +3,24 @@ linearized reach across the track."""
 
 from __future__ import annotations
 
+from typing import Protocol
+
 import numpy as np
 
 from ..params import Limits
 
-__all__ = ["Fallback", "footprint_reach", "footprint_rows"]
+__all__ = ["Fallback", "SolverStats", "footprint_reach", "footprint_rows"]
+
+
+class SolverStats(Protocol):
+    """What every solver of the racing stack (LMPC, planner, MPC-CBF, the strategy itself)
+    offers: ``reset()`` before a race, and ``stats()``, its failure and fallback counters since
+    then (flat ``name -> int``; :func:`racepaper.experiments.race_metrics` writes them into the
+    case row)."""
+
+    def reset(self) -> None: ...
+
+    def stats(self) -> dict[str, int]: ...
 
 
 def footprint_reach(vehicle, epsi):

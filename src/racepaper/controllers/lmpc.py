@@ -337,6 +337,12 @@ class LMPC:
         self.n_data_fallback = 0
         self.last_selection = None
 
+    def stats(self) -> dict[str, int]:
+        """Failures and fallbacks since the last :meth:`reset`."""
+        return {"failures": int(self.n_failures),
+                "fallback_shifted": int(self.fallback.counts["shifted"]),
+                "fallback_brake": int(self.fallback.counts["brake"])}
+
     def forget_plan(self) -> None:
         """Drop the previous plan (after another controller drove): the next solve starts
         from the stored lap nearest the state."""

@@ -322,6 +322,13 @@ class MPCCBF(NLPBackend, CondensedBackend):
         self.n_relaxed = 0
         self._last = None
 
+    def stats(self) -> dict[str, int]:
+        """Failures (a fallback applied), solves whose barrier was relaxed by its penalized
+        slack, and the fallbacks since the last :meth:`reset`."""
+        return {"failures": int(self.n_failures), "barrier_relaxed": int(self.n_relaxed),
+                "fallback_shifted": int(self.fallback.counts["shifted"]),
+                "fallback_brake": int(self.fallback.counts["brake"])}
+
     def reset_warm_start(self) -> None:
         """Forget the previous solution (the ``nlpsol`` warm starts and the prediction
         :attr:`MPCCBFParams.linearize_on` uses; keeps the counters)."""

@@ -297,6 +297,12 @@ class TrajectoryPlanner:
         self.n_failed_solves = 0
         self.n_no_candidate = 0
 
+    def stats(self) -> dict[str, int]:
+        """Region QPs that failed and steps without any candidate since the last
+        :meth:`reset`."""
+        return {"region_failures": int(self.n_failed_solves),
+                "no_candidate": int(self.n_no_candidate)}
+
     def close(self) -> None:
         """Shut the thread pool down (if any)."""
         if self._pool is not None:

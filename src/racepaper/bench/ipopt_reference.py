@@ -1,4 +1,4 @@
-"""The planner step the paper's way, for the benchmark and the test that compare against it:
+"""The planner step the paper's way, beside the benchmark (and the test) that compare against it:
 every region's problem rebuilt per step as a CasADi ``Opti`` problem and solved by IPOPT."""
 
 from __future__ import annotations
@@ -8,8 +8,8 @@ import time
 import numpy as np
 
 from ..params import NU, NX
-from .geometry import region_references
-from .trajectory import TrajectoryPlanner
+from ..planning.geometry import region_references
+from ..planning.trajectory import TrajectoryPlanner
 
 __all__ = ["plan_rebuilt_ipopt"]
 
