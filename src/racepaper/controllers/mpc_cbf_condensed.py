@@ -1,9 +1,8 @@
 """The MPC-CBF's default QP form (``MPCCBFParams.qp_solver = "daqp"``): each SQP iteration's QP
 condensed (the states eliminated through the LTV model), scaled so that DAQP's Hessian is the
-identity, and solved by DAQP hot-started from its last working set.  :class:`CondensedBackend`
-is a part of :class:`racepaper.controllers.mpc_cbf.MPCCBF` (its attributes ``params``, ``N``,
-``limits``, ``track``, ``vehicle``, and its barrier helpers ``_barrier_lin``, ``_cbf_values``);
-the sparse OSQP form and the problem records stay there."""
+identity, and solved by DAQP hot-started from its last working set: :class:`CondensedSQPBackend`,
+one of the backends of :class:`racepaper.controllers.mpc_cbf.MPCCBF` (the problem record and
+the sparse OSQP form: :mod:`racepaper.controllers.mpc_cbf_sparse`)."""
 
 from __future__ import annotations
 
@@ -15,12 +14,24 @@ from scipy.linalg import lapack as _lapack
 from ..params import NU, NX
 from ..qp import _DAQP_STATUS
 from .base import footprint_rows
+from .mpc_cbf_sparse import Backend, sqp_problem
 
-__all__ = ["CondensedBackend"]
+__all__ = ["CondensedSQPBackend"]
 
 
-class CondensedBackend:
-    """The condensed DAQP half of :class:`racepaper.controllers.mpc_cbf.MPCCBF`."""
+class CondensedSQPBackend(Backend):
+    """Each SQP iteration's QP condensed (the states eliminated) and scaled, on DAQP."""
+
+    def build(self, M: int):
+        """The problem for ``M`` opponents (:func:`sqp_problem`) with its condensed form."""
+        b = sqp_problem(self.params, self.N, M)
+        self._build_condensed(b)
+        return b
+
+    def solve(self, b, x0, lin, ref, ods, oey, oc, actv, ur, u_prev):
+        """The SQP on the condensed QP (:meth:`_solve_sqp_condensed`; ``ur`` is not used:
+        the inputs are the variables)."""
+        return self._solve_sqp_condensed(b, x0, lin, ref, ods, oey, oc, actv, u_prev)
 
     def _build_condensed(self, b) -> None:
         """The condensed QP of one SQP iteration for DAQP: the states are eliminated through

@@ -1,8 +1,8 @@
 """The MPC-CBF's CasADi ``nlpsol`` backends (``MPCCBFParams.solver`` = ``"sqpmethod"`` or
 ``"ipopt"``): eq. (8) written symbolically once per opponent count and solved as an NLP,
 warm-started from the previous solution shifted.  The reference our own SQP
-(:mod:`racepaper.controllers.mpc_cbf`) is checked against; :class:`NLPBackend` is a part of
-:class:`racepaper.controllers.mpc_cbf.MPCCBF`."""
+(:mod:`racepaper.controllers.mpc_cbf`) is checked against: :class:`NLPBackend`, one of the
+backends of :class:`racepaper.controllers.mpc_cbf.MPCCBF`."""
 
 from __future__ import annotations
 
@@ -13,15 +13,15 @@ import casadi as ca
 import numpy as np
 
 from ..params import NU, NX
+from .mpc_cbf_sparse import Backend
 
-__all__ = ["NLPBackend"]
+__all__ = ["NLPBackend", "NLPProblem"]
 
 
-class NLPBackend:
-    """The ``nlpsol`` half of :class:`racepaper.controllers.mpc_cbf.MPCCBF` (its attributes:
-    ``params``, ``N``, ``vehicle``, ``limits``, ``track``, ``dt``)."""
+class NLPBackend(Backend):
+    """Eq. (8) as one CasADi ``nlpsol`` per opponent count (``sqpmethod`` or ``ipopt``)."""
 
-    def _build_nlp(self, M: int) -> "_NLPProblem":
+    def build(self, M: int) -> "NLPProblem":
         """The CasADi ``nlpsol`` (``sqpmethod`` or ``ipopt``) for ``M`` opponents."""
         p, N = self.params, self.N
         veh = self.vehicle
@@ -102,7 +102,7 @@ class NLPBackend:
             opts.update({"ipopt": {"print_level": 0, "max_iter": 100 * int(p.max_iter),
                                    "tol": p.tol, "sb": "yes", "warm_start_init_point": "yes"},
                          "error_on_fail": False})
-        nb = _NLPProblem(M=M, solver=ca.nlpsol(f"mpc_cbf_{M}", p.solver, nlp, opts))
+        nb = NLPProblem(M=M, solver=ca.nlpsol(f"mpc_cbf_{M}", p.solver, nlp, opts))
         nb.lbg = np.array(lbg, dtype=float)
         nb.ubg = np.array(ubg, dtype=float)
         nb.stage = NU + M + 1 + NX
@@ -117,9 +117,9 @@ class NLPBackend:
 
     # ------------------------------------------------------------------ online
 
-    def _solve_nlp(self, b, x0, lin, ref, ods, oey, oc, actv, ur, up):
+    def solve(self, b, x0, lin, ref, ods, oey, oc, actv, ur, up):
         """Solve ``nlpsol`` problem ``b`` warm-started from its previous solution shifted;
-        returns ``(u, omega, X, info)`` as :meth:`MPCCBF._solve_sqp` does."""
+        returns ``(u, omega, X, info)`` as every backend does."""
         N, M = self.N, b.M
         P = np.concatenate([x0, lin.A.transpose(0, 2, 1).reshape(N, -1).T.ravel(order="F"),
                             lin.B.transpose(0, 2, 1).reshape(N, -1).T.ravel(order="F"),
@@ -160,7 +160,7 @@ class NLPBackend:
 
 
 @dataclass
-class _NLPProblem:
+class NLPProblem:
     """A CasADi ``nlpsol`` built for ``M`` opponents, with its warm start."""
 
     M: int
