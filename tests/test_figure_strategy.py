@@ -10,7 +10,7 @@ matplotlib.use("Agg")
 
 from matplotlib.patches import FancyBboxPatch  # noqa: E402
 
-from racepaper.plotting.strategy import ARROWS, BLOCKS, plot_strategy_diagram  # noqa: E402
+from racepaper.figures.strategy import ARROWS, BLOCKS, plot_strategy_diagram  # noqa: E402
 
 
 def _resolve(dotted: str):

@@ -26,10 +26,10 @@ def test_racing_closure_holds_the_race_and_nothing_of_figures_tables_or_bench():
         assert must in names, must
     for never in ("tables.py", "table_writers.py", "paper.py"):
         assert never not in names, never
-    assert not any(n.startswith(("plotting/", "bench/")) for n in names)
+    assert not any(n.startswith(("figures/", "bench/")) for n in names)
     data = _names(closure(DATA))
     assert {"offline.py", "ocp.py", "controllers/lmpc.py"} <= data
-    assert "strategy.py" not in data and not any(n.startswith("plotting/") for n in data)
+    assert "strategy.py" not in data and not any(n.startswith("figures/") for n in data)
 
 
 def test_closure_rejects_an_unknown_entry():
@@ -67,7 +67,7 @@ def test_editing_a_figure_keeps_the_cache_and_editing_the_controller_invalidates
     data = tmp_path / "data"
     before = code_fingerprint(data, "l_shape", package_dir=pkg)
     assert before == code_fingerprint(data, "l_shape", package_dir=pkg)   # deterministic
-    for f in ("plotting/base.py", "tables.py", "bench/report.py", "table_writers.py"):
+    for f in ("figures/base.py", "tables.py", "bench/report.py", "table_writers.py"):
         with open(pkg / f, "a") as fh:
             fh.write("\n# an edit that changes no race\n")
         assert code_fingerprint(data, "l_shape", package_dir=pkg) == before, f

@@ -1,5 +1,5 @@
 """Checked reads of the campaigns' per-case rows, shared by the tables
-(:mod:`racepaper.tables`) and their figures (:mod:`racepaper.plotting.campaigns`).
+(:mod:`racepaper.tables`) and their figures (:mod:`racepaper.figures.campaigns`).
 
 Each reader names the table (``what``) and the column in its error: a missing or duplicated
 row, a non-numeric or negative count, a flag that is not boolean, a case in no speed bin, a

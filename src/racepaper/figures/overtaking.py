@@ -12,7 +12,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from .base import BOUNDARY_STYLE, _lap_columns, _new_axes, draw_track
-from .selection import _trajectory_ref, overtake_intervals
+from ..analysis import _trajectory_ref, overtake_intervals
 from .vehicles import (OVERTAKE_STYLE, _VEHICLE_LENGTH, _VEHICLE_WIDTH, _bezier_dense,
                        _frenet_axes, _opponents_near, _selected, _xy, draw_vehicle)
 
@@ -336,6 +336,14 @@ def plot_planner_candidates(track, record: dict, time_optimal=None, ax: Axes | N
     return ax
 
 
+def _step_candidate(record: dict, candidate: int):
+    """A recorded planner step's result, its candidate ``candidate``, the ego state and the
+    opponents (n, 3)."""
+    pr = record["planner"]
+    return (pr, pr.candidates[int(candidate)], np.asarray(record["x"], dtype=float),
+            np.asarray(pr.opponents, dtype=float).reshape(-1, 3))
+
+
 def plot_bezier_control_points(track, record: dict, candidate: int, ax: Axes | None = None,
                                legend: bool = True, margin: float = 0.4,
                                length: float = _VEHICLE_LENGTH,
@@ -370,10 +378,7 @@ def plot_bezier_control_points(track, record: dict, candidate: int, ax: Axes | N
     """
     st = OVERTAKE_STYLE
     ax = _new_axes(ax, figsize=(6.0, 3.2))
-    pr = record["planner"]
-    c = pr.candidates[int(candidate)]
-    x = np.asarray(record["x"], dtype=float)
-    o = np.asarray(pr.opponents, dtype=float).reshape(-1, 3)
+    pr, c, x, o = _step_candidate(record, candidate)
     _frenet_axes(ax, track)
     cp = np.asarray(c["control_points"], dtype=float)
     ax.fill_between([cp[0, 0] - margin, cp[-1, 0] + margin], c["lo"], c["hi"], color="gray",
@@ -453,10 +458,7 @@ def plot_bezier_corner_case(track, record: dict, candidate: int, ax: Axes | None
 
     st = OVERTAKE_STYLE
     ax = _new_axes(ax, figsize=(7.0, 3.4))
-    pr = record["planner"]
-    c = pr.candidates[int(candidate)]
-    x = np.asarray(record["x"], dtype=float)
-    o = np.asarray(pr.opponents, dtype=float).reshape(-1, 3)
+    pr, c, x, o = _step_candidate(record, candidate)
     if opponent is None:
         hits = [m for m in range(len(o)) if len(curve_conflicts(c, o[m:m + 1], length, width,
                                                                 margin))]

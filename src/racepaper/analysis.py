@@ -1,16 +1,26 @@
-"""Which recorded planner steps the overtaking figures show: evenly spread snapshots, the step
-of Fig. 4, the corner case of Fig. 6 and the overtaking intervals of a race."""
+"""What the figures show, chosen and searched for: the races of the overtaking figures (one
+clean race per figure from an ordered list of candidate scenarios, :func:`choose_race`), which
+of their recorded planner steps each figure draws (evenly spread snapshots, the step of Fig. 4,
+the corner case of Fig. 6), the overtaking intervals of a race and whether an LMPC step ends in
+its safe set's hull (Fig. 3).  No drawing here (:mod:`racepaper.figures` draws); every function
+is tested on its own (``tests/test_analysis.py``).
+"""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
 
-from .vehicles import _VEHICLE_LENGTH, _VEHICLE_WIDTH
+from .params import VehicleParams
 
-__all__ = ["pick_snapshots", "pick_planner_step", "find_corner_case", "overtake_intervals"]
+__all__ = ["pick_snapshots", "pick_planner_step", "find_corner_case", "overtake_intervals",
+           "lmpc_terminal_in_hull", "ShowcaseRace", "race_showcase", "is_clean", "choose_race",
+           "race_summary_row"]
+
+_VEHICLE = VehicleParams()
 
 def pick_snapshots(records: Sequence[dict], n: int = 4, track=None,
                    s_range: tuple[float, float] | None = None, segment: str | None = None,
@@ -120,8 +130,8 @@ def _control_points_clear(cand: dict, opps: np.ndarray, vx: float, length: float
     return bool(not hit.any() and inside.all())
 
 
-def find_corner_case(records: Sequence[dict], length: float = _VEHICLE_LENGTH,
-                     width: float = _VEHICLE_WIDTH, margin: float = 0.15,
+def find_corner_case(records: Sequence[dict], length: float = _VEHICLE.length,
+                     width: float = _VEHICLE.width, margin: float = 0.15,
                      ey_max: float | None = None) -> dict | None:
     """The best example of the paper's Fig. 6 among recorded planner steps.
 
@@ -153,7 +163,7 @@ def find_corner_case(records: Sequence[dict], length: float = _VEHICLE_LENGTH,
         ``conflicts`` (steps k), ``deep`` (steps inside the bare footprint), ``dey``
         (|e_y ego - e_y opponent| [m]); None if no step qualifies.
     """
-    from ..planning.geometry import curve_conflicts
+    from .planning.geometry import curve_conflicts
 
     best, best_key = None, None
     for i, r in enumerate(records):
@@ -201,3 +211,114 @@ def overtake_intervals(ego_df: pd.DataFrame, column: str = "s", mode: str = "ove
             out.append((float(v[start]), float(v[min(end + 1, len(v) - 1)])))
             start = None
     return out
+
+
+def lmpc_terminal_in_hull(lmpc, res, tol: float = 1e-3) -> bool:
+    """Whether the predicted terminal state of ``res`` lies in the ``(s, e_y)`` hull of the
+    selected safe-set points (the projection of their 6-D convex hull).
+
+    Points within ``tol`` [m] outside an edge count as inside (a terminal state on the hull's
+    boundary, a convex combination of two points, is the common case).
+    """
+    from scipy.spatial import ConvexHull, QhullError
+
+    pts = np.asarray(lmpc.last_selection["SS"], dtype=float)[:, [4, 5]]
+    xn = np.asarray(res.x, dtype=float)[-1, [4, 5]]
+    try:
+        hull = ConvexHull(pts)
+    except QhullError:
+        return False
+    return bool(np.all(hull.equations[:, :2] @ xn + hull.equations[:, 2] <= tol))
+
+
+# --------------------------------------------------------------------------- figure races
+@dataclass
+class ShowcaseRace:
+    """One race of the overtaking figures: what it raced and what it recorded."""
+
+    label: str
+    """Its name in the tables (``"curve #0"``)."""
+    opponents: list
+    """``[s0, e_y, v_x]`` per opponent."""
+    res: object
+    """The :class:`racepaper.sim.ClosedLoopResult`."""
+    metrics: dict
+    """:func:`racepaper.experiments.race_metrics` of the race."""
+    records: list
+    """The strategy's recorded overtaking steps (:attr:`RacingStrategy.records`)."""
+    pass_s: list
+    """Ego ``s`` where each opponent was passed (NaN: not passed in the lap)."""
+    planner_failures: int
+    """Steps where every region's QP failed."""
+    clean: bool = False
+    """Set by :func:`choose_race`: complete, no collision, no departure, every opponent
+    overtaken (and, for a snapshot figure, enough steps on its segment)."""
+    info: dict = field(default_factory=dict)
+    """Anything else a caller keeps with it."""
+
+
+def race_showcase(track, data, opponents, seed: int, label: str = "",
+                  planner_params=None) -> ShowcaseRace:
+    """Race the strategy once against ``opponents`` (``[s0, e_y, v_x]`` each) with a fresh
+    racing stack (so the result depends on nothing raced before), recording every overtaking
+    step."""
+    from .experiments import Scenario, run_scenario
+    from .sim import Opponent
+    from .strategy import make_racer
+    racer = make_racer(track, data, planner_params=planner_params)
+    racer.record = True
+    scenario = Scenario(seed=int(seed), label=label,
+                        opponents=tuple(Opponent(*map(float, o)) for o in opponents))
+    res, metrics = run_scenario(racer, scenario, data)
+    ego = res.ego
+    pass_s = [float(np.interp(t, ego["t"], ego["s"])) if np.isfinite(t) else np.nan
+              for t in metrics["pass_times"]]
+    return ShowcaseRace(label=label, opponents=[list(map(float, o)) for o in opponents],
+                        res=res, metrics=metrics, records=list(racer.records), pass_s=pass_s,
+                        planner_failures=int(racer.n_planner_failures))
+
+
+def is_clean(race: ShowcaseRace, track=None, segment: str | None = None,
+             n_snapshots: int = 4) -> bool:
+    """Complete, no collision, no departure, every opponent overtaken; with ``segment``
+    (``"curve"`` or ``"straight"``) also at least ``n_snapshots`` overtaking steps with two
+    opponents in range on that kind of segment (:func:`pick_snapshots`)."""
+    m = race.metrics
+    ok = bool(m["complete"] and m["collisions"] == 0 and m["departures"] == 0
+              and m["all_overtaken"])
+    if ok and segment is not None:
+        ok = len(pick_snapshots(race.records, 10 ** 6, track, segment=segment,
+                                min_in_range=2)) >= n_snapshots
+    return ok
+
+
+def choose_race(candidates: Sequence, race: Callable[[list, str], ShowcaseRace],
+                clean: Callable[[ShowcaseRace], bool], label: str = ""
+                ) -> tuple[ShowcaseRace, list[ShowcaseRace]]:
+    """Race ``candidates`` (opponent lists) in order with ``race(opponents, label)`` until one
+    is ``clean``; return it with every race tried.  If none is, the least bad: the fewest
+    collision and departure steps, then the most opponents overtaken, then the earliest."""
+    if not len(candidates):
+        raise ValueError(f"choose_race({label!r}): no candidate scenario")
+    tried = []
+    for j, opps in enumerate(candidates):
+        r = race(opps, f"{label} #{j}")
+        r.clean = bool(clean(r))
+        tried.append(r)
+        if r.clean:
+            return r, tried
+    best = min(tried, key=lambda r: (r.metrics["collisions"] + r.metrics["departures"],
+                                     -r.metrics["overtaken"]))
+    return best, tried
+
+
+def race_summary_row(race: ShowcaseRace) -> dict:
+    """One row of the notebook's race table."""
+    m = race.metrics
+    return {"race": race.label, "opponents [s0, e_y, v_x]": race.opponents, "clean": race.clean,
+            "collisions": m["collisions"], "departures": m["departures"],
+            "overtaken": f"{m['overtaken']}/{m['n_opponents']}",
+            "lap time [s]": round(m["lap_time"], 2), "overtaking steps": m["overtake_steps"],
+            "following steps": int((race.res.ego["mode"] == "follow").sum()),
+            "passed at s [m]": [round(v, 1) for v in race.pass_s]}
+

@@ -13,7 +13,7 @@ from matplotlib.figure import Figure
 from .base import BOUNDARY_STYLE, CENTERLINE_STYLE, START_STYLE, _new_axes, draw_track
 
 # --------------------------------------------------------------------------- Learning MPC
-__all__ = ["LMPC_STYLE", "plot_lmpc_step", "lmpc_terminal_in_hull", "plot_lap_times"]
+__all__ = ["LMPC_STYLE", "plot_lmpc_step", "plot_lap_times"]
 
 #: Colours of the Learning-MPC illustration (the paper's Fig. 3).
 LMPC_STYLE = {
@@ -39,24 +39,6 @@ def _hull_polygon(points: np.ndarray) -> np.ndarray | None:
         return None
     v = pts[hull.vertices]
     return np.vstack([v, v[:1]])
-
-
-def lmpc_terminal_in_hull(lmpc, res, tol: float = 1e-3) -> bool:
-    """Whether the predicted terminal state of ``res`` lies in the ``(s, e_y)`` hull of the selected
-    safe-set points (the projection of their 6-D convex hull).
-
-    Points within ``tol`` [m] outside an edge count as inside (a terminal state on the hull's
-    boundary, a convex combination of two points, is the common case).
-    """
-    from scipy.spatial import ConvexHull, QhullError
-
-    pts = np.asarray(lmpc.last_selection["SS"], dtype=float)[:, [4, 5]]
-    xn = np.asarray(res.x, dtype=float)[-1, [4, 5]]
-    try:
-        hull = ConvexHull(pts)
-    except QhullError:
-        return False
-    return bool(np.all(hull.equations[:, :2] @ xn + hull.equations[:, 2] <= tol))
 
 
 def _densify(poly: np.ndarray, step: float = 0.02) -> np.ndarray:

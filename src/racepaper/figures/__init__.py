@@ -12,11 +12,12 @@ Conventions
   marked across the track at ``s = 0`` with an arrow in the direction of travel.
 * :func:`save_figure` writes ``.pdf`` and ``.png`` (150 dpi) next to each other.
 
-Modules (every public name is re-exported here): :mod:`.base` (tracks, a lap, the styles,
-saving), :mod:`.lmpc` (Fig. 3, lap times), :mod:`.vehicles` (cars and the overtaking
-figures' helpers), :mod:`.selection` (which recorded steps a figure shows), :mod:`.overtaking`
-(Figs. 1, 4-8), :mod:`.strategy` (Fig. 2, the strategy diagram), :mod:`.animation` (the GIF) and :mod:`.campaigns` (solve times, success
-rates, overtaking times).
+Modules, one per paper figure or family (every public name is re-exported here): :mod:`.base`
+(tracks, a lap, the styles, saving), :mod:`.strategy` (Fig. 2, the strategy diagram),
+:mod:`.lmpc` (Fig. 3, lap times), :mod:`.vehicles` (cars and the overtaking figures' helpers),
+:mod:`.overtaking` (Figs. 1, 4-8), :mod:`.animation` (the GIF) and :mod:`.campaigns` (solve
+times, success rates, overtaking times).  What a figure shows (which race, which recorded
+step) is chosen in :mod:`racepaper.analysis`, not here.
 """
 
 
@@ -25,10 +26,8 @@ from __future__ import annotations
 from .base import (BOUNDARY_STYLE, CENTERLINE_STYLE, START_STYLE, SPEED_CMAP,
                    draw_track, plot_tracks, plot_path_speed, plot_speed_profile,
                    plot_lateral_error, plot_lap, save_figure)
-from .lmpc import LMPC_STYLE, lmpc_terminal_in_hull, plot_lap_times, plot_lmpc_step
+from .lmpc import LMPC_STYLE, plot_lap_times, plot_lmpc_step
 from .vehicles import OVERTAKE_STYLE, draw_vehicle
-from .selection import (pick_snapshots, pick_planner_step, find_corner_case,
-                        overtake_intervals)
 from .overtaking import (plot_overtake_snapshot, plot_overtake_snapshots,
                          plot_planner_candidates, plot_bezier_control_points,
                          plot_bezier_corner_case, plot_speed_ey_comparison)
@@ -39,9 +38,8 @@ from .campaigns import (CAMPAIGN_STYLE, plot_solve_time_boxplot, plot_success_ra
 
 __all__ = ["BOUNDARY_STYLE", "CENTERLINE_STYLE", "START_STYLE", "SPEED_CMAP", "draw_track",
            "plot_tracks", "plot_path_speed", "plot_speed_profile", "plot_lateral_error",
-           "plot_lap", "save_figure", "LMPC_STYLE", "plot_lmpc_step", "lmpc_terminal_in_hull",
-           "plot_lap_times", "OVERTAKE_STYLE", "draw_vehicle", "pick_snapshots",
-           "pick_planner_step", "find_corner_case", "overtake_intervals",
+           "plot_lap", "save_figure", "LMPC_STYLE", "plot_lmpc_step",
+           "plot_lap_times", "OVERTAKE_STYLE", "draw_vehicle",
            "plot_overtake_snapshot", "plot_overtake_snapshots", "plot_planner_candidates",
            "plot_bezier_control_points", "plot_bezier_corner_case", "plot_speed_ey_comparison",
            "animate_overtake", "CAMPAIGN_STYLE", "plot_solve_time_boxplot",

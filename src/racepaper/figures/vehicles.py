@@ -8,6 +8,7 @@ import math
 import numpy as np
 from matplotlib.axes import Axes
 
+from ..params import VehicleParams
 from .base import BOUNDARY_STYLE, CENTERLINE_STYLE
 
 __all__ = ["OVERTAKE_STYLE", "draw_vehicle"]
@@ -27,8 +28,8 @@ OVERTAKE_STYLE = {
     "overtake": "tab:red",          # shading of the overtaking interval
 }
 
-_VEHICLE_LENGTH = 0.4   # the paper's 1:10 cars [m] (racepaper.params.VehicleParams)
-_VEHICLE_WIDTH = 0.2
+_VEHICLE_LENGTH = VehicleParams().length    # the paper's 1:10 cars [m]
+_VEHICLE_WIDTH = VehicleParams().width
 
 
 def _rectangle(x: float, y: float, heading: float, length: float, width: float) -> np.ndarray:
