@@ -176,7 +176,7 @@ def test_failed_candidate_is_never_selected(planner, monkeypatch):
     x = planner.time_optimal.state_at(3.0)
     opps = np.array([[5.5, 0.45, 0.5]])       # 0.9 s to get 0.6 m across to its right
     best = planner.plan(x, opps).selected
-    reg = planner._regions[best].qp
+    reg = planner._bank.regions[best].qp
     monkeypatch.setattr(reg, "solve", lambda **kw: (None, {"success": False, "status": "x",
                                                            "solve_time": 0.0, "nit": 0,
                                                            "cost": np.nan}))

@@ -56,7 +56,6 @@ from __future__ import annotations
 
 import time
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
@@ -67,6 +66,7 @@ from ..qp import DenseQP, SparseQP
 from ..results import SolveResult
 from ..sysid import CurvatureLTI
 from .geometry import corridor_segments, in_overtaking_range, region_references, sweep_corridor
+from .banks import _Region, _RegionBank
 from .reference import TimeOptimalTrajectory, planner_model_from_laps
 
 __all__ = ["TimeOptimalTrajectory", "TrajectoryPlanner", "PlannerResult", "planner_model_from_laps"]
@@ -106,13 +106,6 @@ class PlannerResult(SolveResult):
         The selected candidate is feasible and its corridor open (otherwise the racing
         strategy follows instead of passing, see :mod:`racepaper.strategy`).
     """
-
-
-@dataclass
-class _Region:
-    """Per-region solver state: its QP instance (built once)."""
-
-    qp: "SparseQP | DenseQP"
 
 
 class TrajectoryPlanner:
@@ -166,40 +159,33 @@ class TrajectoryPlanner:
         # one bank of region QPs per count M = 1..max_opponents of opponents with separation
         # rows, all built here: a step solves the QPs sized for the opponents it overlaps
         # within the horizon (fewer rows); each bank holds max_opponents + 1 region QPs
-        self._banks: dict[int, dict] = {}
+        self._banks: dict[int, _RegionBank] = {}
         for M in range(1, self.M_max + 1):
-            self.M = M
+            self._bank = _RegionBank(M=M)
             self._build()
-            self._regions = [self._new_region() for _ in range(self.M_max + 1)]
-            self._banks[M] = {k: getattr(self, k) for k in self._BANK_KEYS if hasattr(self, k)}
+            self._bank.regions = [self._new_region() for _ in range(self.M_max + 1)]
+            self._banks[M] = self._bank
         self._use(self.M_max)
         self._pool = ThreadPoolExecutor(max_workers=2) if p.parallel == "threads" else None
         self.reset()
 
-    _BANK_KEYS = ("M", "nz", "_iu", "_isg", "_ie", "_P", "_A", "_rows", "m", "_u_lo", "_u_hi",
-                  "_q_slack", "_T", "_Z", "_Pc", "_Ac", "_K1", "_K2", "_regions")
-
     def _use(self, M: int) -> None:
-        """Point the structure attributes at the bank built for ``M`` opponents."""
-        if getattr(self, "_bank_in_use", None) == M:
-            return
-        self._bank_in_use = M
-        for k, v in self._banks[M].items():
-            setattr(self, k, v)
+        """Solve with the bank of region QPs built for ``M`` opponents (:attr:`_bank`)."""
+        self._bank = self._banks[M]
 
     # ------------------------------------------------------------------ structure
     def _build(self) -> None:
-        p, N, M = self.params, self.N, self.M
+        p, N, M = self.params, self.N, self._bank.M
         A, B = self.model.A, self.model.B
         nxv, nuv = NX * N, NU * N
-        self._iu = nxv
-        self._isg = nxv + nuv
+        self._bank.iu = nxv
+        self._bank.isg = nxv + nuv
         # one separation slack per step, shared by that step's rows of every opponent: the
         # penalty is on the step's worst violation (exact whenever the hard problem is
         # feasible), and the variable count does not grow with M
-        self._ie = self._isg + N
-        nz = self._ie + N
-        self.nz = nz
+        self._bank.ie = self._bank.isg + N
+        nz = self._bank.ie + N
+        self._bank.nz = nz
         # cost: quadratic part (constant)
         W_ey = p.Q_ref + p.Q_opt
         R1 = np.diag(p.R_state_rate)
@@ -211,7 +197,7 @@ class TrajectoryPlanner:
         H_u = sp.kron(D.T @ D, R2) + sp.kron(sp.eye(N), Ru)   # includes u_0 - u_prev
         H = sp.block_diag([H_x, H_u, p.separation_slack_weight * sp.eye(N),
                            p.track_slack_weight * sp.eye(N)], format="csc")
-        self._P = 2.0 * H + 1e-6 * sp.eye(nz, format="csc")
+        self._bank.P = 2.0 * H + 1e-6 * sp.eye(nz, format="csc")
         # constraints
         Ax_ = sp.eye(nxv) - sp.kron(sp.eye(N, k=-1), A)
         Bu_ = -sp.kron(sp.eye(N), B)
@@ -230,15 +216,15 @@ class TrajectoryPlanner:
         sep_lo = sp.hstack([sel_ey_rep, sp.csc_matrix((N * M, nuv)), S, sp.csc_matrix((N * M, N))])
         sep_hi = sp.hstack([sel_ey_rep, sp.csc_matrix((N * M, nuv)), -S, sp.csc_matrix((N * M, N))])
         pos = sp.hstack([sp.csc_matrix((2 * N, nxv + nuv)), sp.eye(2 * N)])
-        self._A = sp.vstack([dyn, ubnd, vxb, tr_lo, tr_hi, sep_lo, sep_hi, pos], format="csc")
-        self._rows = {"dyn": 0, "u": nxv, "vx": nxv + nuv, "tr_lo": nxv + nuv + N,
+        self._bank.A = sp.vstack([dyn, ubnd, vxb, tr_lo, tr_hi, sep_lo, sep_hi, pos], format="csc")
+        self._bank.rows = {"dyn": 0, "u": nxv, "vx": nxv + nuv, "tr_lo": nxv + nuv + N,
                       "tr_hi": nxv + nuv + 2 * N, "sep_lo": nxv + nuv + 3 * N,
                       "sep_hi": nxv + nuv + 3 * N + N * M, "pos": nxv + nuv + 3 * N + 2 * N * M}
-        self.m = self._A.shape[0]
+        self._bank.m = self._bank.A.shape[0]
         lim = self.limits
-        self._u_lo = np.tile(lim.u_min, N)
-        self._u_hi = np.tile(lim.u_max, N)
-        self._q_slack = np.concatenate([np.full(N, 10.0 * p.separation_slack_weight),
+        self._bank.u_lo = np.tile(lim.u_min, N)
+        self._bank.u_hi = np.tile(lim.u_max, N)
+        self._bank.q_slack = np.concatenate([np.full(N, 10.0 * p.separation_slack_weight),
                                         np.full(N, 10.0 * p.track_slack_weight)])
         if p.condensed:
             # eliminate the states: X = T beq + Su U (T = the dynamics rows' inverse), so
@@ -249,48 +235,48 @@ class TrajectoryPlanner:
             Z = np.zeros((nz, nw))
             Z[:nxv, :nuv] = Su
             Z[nxv:, :] = np.eye(nw)
-            Pd = self._P.toarray()
-            G = self._A[nxv:, :].toarray()
-            self._T, self._Z = T, Z
-            self._Pc = Z.T @ Pd @ Z
-            self._Ac = G @ Z
-            self._K1 = Z.T @ Pd[:, :nxv] @ T          # q_c = K1 beq + Z' q
-            self._K2 = G[:, :nxv] @ T                 # rows shift by K2 beq
-            self._Ac[np.abs(self._Ac) < 1e-12] = 0.0
+            Pd = self._bank.P.toarray()
+            G = self._bank.A[nxv:, :].toarray()
+            self._bank.T, self._bank.Z = T, Z
+            self._bank.Pc = Z.T @ Pd @ Z
+            self._bank.Ac = G @ Z
+            self._bank.K1 = Z.T @ Pd[:, :nxv] @ T          # q_c = K1 beq + Z' q
+            self._bank.K2 = G[:, :nxv] @ T                 # rows shift by K2 beq
+            self._bank.Ac[np.abs(self._bank.Ac) < 1e-12] = 0.0
 
     def _new_region(self) -> _Region:
-        if self.params.condensed:
-            mc = self.m - NX * self.N
-            if self.params.qp_solver == "daqp":
-                return _Region(DenseQP(self._Pc, np.zeros(self._Pc.shape[0]), self._Ac,
+        bk, p = self._bank, self.params
+        if p.condensed:
+            mc = bk.m - NX * self.N
+            if p.qp_solver == "daqp":
+                return _Region(DenseQP(bk.Pc, np.zeros(bk.Pc.shape[0]), bk.Ac,
                                        np.full(mc, -np.inf), np.full(mc, np.inf),
-                                       iter_limit=self.params.max_iter))
-            qp = SparseQP(sp.csc_matrix(self._Pc), np.zeros(self._Pc.shape[0]),
-                          sp.csc_matrix(self._Ac), np.full(mc, -np.inf), np.full(mc, np.inf),
-                          eps_abs=self.params.eps, eps_rel=self.params.eps,
-                          max_iter=self.params.max_iter)
+                                       iter_limit=p.max_iter))
+            qp = SparseQP(sp.csc_matrix(bk.Pc), np.zeros(bk.Pc.shape[0]),
+                          sp.csc_matrix(bk.Ac), np.full(mc, -np.inf), np.full(mc, np.inf),
+                          eps_abs=p.eps, eps_rel=p.eps, max_iter=p.max_iter)
             return _Region(qp)
-        l0 = np.full(self.m, -np.inf)
-        u0 = np.full(self.m, np.inf)
+        l0 = np.full(bk.m, -np.inf)
+        u0 = np.full(bk.m, np.inf)
         l0[:NX * self.N] = u0[:NX * self.N] = 0.0
-        qp = SparseQP(self._P, np.zeros(self.nz), self._A, l0, u0, eps_abs=self.params.eps,
-                      eps_rel=self.params.eps, max_iter=self.params.max_iter)
+        qp = SparseQP(bk.P, np.zeros(bk.nz), bk.A, l0, u0, eps_abs=p.eps, eps_rel=p.eps,
+                      max_iter=p.max_iter)
         return _Region(qp)
 
     def _solve_region(self, j, q, lo, hi, shared):
         """Solve region j's QP; returns ``(z, info)`` in the full variables."""
-        qp = self._regions[j].qp
+        qp = self._bank.regions[j].qp
         if not self.params.condensed:
             return qp.solve(q=q, l=lo, u=hi)
         nxv = NX * self.N
         kb, g0, z0 = shared
-        w, info = qp.solve(q=kb + self._Z.T @ q, l=lo[nxv:] - g0, u=hi[nxv:] - g0)
-        return (None if w is None else self._Z @ w + z0), info
+        w, info = qp.solve(q=kb + self._bank.Z.T @ q, l=lo[nxv:] - g0, u=hi[nxv:] - g0)
+        return (None if w is None else self._bank.Z @ w + z0), info
 
     def reset(self) -> None:
         """Forget the last selection and the region QPs' warm starts (not their structure)."""
         for bank in self._banks.values():
-            for reg in bank["_regions"]:
+            for reg in bank.regions:
                 reg.qp.reset()
         self.last_key = None
         self.n_steps = 0
@@ -433,7 +419,7 @@ class TrajectoryPlanner:
         # horizon (eq. (7) imposes nothing for the others): the QPs of the bank sized for those
         slot = np.cumsum(overlap.any(axis=0)) - 1          # opponent i -> its row slot
         self._use(max(int(overlap.any(axis=0).sum()), 1))
-        M = self.M
+        M = self._bank.M
         # vectors shared by every region
         xr = x.copy()
         xr[4] = 0.0
@@ -442,18 +428,18 @@ class TrajectoryPlanner:
         R1 = np.asarray(p.R_state_rate)
         R2 = np.asarray(p.R_input_rate)
         up = np.zeros(NU) if u_prev is None else np.asarray(u_prev, dtype=float)
-        q_base = np.zeros(self.nz)
+        q_base = np.zeros(self._bank.nz)
         q_base[:NX] -= 2.0 * R1 * xr                       # ||x_1 - x_0||_R1
         q_base[NX * (N - 1) + 4] -= p.K_d                  # -K_d (s_N - s_0)
-        q_base[self._iu:self._iu + NU] -= 2.0 * R2 * up    # ||u_0 - u_prev||_R2
-        q_base[self._isg:] = self._q_slack
+        q_base[self._bank.iu:self._bank.iu + NU] -= 2.0 * R2 * up    # ||u_0 - u_prev||_R2
+        q_base[self._bank.isg:] = self._bank.q_slack
         ey_idx = NX * np.arange(N) + 5
-        lo_base = np.full(self.m, -np.inf)
-        hi_base = np.full(self.m, np.inf)
-        r = self._rows
+        lo_base = np.full(self._bank.m, -np.inf)
+        hi_base = np.full(self._bank.m, np.inf)
+        r = self._bank.rows
         lo_base[:NX * N] = hi_base[:NX * N] = beq
-        lo_base[r["u"]:r["u"] + NU * N] = self._u_lo
-        hi_base[r["u"]:r["u"] + NU * N] = self._u_hi
+        lo_base[r["u"]:r["u"] + NU * N] = self._bank.u_lo
+        hi_base[r["u"]:r["u"] + NU * N] = self._bank.u_hi
         lo_base[r["vx"]:r["vx"] + N] = self.limits.vx_min
         hi_base[r["vx"]:r["vx"] + N] = hz["vx_cap"]
         lo_base[r["tr_lo"]:r["tr_lo"] + N] = -hz["ey_lim"]
@@ -492,9 +478,9 @@ class TrajectoryPlanner:
             refs = [refs[int(np.argmin(dist))]]
         shared = None
         if p.condensed:
-            z0 = np.zeros(self.nz)
-            z0[:NX * N] = self._T @ beq
-            shared = (self._K1 @ beq, self._K2 @ beq, z0)
+            z0 = np.zeros(self._bank.nz)
+            z0[:NX * N] = self._bank.T @ beq
+            shared = (self._bank.K1 @ beq, self._bank.K2 @ beq, z0)
 
         def job(ref):
             j = int(ref["region"])
@@ -543,11 +529,11 @@ class TrajectoryPlanner:
             if z is not None:
                 X = np.vstack([xr, z[:NX * N].reshape(N, NX)])
                 X[:, 4] += s0
-                U = z[self._iu:self._iu + NU * N].reshape(N, NU)
+                U = z[self._bank.iu:self._bank.iu + NU * N].reshape(N, NU)
                 # separation slack, and the track-bound slack beyond the excursion the car
                 # already has (a car 5 cm past ey_limit needs 5 cm of slack on any plan)
-                slack = float(max(np.max(z[self._isg:self._ie], initial=0.0),
-                                  np.max(z[self._ie:], initial=0.0) - excursion))
+                slack = float(max(np.max(z[self._bank.isg:self._bank.ie], initial=0.0),
+                                  np.max(z[self._bank.ie:], initial=0.0) - excursion))
                 ds = s_opp - X[1:, 4:5]
                 dey = o_all[None, :, 1] - X[1:, 5:6]
                 n_inside = int(np.sum(rho2 * ds ** 2 + dey ** 2 - r2 < 0.0))
