@@ -69,3 +69,14 @@ def test_a_smoke_run_writes_only_under_build():
     assert dirs and all(d == "build" or d.startswith("build/") for d in dirs), dirs
     full = _planned_writes("figures")
     assert {"data/l_shape", "figures"} <= full and "build/full/timings" in full
+
+
+def test_make_lab_starts_jupyterlab_on_the_project_kernel():
+    res = _make("-n", "lab", "LAB_ARGS=--no-browser --port=8890")
+    assert res.returncode == 0, res.stderr
+    assert ".venv/bin/jupyter lab --notebook-dir=. --no-browser --port=8890" in res.stdout
+    kernel = ROOT / ".venv" / "share" / "jupyter" / "kernels" / "racepaper" / "kernel.json"
+    if kernel.is_file():                      # made by make venv / make test
+        import json
+        argv = json.loads(kernel.read_text())["argv"]
+        assert argv[0].endswith(".venv/bin/python") and "--IPKernelApp.log_level=ERROR" in argv
