@@ -467,3 +467,16 @@ def test_markdown_tables_from_tabulate_read_as_the_hand_written_ones():
         new = markdown_table(df, DECIMALS, "cap | tion")
         assert new.endswith("\n") and not new.endswith("\n\n")
         assert _pipe_cells(new) == _pipe_cells(_old_markdown_table(df, DECIMALS, "cap | tion"))
+
+
+def test_check_table_names_what_is_wrong():
+    ok = pd.DataFrame({"cases": [3, 4], "rate": [0.5, 1.0]})
+    T.check_table("t", ok, 2, ["rate"])
+    with pytest.raises(ValueError, match="t: 2 rows, expected 3"):
+        T.check_table("t", ok, 3, ["rate"])
+    with pytest.raises(ValueError, match=r"no case in row\(s\) \[1\]"):
+        T.check_table("t", ok.assign(cases=[3, 0]), 2, ["rate"])
+    with pytest.raises(ValueError, match="rate outside"):
+        T.check_table("t", ok.assign(rate=[0.5, 1.2]), 2, ["rate"])
+    with pytest.raises(ValueError, match="rate outside"):
+        T.check_table("t", ok.assign(rate=[0.5, np.nan]), 2, ["rate"])

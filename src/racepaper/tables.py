@@ -58,7 +58,7 @@ from .track import PAPER_TRACK
 __all__ = [
     "PAPER_CASES", "PAPER_TABLE2", "PAPER_TABLE3", "PAPER_SOLVE_MS", "PAPER_TABLE1",
     "CAMPAIGN_NAMES", "ABLATION_VARIANTS", "DEFINITIONS", "CAPTIONS", "DECIMALS",
-    "load_campaigns", "table2", "table3", "solve_time_table", "table1", "ablation_table",
+    "load_campaigns", "check_table", "table2", "table3", "solve_time_table", "table1", "ablation_table",
     "markdown_table", "latex_table", "write_table", "bin_label",
 ]
 
@@ -151,7 +151,7 @@ def load_campaigns(campaign_dir, names: Sequence[str] = CAMPAIGN_NAMES) -> dict[
     campaign_dir : str or os.PathLike
         Folder written by ``make campaigns`` (``notebooks/04_campaign.ipynb``).
     names : sequence of str
-        Campaigns to read (default: Tables II, III and the three ablations).
+        Campaigns to read (default: every campaign the registry runs on the paper's track).
 
     Returns
     -------
@@ -178,6 +178,21 @@ def load_campaigns(campaign_dir, names: Sequence[str] = CAMPAIGN_NAMES) -> dict[
             raise ValueError(f"{folder / (n + '.csv')}: the campaign has no case")
         out[n] = df
     return out
+
+
+def check_table(name: str, df: pd.DataFrame, n_rows: int, rate_cols: Sequence[str]) -> None:
+    """Every cell present (``cases > 0``) and every rate in ``rate_cols`` a proportion in
+    [0, 1]: a ``ValueError`` naming the table, the rows or the column otherwise (the tables
+    notebook checks each table with it before writing)."""
+    if len(df) != n_rows:
+        raise ValueError(f"{name}: {len(df)} rows, expected {n_rows}")
+    empty = df.index[df["cases"] <= 0].tolist()
+    if empty:
+        raise ValueError(f"{name}: no case in row(s) {empty}:\n{df.loc[empty].iloc[:, :5]}")
+    for c in rate_cols:
+        v = df[c].to_numpy(float)
+        if not (np.all(np.isfinite(v)) and np.all((v >= 0) & (v <= 1))):
+            raise ValueError(f"{name}: {c} outside [0, 1] or undefined: {v}")
 
 
 # --------------------------------------------------------------------------- Table II
