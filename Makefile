@@ -47,13 +47,13 @@ STAMP := $(VENV)/.installed
 KERNEL := $(VENV)/share/jupyter/kernels/racepaper/kernel.json
 # The setuptools pin from environment.txt, installed before the editable install needs it.
 SETUPTOOLS_PIN := $(shell grep -E '^setuptools==' environment.txt 2>/dev/null)
-# papermill quiet (no cell counter, no INFO lines): the stages' own bars and a line per stage
-# say what runs; a failing cell still prints its traceback.
 # A make word list as a YAML list, for papermill's -y: "a b" -> [a, b]
 comma := ,
 empty :=
 space := $(empty) $(empty)
 yaml_list = [$(subst $(space),$(comma)$(space),$(strip $(1)))]
+# papermill quiet (no cell counter, no INFO lines): the stages' own bars and a line per stage
+# say what runs; a failing cell still prints its traceback.
 PAPERMILL := $(VENV)/bin/papermill -k racepaper --cwd notebooks --no-progress-bar --log-level WARNING
 
 # Each profile has its own folders.  The full profile on the full data writes data/, tables/

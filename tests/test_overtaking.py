@@ -706,7 +706,7 @@ def test_every_solver_reports_its_counters_through_stats(track, data):
     assert list(st) == ["mode_switches", "lmpc_failures", "lmpc_fallback_shifted",
                         "lmpc_fallback_brake", "planner_region_failures", "planner_no_candidate",
                         "planner_fallback_steps", "cbf_failures", "cbf_barrier_relaxed",
-                        "cbf_fallback_shifted", "cbf_fallback_brake", "follow_steps"]
+                        "cbf_fallback_shifted", "cbf_fallback_brake"]
     assert all(v == 0 for v in st.values())
     racer.controller.n_failures += 2
     racer.controller.fallback.counts["brake"] += 1

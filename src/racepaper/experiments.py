@@ -257,9 +257,7 @@ def race_metrics(res, scenario: Scenario, track, length: float | None = None, ra
     out["success"] = bool(out["complete"] and out["collisions"] == 0 and out["departures"] == 0
                           and out["all_overtaken"])
     if racer is not None:
-        # the counters through each solver's stats() (controllers.base.SolverStats), the
-        # log's follow_steps above kept
-        out.update({k: v for k, v in racer.stats().items() if k != "follow_steps"})
+        out.update(racer.stats())     # every solver's counters (controllers.base.SolverStats)
     return out
 
 

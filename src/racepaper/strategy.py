@@ -61,6 +61,12 @@ class RacingStrategy:
         The overtaking planner.
     controller : MPCCBF
         The overtaking controller.
+    use_planner : bool, optional
+        False: the ablation "MPC-CBF alone" (see :attr:`use_planner`).
+    params : StrategyParams, optional
+        The strategy's tuning (:class:`racepaper.params.StrategyParams`, documented there);
+        each field becomes an attribute of the strategy (``barrier_radius``,
+        ``follow_margin``, ...), which a caller may change between races.
     """
 
     def __init__(self, track, lmpc: LMPC, planner: TrajectoryPlanner, controller: MPCCBF,
@@ -76,10 +82,7 @@ class RacingStrategy:
         self.max_opponents = min(int(planner.M_max), int(controller.max_opponents))
         """Most opponents a race may have: every one may be in range at once, and each one
         is planned around and guarded (:func:`racepaper.sim.run_closed_loop` refuses more)."""
-        self.params = params = params or StrategyParams()
-        """The strategy's tuning (:class:`racepaper.params.StrategyParams`); each field is
-        also an attribute of the strategy (``barrier_radius``, ``follow_margin``, ...), which a
-        caller may change between races."""
+        params = params or StrategyParams()
         for f in fields(StrategyParams):
             setattr(self, f.name, getattr(params, f.name))
         self.record = False
@@ -108,14 +111,14 @@ class RacingStrategy:
 
     def stats(self) -> dict[str, int]:
         """Every counter of the stack since the last :meth:`reset`, one flat dict: the
-        strategy's (``mode_switches``, ``planner_fallback_steps``, ``follow_steps``) and each
-        solver's :meth:`stats`, prefixed ``lmpc_``, ``planner_``, ``cbf_``."""
+        strategy's (``mode_switches``, ``planner_fallback_steps``) and each solver's
+        :meth:`stats`, prefixed ``lmpc_``, ``planner_``, ``cbf_`` (the steps spent following
+        are counted from the log, :func:`racepaper.experiments.race_metrics`)."""
         out = {"mode_switches": int(self.n_mode_switches)}
         out.update({f"lmpc_{k}": v for k, v in self.lmpc.stats().items()})
         out.update({f"planner_{k}": v for k, v in self.planner.stats().items()})
         out["planner_fallback_steps"] = int(self.n_planner_failures)
         out.update({f"cbf_{k}": v for k, v in self.controller.stats().items()})
-        out["follow_steps"] = int(self.n_follow)
         return out
 
     def _fallback_reference(self, x):
@@ -412,11 +415,8 @@ def make_racer(track, data, config=None, planner_params=None, cbf_params=None,
     model : racepaper.dynamics.VehicleModel, optional
         The one vehicle model to share.
     variant : str
-        One of :data:`VARIANTS`: ``"full"`` (the paper's strategy with our safety rules),
-        ``"mpc_cbf_only"``, ``"single_region"``, ``"no_switch_penalty"``, ``"paper_range"``,
-        ``"paper_barrier"``, ``"plan_linearization"``, ``"centre_bound"``,
-        ``"no_follow_margin"``, ``"width_corridor"``, ``"no_separation_heading"``,
-        ``"frenet_ds"``, ``"paper"`` (ablations).
+        One of :data:`VARIANTS`: ``"full"`` (the paper's strategy with our safety rules) or
+        an ablation.
     """
     from dataclasses import replace
     if variant not in VARIANTS:

@@ -71,6 +71,10 @@ class Fallback:
         self._used = 0
         self.counts = {"shifted": 0, "brake": 0}
 
+    def stats(self) -> dict[str, int]:
+        """The counters as solver statistics: ``fallback_shifted``, ``fallback_brake``."""
+        return {f"fallback_{k}": int(v) for k, v in self.counts.items()}
+
     def store(self, u_plan) -> None:
         """Remember the input sequence of a successful solve, shape (N, 2)."""
         self._plan = np.asarray(u_plan, dtype=float).reshape(-1, 2).copy()

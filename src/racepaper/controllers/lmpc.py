@@ -339,9 +339,7 @@ class LMPC:
 
     def stats(self) -> dict[str, int]:
         """Failures and fallbacks since the last :meth:`reset`."""
-        return {"failures": int(self.n_failures),
-                "fallback_shifted": int(self.fallback.counts["shifted"]),
-                "fallback_brake": int(self.fallback.counts["brake"])}
+        return {"failures": int(self.n_failures), **self.fallback.stats()}
 
     def forget_plan(self) -> None:
         """Drop the previous plan (after another controller drove): the next solve starts

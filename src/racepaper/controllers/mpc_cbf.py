@@ -165,8 +165,7 @@ class MPCCBF:
         """Failures (a fallback applied), solves whose barrier was relaxed by its penalized
         slack, and the fallbacks since the last :meth:`reset`."""
         return {"failures": int(self.n_failures), "barrier_relaxed": int(self.n_relaxed),
-                "fallback_shifted": int(self.fallback.counts["shifted"]),
-                "fallback_brake": int(self.fallback.counts["brake"])}
+                **self.fallback.stats()}
 
     def reset_warm_start(self) -> None:
         """Forget the previous solution (the ``nlpsol`` warm starts and the prediction

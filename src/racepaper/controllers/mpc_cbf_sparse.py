@@ -22,7 +22,7 @@ __all__ = ["Backend", "SQPProblem", "sqp_problem", "SparseSQPBackend"]
 
 class Backend:
     """What every MPC-CBF backend shares: the controller it solves for, whose settings
-    (``params``, ``N``, ``limits``, ``track``, ``vehicle``, ``dt``) and barrier helpers
+    (``params``, ``N``, ``limits``, ``track``, ``vehicle``) and barrier helpers
     (``_barrier_lin``, ``_cbf_values``) it reads at each call (so a changed ``params`` is
     seen), and the interface ``build(M) -> problem``, ``solve(problem, x0, lin, ref, ods, oey,
     oc, actv, ur, u_prev) -> (u, omega, X, info)``."""
@@ -35,7 +35,6 @@ class Backend:
     limits = property(lambda self: self.ctrl.limits)
     track = property(lambda self: self.ctrl.track)
     vehicle = property(lambda self: self.ctrl.vehicle)
-    dt = property(lambda self: self.ctrl.dt)
 
     def _barrier_lin(self, *args):
         return self.ctrl._barrier_lin(*args)
