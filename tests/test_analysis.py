@@ -10,14 +10,25 @@ import pytest
 from racepaper.analysis import (ShowcaseRace, choose_race, find_corner_case, is_clean,
                                 lmpc_terminal_in_hull, overtake_intervals, pick_planner_step,
                                 pick_snapshots, race_summary_row)
+from racepaper.planning.results import Candidate, PlannerResult
+from racepaper.strategy import StepRecord
 from racepaper.track import Track
 
 
+def _cand(region=0, **outcome):
+    k = np.arange(1, 4)
+    return Candidate(region=region, lo=-1.0, hi=1.0, above=None, below=None,
+                     feasible_width=True, control_points=np.zeros((4, 2)), s_end=1.0,
+                     ey_mid=0.0, k=k, t=0.1 * k, s=0.1 * k, ey=np.zeros(3), **outcome)
+
+
 def _record(s, n_in_range=1, success=True, mode="overtake", candidates=None, selected=0):
-    pr = SimpleNamespace(success=success, candidates=candidates or [{}] * (n_in_range + 1),
-                         selected=selected, opponents=np.zeros((n_in_range, 3)))
-    return {"x": np.array([2.0, 0, 0, 0, float(s), 0]), "in_range": list(range(n_in_range)),
-            "planner": pr, "mode": mode}
+    cands = candidates or [_cand(j) for j in range(n_in_range + 1)]
+    pr = PlannerResult(success=success, status="", candidates=cands, selected=selected,
+                       opponents=np.zeros((n_in_range, 3)))
+    return StepRecord(t=0.0, x=np.array([2.0, 0, 0, 0, float(s), 0]),
+                      opponents=np.zeros((n_in_range, 3)), in_range=np.arange(n_in_range),
+                      planner=pr, mode=mode)
 
 
 @pytest.fixture(scope="module")
@@ -27,15 +38,15 @@ def track():
 
 def test_pick_snapshots_filters_then_spreads_evenly(track):
     recs = [_record(0.1 * i, n_in_range=1 + (i % 2)) for i in range(20)]
-    recs[3]["planner"].success = False
-    recs[5]["mode"] = "follow"
+    recs[3].planner.success = False
+    recs[5].mode = "follow"
     idx = pick_snapshots(recs, 4)
     # kept: 0-2, 4, 6-19 (18); positions 0, 6, 11, 17 of them, ends included
     assert idx == [0, 8, 13, 19]
     assert 3 not in pick_snapshots(recs, 100) and 5 not in pick_snapshots(recs, 100)
     assert 5 in pick_snapshots(recs, 100, mode=None)
     two = pick_snapshots(recs, 100, min_in_range=2)
-    assert two and all(len(recs[i]["in_range"]) >= 2 for i in two)
+    assert two and all(len(recs[i].in_range) >= 2 for i in two)
     assert pick_snapshots(recs, 3, s_range=(0.0, 0.45), track=track) == [0, 2, 4]
     # l_shape starts with a 1 m straight, then an arc
     on_curve = [_record(s) for s in (0.5, 2.0, 3.0)]
@@ -49,13 +60,22 @@ def test_pick_snapshots_filters_then_spreads_evenly(track):
 
 def test_pick_planner_step_prefers_a_feasible_middle_region_with_the_most_cars():
     ok = {"success": True, "feasible": True, "n_inside": 0}
-    middle = dict(ok, above=1, below=0)
-    two = [_record(1.0, 2, candidates=[ok, ok, ok], selected=0),        # a boundary region
-           _record(2.0, 2, candidates=[ok, middle, ok], selected=1),    # between two cars
-           _record(3.0, 1, candidates=[ok, middle], selected=1)]        # one car only
+
+    def cands(*kinds):
+        return [_cand(j, **kind) for j, kind in enumerate(kinds)]
+
+    def _middle(j):
+        c = _cand(j, success=True, feasible=True, n_inside=0)
+        c.above, c.below = 1, 0
+        return c
+
+    two = [_record(1.0, 2, candidates=cands(ok, ok, ok), selected=0),   # a boundary region
+           _record(2.0, 2, candidates=[_cand(0, **ok), _middle(1), _cand(2, **ok)],
+                   selected=1),                                          # between two cars
+           _record(3.0, 1, candidates=[_cand(0, **ok), _middle(1)], selected=1)]  # one car
     assert pick_planner_step(two, min_in_range=2) == 1
     assert pick_planner_step(two, min_in_range=3) is None
-    two[1]["mode"] = "follow"                       # following steps rank below overtaking ones
+    two[1].mode = "follow"                       # following steps rank below overtaking ones
     assert pick_planner_step(two, min_in_range=2) == 0
 
 
@@ -70,8 +90,8 @@ def test_overtake_intervals_run_to_the_next_step():
 
 def test_find_corner_case_needs_a_feasible_trajectory_whose_reference_conflicts():
     assert find_corner_case([]) is None
-    bad = {"x": None, "success": False, "feasible": False}
-    assert find_corner_case([_record(1.0, 1, candidates=[bad, bad])]) is None
+    bad = [_cand(0), _cand(1)]                      # not solved: no trajectory
+    assert find_corner_case([_record(1.0, 1, candidates=bad)]) is None
 
 
 def test_lmpc_terminal_in_hull():
@@ -93,7 +113,8 @@ def _race(label, collisions=0, departures=0, overtaken=1, complete=True):
          "all_overtaken": overtaken == 1, "overtaken": overtaken, "n_opponents": 1,
          "lap_time": 5.0, "overtake_steps": 3}
     res = SimpleNamespace(ego=pd.DataFrame({"mode": ["lmpc", "follow", "overtake"]}))
-    return ShowcaseRace(label=label, opponents=[[1.0, 0.0, 0.5]], res=res, metrics=m,
+    return ShowcaseRace(label=label, opponents=[[1.0, 0.0, 0.5]], res=res,
+                        metrics=SimpleNamespace(**m),
                         records=[], pass_s=[2.345], planner_failures=0)
 
 

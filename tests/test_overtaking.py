@@ -67,28 +67,28 @@ def test_planner_returns_n_plus_one_candidates_on_their_sides(planner_all):
     assert len(res.candidates) == 3 and res.success
     sep = planner.vehicle.width + planner.params.separation_margin
     for c in res.candidates:
-        assert c["success"]
-        X = c["x"]
+        assert c.success
+        X = c.x
         k = np.arange(1, planner.N + 1)
         s_guess = x[4] + x[0] * k * planner.dt
         for i, o in enumerate(opps):
             ov = np.abs(s_guess - (o[0] + o[2] * k * planner.dt)) < planner.vehicle.length + \
                 planner.params.separation_margin
-            if not ov.any() or c["max_slack"] > 1e-3:
+            if not ov.any() or c.max_slack > 1e-3:
                 continue
-            above = c["region"] <= int(np.sum(opps[:, 1] > o[1]))   # region index vs sorted
+            above = c.region <= int(np.sum(opps[:, 1] > o[1]))   # region index vs sorted
             ey = X[1:, 5][ov]
             if above:
                 assert np.all(ey >= o[1] + sep - 2e-3)
             else:
                 assert np.all(ey <= o[1] - sep + 2e-3)
-    ok = [c["J_s"] for c in res.candidates if c["success"]]
-    assert res.candidates[res.selected]["J_s"] == min(
-        [c["J_s"] for c in res.candidates if c["feasible"]] or ok)
+    ok = [c.J_s for c in res.candidates if c.success]
+    assert res.candidates[res.selected].J_s == min(
+        [c.J_s for c in res.candidates if c.feasible] or ok)
     one = planner.plan(x, np.array([[4.5, 0.0, 0.5]]))
-    assert one.feasible and one.candidates[0]["max_slack"] < 1e-3      # room above it
-    assert one.candidates[one.selected]["J_s"] == min(c["J_s"] for c in one.candidates
-                                                      if c["feasible"])
+    assert one.feasible and one.candidates[0].max_slack < 1e-3      # room above it
+    assert one.candidates[one.selected].J_s == min(c.J_s for c in one.candidates
+                                                      if c.feasible)
 
 
 @pytest.mark.parametrize("opps", [
@@ -110,11 +110,11 @@ def test_planner_qps_agree_with_ipopt_on_the_rebuilt_problem(track, planner_all,
     res_o = osqp.plan(x, opps)
     assert len(res.candidates) == len(opps) + 1 == len(ref["x"])
     for c, c_o, X in zip(res.candidates, res_o.candidates, ref["x"]):
-        assert c["success"] and c_o["success"] and X is not None
-        np.testing.assert_allclose(c["x"], X, atol=5e-4)       # measured: <= 8e-5
-        np.testing.assert_allclose(c["x"], c_o["x"], atol=2e-3)
-        assert c["feasible"] == c_o["feasible"]
-        assert c["J_s"] == pytest.approx(c_o["J_s"], abs=0.05)  # K_s x OSQP's tolerance in s
+        assert c.success and c_o.success and X is not None
+        np.testing.assert_allclose(c.x, X, atol=5e-4)       # measured: <= 8e-5
+        np.testing.assert_allclose(c.x, c_o.x, atol=2e-3)
+        assert c.feasible == c_o.feasible
+        assert c.J_s == pytest.approx(c_o.J_s, abs=0.05)  # K_s x OSQP's tolerance in s
 
 
 def test_closed_corridors_are_skipped_without_changing_the_selection(track, planner, planner_all):
@@ -126,11 +126,11 @@ def test_closed_corridors_are_skipped_without_changing_the_selection(track, plan
     planner.reset()
     planner_all.reset()
     a, b = planner.plan(x, opps), planner_all.plan(x, opps)
-    closed = [c["region"] for c in b.candidates if not c["open"]]
+    closed = [c.region for c in b.candidates if not c.open]
     assert closed == [1, 2]
-    assert a.n_skipped == 2 and a.candidates[1]["status"].startswith("skipped")
-    assert a.candidates[1]["x"] is None and a.n_failed == 0
-    assert a.selected == b.selected and b.candidates[b.selected]["open"]
+    assert a.n_skipped == 2 and a.candidates[1].status.startswith("skipped")
+    assert a.candidates[1].x is None and a.n_failed == 0
+    assert a.selected == b.selected and b.candidates[b.selected].open
     np.testing.assert_allclose(a.x, b.x, atol=1e-9)
     # every corridor closed: nothing is solved and the strategy is told to follow
     wall = np.array([[4.2, 0.45, 0.5], [4.4, 0.0, 0.5], [4.6, -0.45, 0.5]])
@@ -156,8 +156,8 @@ def test_tied_candidates_keep_the_ego_on_its_side(planner_all, s0, ey0, region):
         res = planner_all.plan(x, opps)
     finally:
         planner_all.barrier = paper
-    J = [c["J_s"] for c in res.candidates]
-    assert all(c["feasible"] for c in res.candidates)
+    J = [c.J_s for c in res.candidates]
+    assert all(c.feasible for c in res.candidates)
     assert abs(J[0] - J[1]) <= planner_all.params.tie_tol         # a tie
     assert res.region == region
 
@@ -181,10 +181,10 @@ def test_failed_candidate_is_never_selected(planner, monkeypatch):
                                                            "solve_time": 0.0, "nit": 0,
                                                            "cost": np.nan}))
     res = planner.plan(x, opps)
-    assert res.selected != best and res.candidates[best]["success"] is False
+    assert res.selected != best and res.candidates[best].success is False
     assert res.n_failed == 1
     # the other corridor is closed (0.45 + 0.5 > 0.8): solved only because the open one failed
-    assert not res.candidates[res.selected]["open"] and res.n_skipped == 0
+    assert not res.candidates[res.selected].open and res.n_skipped == 0
 
 
 def test_switching_penalty_is_charged_on_a_region_change(planner):
@@ -192,11 +192,11 @@ def test_switching_penalty_is_charged_on_a_region_change(planner):
     x = planner.time_optimal.state_at(3.0)
     opps = np.array([[4.2, 0.0, 0.5]])
     first = planner.plan(x, opps)
-    J0 = {c["region"]: c["J_s"] for c in first.candidates}
+    J0 = {c.region: c.J_s for c in first.candidates}
     second = planner.plan(x, opps)
     for c in second.candidates:
-        extra = planner.params.switch_penalty if c["key"] != first.candidates[first.selected]["key"] else 0.0
-        assert c["J_s"] == pytest.approx(J0[c["region"]] + extra, abs=1.0)
+        extra = planner.params.switch_penalty if c.key != first.candidates[first.selected].key else 0.0
+        assert c.J_s == pytest.approx(J0[c.region] + extra, abs=1.0)
 
 
 @pytest.fixture(scope="module")
@@ -320,12 +320,12 @@ def test_crowds_of_five_and_six_cars_are_all_guarded(track, data, layout, n):
     racer = make_racer(track, data)
     racer.record = True
     res, m = run_scenario(racer, Scenario(seed=3, opponents=tuple(opps)), data, t_max=12.0)
-    assert m["collisions"] == 0 and res.status in ("ok", "timeout"), res.message
-    guarded = max(r["controller"].h.shape[1] for r in racer.records if "h" in r["controller"])
-    in_range = max(len(r["in_range"]) for r in racer.records)
+    assert m.collisions == 0 and res.status in ("ok", "timeout"), res.message
+    guarded = max(r.controller.h.shape[1] for r in racer.records if "h" in r.controller)
+    in_range = max(len(r.in_range) for r in racer.records)
     assert guarded == n and in_range >= n - 1
     if layout == "wall":                     # nowhere to go: it follows, it never passes
-        assert m["overtaken"] == 0 and (res.ego["mode"] == "follow").any()
+        assert m.overtaken == 0 and (res.ego["mode"] == "follow").any()
 
 
 def test_more_opponents_than_the_maximum_are_refused(track, data):
@@ -352,9 +352,9 @@ def test_reduced_safety_set_is_safe(track, data):
     racer = make_racer(track, data)
     for j, sc in enumerate(_safety(track, data)):
         res, m = run_scenario(racer, sc, data, case=j)
-        assert m["complete"], (sc, res.message)
-        assert m["collisions"] == 0, sc
-        assert m["departures"] == 0, sc
+        assert m.complete, (sc, res.message)
+        assert m.collisions == 0, sc
+        assert m.departures == 0, sc
         ego = res.ego
         assert set(ego["mode"]) <= {"lmpc", "overtake", "follow", "done"}
         ot = ego[ego["mode"].isin(["overtake", "follow"])]
@@ -395,7 +395,8 @@ def test_the_ego_commits_to_a_pass_it_can_no_longer_brake_out_of(track, data):
         return np.array([[x[4] + length + gap, ey, v_opp]])
 
     def plan(slack, open_=True, selected=0):
-        return SimpleNamespace(selected=selected, open=open_, candidates=[{"max_slack": slack}])
+        return SimpleNamespace(selected=selected, open=open_,
+                               chosen=SimpleNamespace(max_slack=slack))
 
     assert racer._must_commit(x, opp(0.5 * stop), plan(0.05))          # cannot stop: commit
     assert not racer._must_commit(x, opp(1.5 * stop), plan(0.05))      # can stop: follow
@@ -421,12 +422,12 @@ def test_a_region_never_cuts_across_the_nose_of_a_car_just_behind(track, planner
     behind = np.array([[x[4] - 0.45, 0.0, 2.2]])     # just behind, faster than the ego
     assert not planner.in_range(x, behind)[0]
     alone = planner.plan(x, ahead)
-    right = [c for c in alone.candidates if c["below"] is None]   # the region below it
+    right = [c for c in alone.candidates if c.below is None]   # the region below it
     guarded = planner_all.plan(x, ahead, others=behind)
-    right_g = [c for c in guarded.candidates if c["below"] is None]
-    assert right[0]["success"] and right[0]["feasible"] and right[0]["open"]
-    assert right_g[0]["success"] and not right_g[0]["feasible"] and not right_g[0]["open"]
-    assert right_g[0]["max_slack"] > 0.1
+    right_g = [c for c in guarded.candidates if c.below is None]
+    assert right[0].success and right[0].feasible and right[0].open
+    assert right_g[0].success and not right_g[0].feasible and not right_g[0].open
+    assert right_g[0].max_slack > 0.1
     with pytest.raises(ValueError, match="others near"):
         planner.plan(x, np.repeat(ahead, 4, axis=0), others=np.repeat(behind, 3, axis=0))
 
@@ -491,12 +492,12 @@ def test_a_corridor_must_be_wide_enough_to_be_open(track, planner):
     x[0], x[5] = 2.0, 0.0
     e = planner.vehicle.width + planner.params.separation_margin + 0.025
     opps = np.array([[x[4] + 1.5, e, 0.5], [x[4] + 1.5, -e, 0.5]])
-    mid = [c for c in planner.plan(x, opps).candidates if c["region"] == 1][0]
-    assert mid["corridor"][1] - mid["corridor"][0] == pytest.approx(0.05)
-    assert not mid["open"]
+    mid = [c for c in planner.plan(x, opps).candidates if c.region == 1][0]
+    assert mid.corridor[1] - mid.corridor[0] == pytest.approx(0.05)
+    assert not mid.open
     loose = TrajectoryPlanner(track, planner.model, planner.time_optimal,
                               replace(PlannerParams(), corridor_min_width=0.05))
-    assert [c for c in loose.plan(x, opps).candidates if c["region"] == 1][0]["open"]
+    assert [c for c in loose.plan(x, opps).candidates if c.region == 1][0].open
 
 
 @pytest.mark.parametrize("qp_solver", ["daqp", "osqp"])
@@ -553,8 +554,8 @@ def test_corridors_are_judged_by_the_cars_in_the_order_the_ego_meets_them(track,
     opps = np.array([[x[4] + 3.2, 0.05, 0.77], [x[4] + 11.1, -0.36, 0.5]])
     width = TrajectoryPlanner(track, planner.model, planner.time_optimal,
                               replace(PlannerParams(), corridor_rule="width"))
-    key = {c["key"]: c["open"] for c in planner.plan(x, opps).candidates}
-    old = {c["key"]: c["open"] for c in width.plan(x, opps).candidates}
+    key = {c.key: c.open for c in planner.plan(x, opps).candidates}
+    old = {c.key: c.open for c in width.plan(x, opps).candidates}
     between = (0, 1)            # below car 0, above car 1
     assert key[between] and not old[between]
     assert not key[(None, 0)]   # 0.79 m across to the first car's left in 0.6 s: closed
@@ -562,7 +563,7 @@ def test_corridors_are_judged_by_the_cars_in_the_order_the_ego_meets_them(track,
     first = np.array([[x[4] + 3.24, 0.14, 0.68]])
     third = np.array([[x[4] + 4.72, 0.59, 0.64]])
     assert not planner.in_range(x, third)[0]
-    left = lambda r: [c["open"] for c in r.candidates if c["below"] == 0][0]   # noqa: E731
+    left = lambda r: [c.open for c in r.candidates if c.below == 0][0]   # noqa: E731
     assert left(planner.plan(x, first))
     assert not left(planner.plan(x, first, beyond=third))
     with pytest.raises(ValueError, match="corridor_rule"):
@@ -715,3 +716,50 @@ def test_every_solver_reports_its_counters_through_stats(track, data):
     assert (st["cbf_failures"], st["cbf_fallback_brake"], st["planner_no_candidate"]) == (2, 1, 3)
     racer.reset()
     assert all(v == 0 for v in racer.stats().values())
+
+
+def test_a_recorded_step_replans_to_the_same_result(track, data):
+    """A StepRecord keeps every input the strategy gave the planner (the cars beyond the range
+    and the closed-corridor request included): replayed in order on a fresh planner, every
+    recorded step gives the recorded selection and trajectory exactly.  Without ``beyond`` and
+    ``solve_closed`` 53 of 225 steps of the first six safety scenarios differed (measured)."""
+    from racepaper.campaign import HORIZON_LAPS
+    racer = make_racer(track, data)
+    racer.record = True
+    fresh = make_racer(track, data).planner
+    n = 0
+    for sc in safety_scenarios(track, HORIZON_LAPS * data.min_lap_time, 2)[1:3]:
+        run_scenario(racer, sc, data)
+        fresh.reset()
+        for r in racer.records:
+            again = r.replan(fresh)
+            assert again.selected == r.planner.selected and again.status == r.planner.status
+            if r.planner.x is not None:
+                np.testing.assert_array_equal(again.x, r.planner.x)
+            n += 1
+    assert n > 20
+
+
+def test_race_metrics_flatten_into_the_case_row_in_a_fixed_order():
+    """RaceMetrics.as_row: the fields in order, each opponent's overtake as three columns at
+    the place of ``overtakes``, ``pass_times`` after ``all_overtaken``, the solver counters
+    last (the campaign's case rows and their cache depend on this order)."""
+    from dataclasses import fields
+
+    from racepaper.experiments import RaceMetrics
+    from racepaper.passing import OvertakeOutcome
+    names = [f.name for f in fields(RaceMetrics)]
+    values = {k: 0 for k in names}
+    values.update(overtakes=[OvertakeOutcome(1.0, 2.5, True, 0.0),
+                             OvertakeOutcome(1.5, np.nan, False, 11.0)],
+                  steps=[], solver={"cbf_failures": 2})
+    row = RaceMetrics(**values).as_row()
+    i = names.index("overtakes")
+    per_opp = [f"overtake_{k}_{j}" for j in (0, 1) for k in ("start", "end", "time")]
+    j = names.index("all_overtaken")
+    expected = (names[:i] + per_opp + names[i + 1:j + 1] + ["pass_times"]
+                + [k for k in names[j + 1:] if k != "solver"] + ["cbf_failures"])
+    assert list(row) == expected
+    assert row["overtake_time_0"] == 1.5 and np.isnan(row["overtake_time_1"])
+    assert row["pass_times"][0] == 2.5 and np.isnan(row["pass_times"][1])
+    assert row["cbf_failures"] == 2

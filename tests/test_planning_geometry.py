@@ -1,5 +1,7 @@
 """Geometry of the overtaking planner: range (eq. (5)), homotopy regions, Bezier references."""
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
@@ -128,19 +130,19 @@ def test_region_references_control_points_and_samples(track):
     s_ego, ey_ego, vx_ego = 10.0, 0.0, 2.5
     opps = np.array([[11.0, 0.5, 1.0], [11.5, -0.3, 1.5]])
     refs = region_references(s_ego, ey_ego, vx_ego, opps, lambda s: 0.3, track, P, width=W_CAR)
-    assert [r["region"] for r in refs] == [0, 1, 2]
+    assert [r.region for r in refs] == [0, 1, 2]
     s_end = s_ego + P.bezier_dv_gain * 1.5 + P.bezier_base
-    np.testing.assert_allclose([r["ey_mid"] for r in refs], [0.8, 0.1, -0.8], atol=1e-12)
+    np.testing.assert_allclose([r.ey_mid for r in refs], [0.8, 0.1, -0.8], atol=1e-12)
     k = np.arange(1, 13)
     for r in refs:
-        c = r["control_points"]
+        c = r.control_points
         assert c[0, 0] == s_ego and c[0, 1] == ey_ego
         assert abs(c[3, 0] - s_end) < 1e-12 and c[3, 1] == 0.3
-        np.testing.assert_allclose(r["s"], s_ego + vx_ego * 0.1 * k, atol=1e-12)
-        np.testing.assert_allclose(r["ey"], bezier_ey_at(r["s"], s_ego, ey_ego, s_end, 0.3, r["ey_mid"]),
+        np.testing.assert_allclose(r.s, s_ego + vx_ego * 0.1 * k, atol=1e-12)
+        np.testing.assert_allclose(r.ey, bezier_ey_at(r.s, s_ego, ey_ego, s_end, 0.3, r.ey_mid),
                                    atol=1e-12)
         # inner control points inside the region's corridor here
-        assert r["lo"] <= c[1, 1] <= r["hi"]
+        assert r.lo <= c[1, 1] <= r.hi
 
 
 def test_region_references_end_point_wraps(track):
@@ -154,7 +156,7 @@ def test_region_references_end_point_wraps(track):
     refs = region_references(L - 1.0, 0.0, 2.0, np.empty((0, 3)), f, track, P, width=W_CAR)
     assert len(refs) == 1 and len(seen) == 1
     assert 0.0 <= seen[0] < L and abs(seen[0] - (P.bezier_base - 1.0)) < 1e-9
-    assert refs[0]["control_points"][3, 1] == P.ey_limit
+    assert refs[0].control_points[3, 1] == P.ey_limit
 
 
 # ------------------------------------------------------------------ corner case (paper Fig. 6)
@@ -164,21 +166,21 @@ def test_corner_case_control_points_clear_but_curve_conflicts(track):
     assert in_overtaking_range(s_ego, vx_ego, opp[:, 0], opp[:, 2], track, P).all()
     refs = region_references(s_ego, ey_ego, vx_ego, opp, lambda s: 0.5, track, P, width=W_CAR)
     top = refs[0]
-    assert top["region"] == 0 and top["below"] == 0
+    assert top.region == 0 and top.below == 0
     clearance = W_CAR + P.safety_margin
     # every control point clears the opponent laterally ...
-    assert np.all(np.abs(top["control_points"][:, 1] - opp[0, 1]) >= clearance)
+    assert np.all(np.abs(top.control_points[:, 1] - opp[0, 1]) >= clearance)
     # ... but the curve crosses its lane while passing it
     steps = curve_conflicts(top, opp, L_CAR, W_CAR, P.safety_margin, track=track)
     assert steps.size > 0
     # at the step where the ego reaches the opponent's s (k = 3: 5.0 + 0.9 = 5.6 + 0.3) the curve
     # is closer than one car width to the opponent's centre line: the boxes overlap
-    s_opp_k = opp[0, 0] + opp[0, 2] * top["t"]
-    i = int(np.argmin(np.abs(top["s"] - s_opp_k)))
-    assert top["k"][i] == 3 and top["k"][i] in steps
-    assert abs(top["ey"][i] - opp[0, 1]) < W_CAR
+    s_opp_k = opp[0, 0] + opp[0, 2] * top.t
+    i = int(np.argmin(np.abs(top.s - s_opp_k)))
+    assert top.k[i] == 3 and top.k[i] in steps
+    assert abs(top.ey[i] - opp[0, 1]) < W_CAR
     # the conflict is only while passing: it has cleared the lane at the end of the horizon
-    assert steps.max() < top["k"][-1]
+    assert steps.max() < top.k[-1]
 
 
 def test_curve_conflicts_none_when_already_on_the_side(track):
@@ -192,8 +194,8 @@ def test_curve_conflicts_none_when_already_on_the_side(track):
 
 def test_curve_conflicts_footprint_limits():
     # hand-made reference: three steps at the opponent's e_y, the opponent at rest at s = 0
-    ref = {"k": np.array([1, 2, 3]), "t": np.array([0.1, 0.2, 0.3]),
-           "s": np.array([-0.56, 0.54, 0.0]), "ey": np.array([0.0, 0.0, 0.34])}
+    ref = SimpleNamespace(k=np.array([1, 2, 3]), t=np.array([0.1, 0.2, 0.3]),
+                          s=np.array([-0.56, 0.54, 0.0]), ey=np.array([0.0, 0.0, 0.34]))
     opp = np.array([[0.0, 0.0, 0.0]])
     # |ds| = 0.56 > l + margin = 0.55 (clear), 0.54 < 0.55 (hit), |dey| = 0.34 < d + margin (hit)
     np.testing.assert_array_equal(curve_conflicts(ref, opp, L_CAR, W_CAR, 0.15), [2, 3])

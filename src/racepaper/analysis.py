@@ -9,27 +9,30 @@ is tested on its own (``tests/test_analysis.py``).
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pandas as pd
 
+from .experiments import RaceMetrics
 from .params import VehicleParams
+from .planning.results import Candidate
+from .strategy import StepRecord
 
-__all__ = ["pick_snapshots", "pick_planner_step", "find_corner_case", "overtake_intervals",
+__all__ = ["pick_snapshots", "pick_planner_step", "CornerCase", "find_corner_case", "overtake_intervals",
            "lmpc_terminal_in_hull", "ShowcaseRace", "race_showcase", "is_clean", "choose_race",
            "race_summary_row"]
 
 _VEHICLE = VehicleParams()
 
-def pick_snapshots(records: Sequence[dict], n: int = 4, track=None,
+def pick_snapshots(records: Sequence[StepRecord], n: int = 4, track=None,
                    s_range: tuple[float, float] | None = None, segment: str | None = None,
                    min_in_range: int = 1, mode: str | None = "overtake") -> list[int]:
     """Indices of ``n`` overtaking steps spread evenly in time, for snapshot figures.
 
     Parameters
     ----------
-    records : sequence of dict
+    records : sequence of StepRecord
         :attr:`racepaper.strategy.RacingStrategy.records` of one race.
     n : int, optional
         How many. Default 4.
@@ -42,8 +45,8 @@ def pick_snapshots(records: Sequence[dict], n: int = 4, track=None,
     min_in_range : int, optional
         Keep only steps with at least this many opponents in range. Default 1.
     mode : str, optional
-        Keep only steps of this strategy mode (the record's ``mode``; records without one count
-        as ``"overtake"``): default ``"overtake"``, the steps that track the selected
+        Keep only steps of this strategy mode (the record's ``mode``): default
+        ``"overtake"``, the steps that track the selected
         trajectory (``"follow"`` steps stay behind the opponents); None keeps every mode.
 
     Returns
@@ -58,11 +61,11 @@ def pick_snapshots(records: Sequence[dict], n: int = 4, track=None,
         raise ValueError("pick_snapshots needs the track with s_range or segment")
     keep = []
     for i, r in enumerate(records):
-        if not r["planner"].success or len(r.get("in_range", [])) < min_in_range:
+        if not r.planner.success or len(r.in_range) < min_in_range:
             continue
-        if mode is not None and r.get("mode", "overtake") != mode:
+        if mode is not None and r.mode != mode:
             continue
-        s = float(r["x"][4])
+        s = float(r.x[4])
         if s_range is not None:
             sw = float(track.wrap(s))
             if not s_range[0] <= sw <= s_range[1]:
@@ -78,7 +81,7 @@ def pick_snapshots(records: Sequence[dict], n: int = 4, track=None,
     return [keep[p] for p in pos]
 
 
-def pick_planner_step(records: Sequence[dict], min_in_range: int = 2) -> int | None:
+def pick_planner_step(records: Sequence[StepRecord], min_in_range: int = 2) -> int | None:
     """Index of the most telling planner step for the paper's Figs. 4 and 5.
 
     Among the overtaking steps (``mode == "overtake"``, the selected trajectory is tracked)
@@ -94,45 +97,63 @@ def pick_planner_step(records: Sequence[dict], min_in_range: int = 2) -> int | N
     """
     best, best_key = None, None
     for i, r in enumerate(records):
-        pr = r["planner"]
+        pr = r.planner
         n = len(pr.candidates) - 1
         if n < min_in_range or not pr.success or int(pr.selected) < 0:
             continue
         cands = pr.candidates
         sel = cands[int(pr.selected)]
-        key = (r.get("mode", "overtake") == "overtake", n, all(c.get("success") for c in cands),
-               bool(sel.get("feasible")),
-               sel.get("n_inside", 1) == 0,
-               sel.get("above") is not None and sel.get("below") is not None,
-               sum(bool(c.get("feasible")) for c in cands))
+        key = (r.mode == "overtake", n, all(c.success for c in cands),
+               bool(sel.feasible),
+               sel.n_inside == 0,
+               sel.above is not None and sel.below is not None,
+               sum(bool(c.feasible) for c in cands))
         if best_key is None or key > best_key:
             best, best_key = i, key
     return best
 
 
-def _trajectory_ref(cand: dict) -> dict:
-    """An optimized trajectory in the form of a reference (steps, times, s, e_y) for checks."""
-    X = np.asarray(cand["x"], dtype=float)
-    return {"k": np.asarray(cand["k"]), "t": np.asarray(cand["t"], dtype=float),
-            "s": X[1:, 4], "ey": X[1:, 5]}
+def _trajectory_ref(cand: Candidate) -> Candidate:
+    """An optimized trajectory in the form of a reference (its ``s`` and ``e_y`` at the steps)
+    for the conflict test."""
+    X = np.asarray(cand.x, dtype=float)
+    return replace(cand, s=X[1:, 4], ey=X[1:, 5])
 
 
-def _control_points_clear(cand: dict, opps: np.ndarray, vx: float, length: float, width: float,
+def _control_points_clear(cand: Candidate, opps: np.ndarray, vx: float, length: float, width: float,
                           margin: float) -> bool:
     """No control point inside an opponent's footprint plus margin, at the time the ego's
     constant-speed guess reaches the point's ``s`` (the test of ``curve_conflicts``)."""
-    cp = np.asarray(cand["control_points"], dtype=float)
+    cp = np.asarray(cand.control_points, dtype=float)
     t = (cp[:, 0] - cp[0, 0]) / max(float(vx), 1e-3)
     s_opp = opps[None, :, 0] + opps[None, :, 2] * t[:, None]
     hit = ((np.abs(cp[:, :1] - s_opp) < length + margin)
            & (np.abs(cp[:, 1:2] - opps[None, :, 1]) < width + margin))
-    inside = (cp[1:3, 1] >= cand["lo"] - 1e-9) & (cp[1:3, 1] <= cand["hi"] + 1e-9)
+    inside = (cp[1:3, 1] >= cand.lo - 1e-9) & (cp[1:3, 1] <= cand.hi + 1e-9)
     return bool(not hit.any() and inside.all())
 
 
-def find_corner_case(records: Sequence[dict], length: float = _VEHICLE.length,
+@dataclass(frozen=True)
+class CornerCase:
+    """The paper's Fig. 6 found among recorded planner steps (:func:`find_corner_case`)."""
+
+    record: int
+    """Index into the records searched."""
+    candidate: int
+    """Index into that step's :attr:`PlannerResult.candidates`."""
+    opponent: int
+    """Row of the step's ``planner.opponents`` the reference conflicts with."""
+    conflicts: np.ndarray
+    """The steps ``k`` where the reference enters the opponent's footprint plus margin."""
+    deep: int
+    """How many of them enter the bare footprint."""
+    dey: float
+    """Lateral difference between the ego and the opponent [m]."""
+
+
+def find_corner_case(records: Sequence[StepRecord], length: float = _VEHICLE.length,
                      width: float = _VEHICLE.width, margin: float = 0.15,
-                     ey_max: float | None = None) -> dict | None:
+                     ey_max: float | None = None) -> CornerCase | None:
     """The best example of the paper's Fig. 6 among recorded planner steps.
 
     A candidate qualifies when its Bezier reference enters an opponent's footprint plus
@@ -146,8 +167,8 @@ def find_corner_case(records: Sequence[dict], length: float = _VEHICLE.length,
 
     Parameters
     ----------
-    records : sequence of dict
-        :attr:`racepaper.strategy.RacingStrategy.records` (or dicts with ``x`` and ``planner``).
+    records : sequence of StepRecord
+        :attr:`racepaper.strategy.RacingStrategy.records` (or records built by hand).
     length, width : float, optional
         Vehicle size [m].
     margin : float, optional
@@ -158,24 +179,22 @@ def find_corner_case(records: Sequence[dict], length: float = _VEHICLE.length,
 
     Returns
     -------
-    dict or None
-        ``record`` (index), ``candidate`` (index), ``opponent`` (row of ``planner.opponents``),
-        ``conflicts`` (steps k), ``deep`` (steps inside the bare footprint), ``dey``
-        (|e_y ego - e_y opponent| [m]); None if no step qualifies.
+    CornerCase or None
+        None if no step qualifies.
     """
     from .planning.geometry import curve_conflicts
 
     best, best_key = None, None
     for i, r in enumerate(records):
-        pr = r["planner"]
+        pr = r.planner
         o = np.asarray(pr.opponents, dtype=float).reshape(-1, 3)
-        x = np.asarray(r["x"], dtype=float)
+        x = np.asarray(r.x, dtype=float)
         for j, c in enumerate(pr.candidates):
-            if c.get("x") is None or not c.get("success") or not c.get("feasible"):
+            if c.x is None or not c.success or not c.feasible:
                 continue
             if len(curve_conflicts(_trajectory_ref(c), o, length, width, margin)):
                 continue
-            if ey_max is not None and np.abs(np.asarray(c["x"], dtype=float)[:, 5]).max() > ey_max:
+            if ey_max is not None and np.abs(np.asarray(c.x, dtype=float)[:, 5]).max() > ey_max:
                 continue
             if not _control_points_clear(c, o, float(x[0]), length, width, margin):
                 continue
@@ -188,8 +207,8 @@ def find_corner_case(records: Sequence[dict], length: float = _VEHICLE.length,
                 key = (deep, len(k), round(dey, 3))
                 if best_key is None or key > best_key:
                     best_key = key
-                    best = {"record": i, "candidate": j, "opponent": m, "conflicts": k,
-                            "deep": deep, "dey": dey}
+                    best = CornerCase(record=i, candidate=j, opponent=m, conflicts=k,
+                                      deep=deep, dey=dey)
     return best
 
 
@@ -242,10 +261,10 @@ class ShowcaseRace:
     """``[s0, e_y, v_x]`` per opponent."""
     res: object
     """The :class:`racepaper.sim.ClosedLoopResult`."""
-    metrics: dict
+    metrics: RaceMetrics
     """:func:`racepaper.experiments.race_metrics` of the race."""
-    records: list
-    """The strategy's recorded overtaking steps (:attr:`RacingStrategy.records`)."""
+    records: list[StepRecord]
+    """The strategy's recorded planned steps (:attr:`RacingStrategy.records`)."""
     pass_s: list
     """Ego ``s`` where each opponent was passed (NaN: not passed in the lap)."""
     planner_failures: int
@@ -272,7 +291,7 @@ def race_showcase(track, data, opponents, seed: int, label: str = "",
     res, metrics = run_scenario(racer, scenario, data)
     ego = res.ego
     pass_s = [float(np.interp(t, ego["t"], ego["s"])) if np.isfinite(t) else np.nan
-              for t in metrics["pass_times"]]
+              for t in metrics.pass_times]
     return ShowcaseRace(label=label, opponents=[list(map(float, o)) for o in opponents],
                         res=res, metrics=metrics, records=list(racer.records), pass_s=pass_s,
                         planner_failures=int(racer.n_planner_failures))
@@ -284,8 +303,7 @@ def is_clean(race: ShowcaseRace, track=None, segment: str | None = None,
     (``"curve"`` or ``"straight"``) also at least ``n_snapshots`` overtaking steps with two
     opponents in range on that kind of segment (:func:`pick_snapshots`)."""
     m = race.metrics
-    ok = bool(m["complete"] and m["collisions"] == 0 and m["departures"] == 0
-              and m["all_overtaken"])
+    ok = bool(m.complete and m.collisions == 0 and m.departures == 0 and m.all_overtaken)
     if ok and segment is not None:
         ok = len(pick_snapshots(race.records, 10 ** 6, track, segment=segment,
                                 min_in_range=2)) >= n_snapshots
@@ -307,8 +325,8 @@ def choose_race(candidates: Sequence, race: Callable[[list, str], ShowcaseRace],
         tried.append(r)
         if r.clean:
             return r, tried
-    best = min(tried, key=lambda r: (r.metrics["collisions"] + r.metrics["departures"],
-                                     -r.metrics["overtaken"]))
+    best = min(tried, key=lambda r: (r.metrics.collisions + r.metrics.departures,
+                                     -r.metrics.overtaken))
     return best, tried
 
 
@@ -316,9 +334,9 @@ def race_summary_row(race: ShowcaseRace) -> dict:
     """One row of the notebook's race table."""
     m = race.metrics
     return {"race": race.label, "opponents [s0, e_y, v_x]": race.opponents, "clean": race.clean,
-            "collisions": m["collisions"], "departures": m["departures"],
-            "overtaken": f"{m['overtaken']}/{m['n_opponents']}",
-            "lap time [s]": round(m["lap_time"], 2), "overtaking steps": m["overtake_steps"],
+            "collisions": m.collisions, "departures": m.departures,
+            "overtaken": f"{m.overtaken}/{m.n_opponents}",
+            "lap time [s]": round(m.lap_time, 2), "overtaking steps": m.overtake_steps,
             "following steps": int((race.res.ego["mode"] == "follow").sum()),
             "passed at s [m]": [round(v, 1) for v in race.pass_s]}
 

@@ -282,7 +282,7 @@ def run_case(case: Case, data_dir: str, cache_dir: str | None = None,
            "speed_hi": case.speed_bin[1],
            **{f"opp{i}_{k}": v for i, o in enumerate(case.opponents)
               for k, v in zip(("s0", "ey", "vx"), o)},
-           **{k: v for k, v in m.items() if k not in ("label", "pass_times")},  # + steps
+           **{k: v for k, v in m.as_row().items() if k not in ("label", "pass_times")},
            **{f"bound_{k}": v for k, v in bound.items()},
            "wall_s": time.perf_counter() - t0}
     row["seed"] = case.seed

@@ -20,7 +20,7 @@ before racing (:func:`racepaper.sim.check_opponents`).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -28,8 +28,8 @@ from .params import Config, VehicleParams
 from .passing import DEADLOCK_S, OvertakeMonitor, overtakes
 from .sim import Opponent, Simulator, first_overlap, run_closed_loop
 
-__all__ = ["Scenario", "sample_scenario", "safety_scenarios", "run_scenario", "race_metrics",
-           "first_overlap"]
+__all__ = ["Scenario", "RaceMetrics", "sample_scenario", "safety_scenarios", "run_scenario",
+           "race_metrics", "first_overlap"]
 
 
 @dataclass(frozen=True)
@@ -166,26 +166,106 @@ def safety_scenarios(track, horizon: float, n_per_count: int = 10, counts=(1, 2,
     return out
 
 
-def race_metrics(res, scenario: Scenario, track, length: float | None = None, racer=None,
-                 planner_params=None, dt: float = 0.1, stop: str = "lap") -> dict:
-    """Outcome of one race, one flat dict (definitions: :mod:`racepaper.passing`).
+@dataclass(eq=False)
+class RaceMetrics:
+    """Outcome of one race (definitions: :mod:`racepaper.passing`); :meth:`as_row` flattens it
+    into a campaign's case row."""
 
-    Keys: ``seed, label, n_opponents, redraws, status, message, complete, collisions``
-    (steps in contact), ``collision_cause`` (:func:`racepaper.sim.collision_cause` at the
-    first contact; ``""`` with none), ``departures, failures`` (ego steps whose solver
-    failed), ``lap_time`` (first lap, NaN if none), ``overtaken``, ``all_overtaken``,
-    ``success``, ``overtake_time_<i>`` (per opponent: end minus start of its overtake [s], NaN
-    if it did not end), ``overtake_start_<i>``, ``overtake_end_<i>``, ``pass_times`` (the
-    list of the ends), ``overtake_time_max``, ``min_distance`` (smallest centre distance to
-    any opponent [m]), ``deadlock`` (more than 10 s in a row in range of an opponent and not
-    ahead of it), ``mode_switches``, ``overtake_steps``, ``follow_steps``, the solve-time
-    statistics ``planner_ms_{mean,median,max}``, ``controller_ms_{mean,median,max}`` (the
-    MPC-CBF), ``lmpc_ms_median``, ``steps`` (per overtaking step: ``[opponents in range,
-    planner_ms, controller_ms]``), and with ``racer`` its failure and fallback counters by
-    solver.
+    seed: int
+    """The scenario's seed."""
+    label: str
+    """The scenario's label."""
+    n_opponents: int
+    """Opponents in the race."""
+    redraws: int
+    """Draws the scenario's sampler rejected before it."""
+    status: str
+    """The closed loop's status (``"ok"``: the lap, or the stop rule, was reached)."""
+    message: str
+    """Why the race ended otherwise."""
+    complete: bool
+    """``status == "ok"``."""
+    collisions: int
+    """Steps in contact with an opponent."""
+    collision_cause: str
+    """:func:`racepaper.sim.collision_cause` at the first contact (``""``: none)."""
+    departures: int
+    """Steps with the footprint beyond the track edge."""
+    failures: int
+    """Ego steps whose solver failed (a fallback applied)."""
+    lap_time: float
+    """The first lap's time [s] (NaN: none)."""
+    overtake_steps: int
+    """Steps in mode ``"overtake"``."""
+    follow_steps: int
+    """Steps in mode ``"follow"``."""
+    planner_ms_mean: float
+    """Mean planner time over the overtaking and following steps [ms] (so the next)."""
+    controller_ms_mean: float
+    """Mean MPC-CBF time [ms]."""
+    planner_ms_median: float
+    """Median planner time [ms]."""
+    controller_ms_median: float
+    """Median MPC-CBF time [ms]."""
+    planner_ms_max: float
+    """Longest planner time [ms]."""
+    controller_ms_max: float
+    """Longest MPC-CBF time [ms]."""
+    lmpc_ms_median: float
+    """Median LMPC time over its steps [ms]."""
+    overtakes: list
+    """One :class:`racepaper.passing.OvertakeOutcome` per opponent."""
+    steps: list
+    """Per overtaking step: ``[opponents in range, planner_ms, controller_ms]``."""
+    overtaken: int
+    """Opponents overtaken (at the finish line with ``stop="lap"``)."""
+    all_overtaken: bool
+    """Every opponent overtaken."""
+    overtake_time_max: float
+    """Longest overtaking time [s] (NaN unless every overtake ended)."""
+    min_distance: float
+    """Smallest centre distance to any opponent [m] (NaN: no opponent)."""
+    deadlock: bool
+    """More than :data:`racepaper.passing.DEADLOCK_S` in a row in range of an opponent and not
+    ahead of it."""
+    success: bool
+    """Complete, no collision, no departure, every opponent overtaken."""
+    solver: dict = field(default_factory=dict)
+    """Every solver's counters (:meth:`racepaper.strategy.RacingStrategy.stats`; empty
+    without a racer)."""
+
+    @property
+    def pass_times(self) -> list[float]:
+        """The end of each opponent's overtake [s] (NaN: it did not end)."""
+        return [o.end for o in self.overtakes]
+
+    def as_row(self) -> dict:
+        """One flat dict: the fields in order, with per opponent ``i``
+        ``overtake_start_i``, ``overtake_end_i``, ``overtake_time_i`` where ``overtakes`` is,
+        ``pass_times`` after ``all_overtaken``, and the solver counters last."""
+        out: dict = {}
+        for f in fields(self):
+            if f.name == "solver":
+                continue
+            if f.name == "overtakes":
+                for i, o in enumerate(self.overtakes):
+                    out.update({f"overtake_start_{i}": o.start, f"overtake_end_{i}": o.end,
+                                f"overtake_time_{i}": o.time})
+                continue
+            out[f.name] = getattr(self, f.name)
+            if f.name == "all_overtaken":
+                out["pass_times"] = self.pass_times
+        out.update(self.solver)
+        return out
+
+
+def race_metrics(res, scenario: Scenario, track, length: float | None = None, racer=None,
+                 planner_params=None, dt: float = 0.1, stop: str = "lap") -> RaceMetrics:
+    """Outcome of one race (definitions: :mod:`racepaper.passing`).
 
     ``stop="lap"`` (Table III): an opponent is overtaken when it is at the finish line (the
     first step with the lap complete); ``stop="overtake"`` (Table II): when its overtake ended.
+    With ``racer`` its solvers' counters go to :attr:`RaceMetrics.solver`.
     """
     from .planning.geometry import in_overtaking_range
 
@@ -204,19 +284,10 @@ def race_metrics(res, scenario: Scenario, track, length: float | None = None, ra
         return float(fn(v)) if v.size else np.nan
 
     ot = ego["mode"].isin(["overtake", "follow"]).to_numpy()
-    cause = str(res.collisions["cause"].iloc[0]) if len(res.collisions) else ""
-    out = {"seed": scenario.seed, "label": scenario.label, "n_opponents": scenario.n_opponents,
-           "redraws": int(scenario.redraws), "status": res.status, "message": res.message,
-           "complete": res.status == "ok", "collisions": res.n_collisions,
-           "collision_cause": cause,
-           "departures": res.n_departures, "failures": res.n_failures,
-           "lap_time": float(res.laps["lap_time"].iloc[0]) if len(res.laps) else np.nan,
-           "overtake_steps": int((ego["mode"] == "overtake").sum()),
-           "follow_steps": int((ego["mode"] == "follow").sum())}
+    times = {}
     for name, fn in (("mean", np.mean), ("median", np.median), ("max", np.max)):
-        out[f"planner_ms_{name}"] = stat("planner_ms", ot, fn)
-        out[f"controller_ms_{name}"] = stat("controller_ms", ot, fn)
-    out["lmpc_ms_median"] = stat("controller_ms", (ego["mode"] == "lmpc").to_numpy(), np.median)
+        times[f"planner_ms_{name}"] = stat("planner_ms", ot, fn)
+        times[f"controller_ms_{name}"] = stat("controller_ms", ot, fn)
     # the definitions of racepaper.passing over every logged step, the final one included
     # a complete race's last row is the step at which the lap was done: the finish line
     finish = len(s_all) - 1 if stop == "lap" else None
@@ -230,10 +301,6 @@ def race_metrics(res, scenario: Scenario, track, length: float | None = None, ra
     for o in opp:
         n_in_range += np.asarray(in_overtaking_range(s, vx, o.s_at(t), o.vx, track,
                                                      planner_params), dtype=int)
-    for i, r in enumerate(res_o):
-        out[f"overtake_start_{i}"] = r.start
-        out[f"overtake_end_{i}"] = r.end
-        out[f"overtake_time_{i}"] = r.time
     durations = [r.time for r in res_o]
     # centre distance to every opponent over the race
     log = res.log
@@ -246,19 +313,29 @@ def race_metrics(res, scenario: Scenario, track, length: float | None = None, ra
     # per-step solve times of the overtaking steps, with the opponents in range at each
     pm = ego["planner_ms"].to_numpy(float)
     cm = ego["controller_ms"].to_numpy(float)
-    out["steps"] = [[int(n_in_range[k]), float(pm[k]), float(cm[k])] for k in np.flatnonzero(ot)]
-    out["overtaken"] = int(sum(r.passed for r in res_o))
-    out["all_overtaken"] = bool(all(r.passed for r in res_o))
-    out["pass_times"] = [r.end for r in res_o]
-    out["overtake_time_max"] = (float(np.max(durations)) if durations
-                                and np.all(np.isfinite(durations)) else np.nan)
-    out["min_distance"] = dmin if np.isfinite(dmin) else np.nan
-    out["deadlock"] = bool(any(r.behind_s > DEADLOCK_S for r in res_o))
-    out["success"] = bool(out["complete"] and out["collisions"] == 0 and out["departures"] == 0
-                          and out["all_overtaken"])
-    if racer is not None:
-        out.update(racer.stats())     # every solver's counters (controllers.base.SolverStats)
-    return out
+    complete = res.status == "ok"
+    collisions = res.n_collisions
+    all_overtaken = bool(all(r.passed for r in res_o))
+    return RaceMetrics(
+        seed=scenario.seed, label=scenario.label, n_opponents=scenario.n_opponents,
+        redraws=int(scenario.redraws), status=res.status, message=res.message,
+        complete=complete, collisions=collisions,
+        collision_cause=str(res.collisions["cause"].iloc[0]) if len(res.collisions) else "",
+        departures=res.n_departures, failures=res.n_failures,
+        lap_time=float(res.laps["lap_time"].iloc[0]) if len(res.laps) else np.nan,
+        overtake_steps=int((ego["mode"] == "overtake").sum()),
+        follow_steps=int((ego["mode"] == "follow").sum()), **times,
+        lmpc_ms_median=stat("controller_ms", (ego["mode"] == "lmpc").to_numpy(), np.median),
+        overtakes=list(res_o),
+        steps=[[int(n_in_range[k]), float(pm[k]), float(cm[k])] for k in np.flatnonzero(ot)],
+        overtaken=int(sum(r.passed for r in res_o)), all_overtaken=all_overtaken,
+        overtake_time_max=(float(np.max(durations)) if durations
+                           and np.all(np.isfinite(durations)) else np.nan),
+        min_distance=dmin if np.isfinite(dmin) else np.nan,
+        deadlock=bool(any(r.behind_s > DEADLOCK_S for r in res_o)),
+        success=bool(complete and collisions == 0 and res.n_departures == 0 and all_overtaken),
+        # every solver's counters (controllers.base.SolverStats)
+        solver=racer.stats() if racer is not None else {})
 
 
 def flying_start(data) -> np.ndarray:
@@ -276,7 +353,8 @@ def run_scenario(racer, scenario: Scenario, data, config=None, t_max: float = 60
 
     ``stop="lap"``: one lap (Table III); ``stop="overtake"``: until every opponent has been
     overtaken plus one second, or ``t_max`` (Table II).  The noise comes from
-    ``numpy.random.default_rng([scenario.seed, 1])``.  Returns ``(ClosedLoopResult, metrics)``.
+    ``numpy.random.default_rng([scenario.seed, 1])``.  Returns ``(ClosedLoopResult,
+    RaceMetrics)``.
     """
     if stop not in ("lap", "overtake"):
         raise ValueError(f"stop must be 'lap' or 'overtake', got {stop!r}")

@@ -35,17 +35,53 @@ counted.  Every step's planner and controller times go to the log (``planner_ms`
 
 from __future__ import annotations
 
-from dataclasses import fields
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
 from .controllers.lmpc import LMPC
 from .controllers.mpc_cbf import MPCCBF
 from .params import NU, StrategyParams
-from .planning.trajectory import TrajectoryPlanner
+from .planning.trajectory import PlannerResult, TrajectoryPlanner
+from .results import SolveResult
 from .sim import ControlAction, RaceState
 
-__all__ = ["RacingStrategy", "make_racer", "VARIANTS"]
+__all__ = ["RacingStrategy", "StepRecord", "make_racer", "VARIANTS"]
+
+
+@dataclass(eq=False)
+class StepRecord:
+    """One planned control step of :class:`RacingStrategy` (kept when ``record`` is True):
+    what the planner was given and what it and the controller returned."""
+
+    t: float
+    """Simulation time [s]."""
+    x: np.ndarray
+    """The ego's measured state (cumulative ``s``)."""
+    opponents: np.ndarray
+    """Every opponent's ``(s, e_y, v_x)`` at ``t``."""
+    in_range: np.ndarray
+    """Row indices into :attr:`opponents` of those in range (the planner's ``ids``)."""
+    planner: PlannerResult
+    """The planner's step, every candidate included."""
+    controller: SolveResult | None = None
+    """The MPC-CBF's solve (None in a record built by hand)."""
+    others: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    """Cars near but out of range the planner kept its side of (``plan(others=)``)."""
+    beyond: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    """Cars ahead beyond the range that judged the corridors (``plan(beyond=)``)."""
+    solve_closed: bool = False
+    """The closed corridors were solved too (``plan(solve_closed=)``)."""
+    u_prev: np.ndarray | None = None
+    """The input applied at the step before."""
+    mode: str = "overtake"
+    """The strategy's mode: ``"overtake"`` or ``"follow"``."""
+
+    def replan(self, planner) -> PlannerResult:
+        """Plan this step again with ``planner`` (same inputs as the strategy gave its own)."""
+        return planner.plan(self.x, self.opponents[self.in_range], ids=self.in_range,
+                            u_prev=self.u_prev, others=self.others, beyond=self.beyond,
+                            solve_closed=self.solve_closed)
 
 
 class RacingStrategy:
@@ -86,11 +122,9 @@ class RacingStrategy:
         for f in fields(StrategyParams):
             setattr(self, f.name, getattr(params, f.name))
         self.record = False
-        """When True, every overtaking step appends a dict ``t, x, opponents, in_range,
-        others, beyond, u_prev, mode, planner, controller`` (the :class:`PlannerResult` with every
-        candidate, and the MPC-CBF's :class:`SolveResult`) to :attr:`records`, for
-        figures."""
-        self.records: list[dict] = []
+        """When True, every planned step (overtaking or following) appends a
+        :class:`StepRecord` to :attr:`records`, for figures and the planner's benchmark."""
+        self.records: list[StepRecord] = []
         self.reset()
 
     def reset(self) -> None:
@@ -167,7 +201,7 @@ class RacingStrategy:
           after the ego braked too late)."""
         if self.commit_slack is None or pr.selected < 0:
             return False
-        if pr.candidates[pr.selected]["max_slack"] > self.commit_slack:
+        if pr.chosen.max_slack > self.commit_slack:
             return False
         ds = np.asarray(self.track.signed_ds(near[:, 0], x[4]), dtype=float)
         if not self._lane_ahead(x, near, ds).any():
@@ -346,9 +380,10 @@ class RacingStrategy:
         u, kind = self.controller.action(res, float(x[0]))
         self._u_last = u
         if self.record:
-            self.records.append({"t": state.t, "x": x.copy(), "opponents": opps.copy(),
-                                 "in_range": ids, "others": others, "u_prev": u_prev,
-                                 "mode": mode, "planner": pr, "controller": res})
+            self.records.append(StepRecord(
+                t=state.t, x=x.copy(), opponents=opps.copy(), in_range=ids, planner=pr,
+                controller=res, others=others, beyond=beyond, solve_closed=emergency,
+                u_prev=u_prev, mode=mode))
         ok = bool(res.success and pr.success)
         return ControlAction(
             u=u, mode=mode, solve_ms=pr.wall_ms + 1e3 * res.solve_time,

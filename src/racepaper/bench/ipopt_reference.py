@@ -60,7 +60,7 @@ def plan_rebuilt_ipopt(planner: TrajectoryPlanner, x, opps, ids=None, u_prev=Non
             opti.subject_to(opti.bounded(planner.limits.vx_min, X[0, kk + 1], cap[kk]))
             opti.subject_to(opti.bounded(-hz["ey_lim"][kk] - e[kk], X[5, kk + 1],
                                          hz["ey_lim"][kk] + e[kk]))
-            J += p.Q_ref * (X[5, kk + 1] - ref["ey"][kk]) ** 2 + p.Q_opt * (X[5, kk + 1] - ey_T[kk]) ** 2
+            J += p.Q_ref * (X[5, kk + 1] - ref.ey[kk]) ** 2 + p.Q_opt * (X[5, kk + 1] - ey_T[kk]) ** 2
             dx = X[:, kk + 1] - X[:, kk]
             J += ca.sumsqr(np.sqrt(p.R_state_rate) * dx)
             du = U[:, kk] - (up if kk == 0 else U[:, kk - 1])

@@ -16,10 +16,11 @@ __all__ = ["bench_planner_n1", "bench_planner_n2", "bench_planner_n3", "bench_pl
            "bench_planner_n3_all_regions", "bench_planner_n1_threads", "bench_planner_n3_threads",
            "bench_mpc_cbf_n3", "bench_planner_n3_rebuild_ipopt"]
 
-def _planner_steps(profile: str, n: int) -> list[dict]:
-    """The recorded planner steps with ``n`` opponents in range (safety and cluster sets)."""
-    return [r for _, _, recs in _safety_races(profile) + _cluster_races(profile) for r in recs
-            if len(r["in_range"]) == n]
+def _planner_steps(profile: str, n: int) -> list:
+    """The recorded planner steps (:class:`racepaper.strategy.StepRecord`) with ``n``
+    opponents in range (safety and cluster sets)."""
+    return [r for _, _, recs, _ in _safety_races(profile) + _cluster_races(profile) for r in recs
+            if len(r.in_range) == n]
 
 
 _REPLAYS: dict = {}
@@ -47,10 +48,8 @@ def _replay_all(profile: str, **changes) -> dict:
             pl.reset()
             times, solved = out[n]
             for r in recs:
-                near = r["opponents"][r["in_range"]]
                 t0 = time.perf_counter()
-                res = pl.plan(r["x"], near, ids=r["in_range"], u_prev=r["u_prev"],
-                              others=r.get("others"), beyond=r.get("beyond"))
+                res = r.replan(pl)
                 times.append(time.perf_counter() - t0)
                 solved.append(len(res.candidates) - res.n_skipped)
     pl.close()
@@ -122,7 +121,7 @@ def bench_planner_n3_threads(profile: str = "full") -> list[float]:
 
 def bench_mpc_cbf_n3(profile: str = "full") -> list[float]:
     """MPC-DCBF solve times in closed loop at the steps with 3 opponents in range."""
-    t = [r["controller"].solve_time for r in _planner_steps(profile, 3)]
+    t = [r.controller.solve_time for r in _planner_steps(profile, 3)]
     if not t:
         raise RuntimeError("the safety set recorded no controller step with 3 opponents in range")
     return t
@@ -146,17 +145,14 @@ def bench_planner_n3_rebuild_ipopt(profile: str = "full") -> list[float]:
                               replace(base.params, skip_closed=False), base.limits, base.vehicle)
     rebuilt, once, once_all = [], [], []
     for r in steps:
-        near = r["opponents"][r["in_range"]]
         t0 = time.perf_counter()
-        plan_rebuilt_ipopt(base, r["x"], near, r["in_range"], r["u_prev"])
+        plan_rebuilt_ipopt(base, r.x, r.opponents[r.in_range], r.in_range, r.u_prev)
         rebuilt.append(time.perf_counter() - t0)
         t0 = time.perf_counter()
-        base.plan(r["x"], near, ids=r["in_range"], u_prev=r["u_prev"], others=r.get("others"),
-                  beyond=r.get("beyond"))
+        r.replan(base)
         once.append(time.perf_counter() - t0)
         t0 = time.perf_counter()
-        every.plan(r["x"], near, ids=r["in_range"], u_prev=r["u_prev"], others=r.get("others"),
-                   beyond=r.get("beyond"))
+        r.replan(every)
         once_all.append(time.perf_counter() - t0)
     # the rebuilt planner solves every region: the like-for-like ratio is against `every`
     EXTRAS["planner_ms_n3_rebuild_ipopt"] = {

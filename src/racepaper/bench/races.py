@@ -31,7 +31,8 @@ def _racer():
 
 
 def _record(key: str, scenarios) -> list:
-    """Run and record the races of ``scenarios`` once: list of (scenario, metrics, records)."""
+    """Run and record the races of ``scenarios`` once: list of ``(scenario, RaceMetrics,
+    records, wall time [s])``."""
     if key in _RACES:
         return _RACES[key]
     from ..experiments import run_scenario
@@ -40,12 +41,7 @@ def _record(key: str, scenarios) -> list:
     for j, sc in enumerate(scenarios):
         t0 = time.perf_counter()
         res, m = run_scenario(racer, sc, data, case=j)
-        m["wall_s"] = time.perf_counter() - t0
-        m["fallbacks"] = int(racer.controller.n_failures)
-        m["relaxed"] = int(racer.controller.n_relaxed)
-        m["planner_failures"] = int(racer.n_planner_failures)
-        m["follow_steps"] = int(racer.n_follow)
-        out.append((sc, m, list(racer.records)))
+        out.append((sc, m, list(racer.records), time.perf_counter() - t0))
     _RACES[key] = out
     return out
 
@@ -78,21 +74,21 @@ def _cluster_races(profile: str) -> list:
 
 def _outcome(races) -> dict:
     """Collisions, departures, overtakes and solver counts of recorded races."""
-    ms = [m for _, m, _ in races]
+    ms = [m for _, m, _, _ in races]
     return {
         "races": len(ms),
-        "complete": sum(m["complete"] for m in ms),
-        "collision_steps": sum(m["collisions"] for m in ms),
-        "races_with_collision": sum(m["collisions"] > 0 for m in ms),
-        "departure_steps": sum(m["departures"] for m in ms),
-        "races_with_departure": sum(m["departures"] > 0 for m in ms),
-        "opponents": sum(m["n_opponents"] for m in ms),
-        "overtaken": sum(m["overtaken"] for m in ms),
-        "all_overtaken": sum(m["all_overtaken"] for m in ms),
-        "controller_fallbacks": sum(m["fallbacks"] for m in ms),
-        "barrier_relaxed_steps": sum(m["relaxed"] for m in ms),
-        "planner_failures": sum(m["planner_failures"] for m in ms),
-        "follow_steps": sum(m["follow_steps"] for m in ms),
+        "complete": sum(m.complete for m in ms),
+        "collision_steps": sum(m.collisions for m in ms),
+        "races_with_collision": sum(m.collisions > 0 for m in ms),
+        "departure_steps": sum(m.departures for m in ms),
+        "races_with_departure": sum(m.departures > 0 for m in ms),
+        "opponents": sum(m.n_opponents for m in ms),
+        "overtaken": sum(m.overtaken for m in ms),
+        "all_overtaken": sum(m.all_overtaken for m in ms),
+        "controller_fallbacks": sum(m.solver["cbf_failures"] for m in ms),
+        "barrier_relaxed_steps": sum(m.solver["cbf_barrier_relaxed"] for m in ms),
+        "planner_failures": sum(m.solver["planner_fallback_steps"] for m in ms),
+        "follow_steps": sum(m.follow_steps for m in ms),
     }
 
 
@@ -105,7 +101,7 @@ def bench_safety_set(profile: str = "full") -> list[float]:
     """
     races = _safety_races(profile)
     EXTRAS["safety_set"] = _outcome(races)
-    return [m["wall_s"] for _, m, _ in races]
+    return [wall for _, _, _, wall in races]
 
 
 def bench_cluster_set(profile: str = "full") -> list[float]:
@@ -114,7 +110,7 @@ def bench_cluster_set(profile: str = "full") -> list[float]:
     its outcome goes to ``EXTRAS["cluster_set"]`` and its planner steps join the replays."""
     races = _cluster_races(profile)
     EXTRAS["cluster_set"] = _outcome(races)
-    return [m["wall_s"] for _, m, _ in races]
+    return [wall for _, _, _, wall in races]
 
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
@@ -13,9 +14,12 @@ from .base import draw_track
 from .vehicles import (OVERTAKE_STYLE, _VEHICLE_LENGTH, _VEHICLE_WIDTH, _bezier_dense,
                        _rectangle, _selected, _xy)
 
+if TYPE_CHECKING:
+    from ..strategy import StepRecord
+
 __all__ = ["animate_overtake"]
 
-def animate_overtake(track, log: pd.DataFrame, records: Sequence[dict],
+def animate_overtake(track, log: pd.DataFrame, records: Sequence[StepRecord],
                      t_range: tuple[float, float] | None = None, stride: int = 1,
                      max_frames: int | None = None, margin: float = 1.0, interval: int = 100,
                      length: float = _VEHICLE_LENGTH, width: float = _VEHICLE_WIDTH,
@@ -35,7 +39,7 @@ def animate_overtake(track, log: pd.DataFrame, records: Sequence[dict],
         The track.
     log : pandas.DataFrame
         The race's tidy log (``ClosedLoopResult.log``: ``t, vehicle, X, Y, psi, mode, region``).
-    records : sequence of dict
+    records : sequence of StepRecord
         :attr:`racepaper.strategy.RacingStrategy.records` of the same race.
     t_range : (float, float), optional
         Times shown [s]; default the overtaking steps of the records, one second either side.
@@ -67,7 +71,7 @@ def animate_overtake(track, log: pd.DataFrame, records: Sequence[dict],
     if t_range is None:
         if not records:
             raise ValueError("no records and no t_range: nothing to animate")
-        ts = [float(r["t"]) for r in records]
+        ts = [float(r.t) for r in records]
         t_range = (min(ts) - 1.0, max(ts) + 1.0)
     times = t_all[(t_all >= t_range[0] - 1e-9) & (t_all <= t_range[1] + 1e-9)]
     stride = max(1, int(stride))
@@ -76,7 +80,7 @@ def animate_overtake(track, log: pd.DataFrame, records: Sequence[dict],
     times = times[::stride]
     if len(times) == 0:
         raise ValueError(f"no logged step in t_range={t_range}")
-    by_t = {round(float(r["t"]), 6): r for r in records}
+    by_t = {round(float(r.t), 6): r for r in records}
     opp_names = sorted((v for v in log["vehicle"].unique() if str(v).startswith("opp")),
                        key=lambda v: int(str(v)[3:]))
     vehicles = ["ego"] + opp_names
@@ -128,24 +132,24 @@ def animate_overtake(track, log: pd.DataFrame, records: Sequence[dict],
         rec = by_t.get(round(t, 6))
         in_range = set()
         if rec is not None:
-            in_range = {int(i) for i in rec["in_range"]}
+            in_range = {int(i) for i in rec.in_range}
         for v in vehicles:
             patches[v].set_xy(_rectangle(*poses[v][f], length, width))
             if v != "ego":
                 col = st["in_range"] if int(str(v)[3:]) in in_range else st["opponent"]
                 patches[v].set_facecolor(col)
                 patches[v].set_edgecolor(col)
-        tracked = rec is not None and rec.get("mode", "overtake") == "overtake"
+        tracked = rec is not None and rec.mode == "overtake"
         cand = _selected(rec) if tracked else None
-        if cand is not None and cand.get("x") is not None:
-            X = np.asarray(cand["x"], dtype=float)
+        if cand is not None and cand.x is not None:
+            X = np.asarray(cand.x, dtype=float)
             line_opt.set_data(*_xy(track, X[:, 4], X[:, 5], "global"))
             bs, be = _bezier_dense(cand)
             line_ref.set_data(*_xy(track, bs, be, "global"))
         else:
             line_opt.set_data([], [])
             line_ref.set_data([], [])
-        ctl = rec.get("controller") if rec is not None else None
+        ctl = rec.controller if rec is not None else None
         xc = getattr(ctl, "x", None) if ctl is not None else None
         if xc is not None and np.ndim(xc) == 2 and np.shape(xc)[1] == 6:
             line_ctl.set_data(*_xy(track, np.asarray(xc)[:, 4], np.asarray(xc)[:, 5], "global"))

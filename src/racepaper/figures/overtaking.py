@@ -5,6 +5,7 @@ alone (Fig. 8)."""
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
@@ -16,17 +17,20 @@ from ..analysis import _trajectory_ref, overtake_intervals
 from .vehicles import (OVERTAKE_STYLE, _VEHICLE_LENGTH, _VEHICLE_WIDTH, _bezier_dense,
                        _frenet_axes, _opponents_near, _selected, _xy, draw_vehicle)
 
+if TYPE_CHECKING:
+    from ..strategy import StepRecord
+
 __all__ = ["plot_overtake_snapshot", "plot_overtake_snapshots", "plot_planner_candidates",
            "plot_bezier_control_points", "plot_bezier_corner_case", "plot_speed_ey_comparison"]
 
-def _snapshot_window(track, record: dict, zoom: float | None, pad: float = 0.5
+def _snapshot_window(track, record: StepRecord, zoom: float | None, pad: float = 0.5
                      ) -> tuple[float, float, float]:
     """Centre ``(X, Y)`` and half size of a square map window of one overtaking step.
 
     With ``zoom`` given: centred on the ego, half size ``zoom``.  Otherwise the window holds the
     ego, the opponents in range and the selected trajectory, plus ``pad`` [m].
     """
-    x = np.asarray(record["x"], dtype=float)
+    x = np.asarray(record.x, dtype=float)
     X0, Y0, _ = track.to_global(float(x[4]), float(x[5]))
     if zoom is not None:
         return float(X0), float(Y0), float(zoom)
@@ -35,8 +39,8 @@ def _snapshot_window(track, record: dict, zoom: float | None, pad: float = 0.5
     if mask.any():
         pts.append(np.column_stack(_xy(track, opps[mask, 0], opps[mask, 1], "global")))
     cand = _selected(record)
-    if cand is not None and cand.get("x") is not None:
-        Xc = np.asarray(cand["x"], dtype=float)
+    if cand is not None and cand.x is not None:
+        Xc = np.asarray(cand.x, dtype=float)
         pts.append(np.column_stack(_xy(track, Xc[:, 4], Xc[:, 5], "global")))
     box = np.vstack(pts)
     lo, hi = box.min(axis=0), box.max(axis=0)
@@ -44,7 +48,7 @@ def _snapshot_window(track, record: dict, zoom: float | None, pad: float = 0.5
     return float(c[0]), float(c[1]), float(max(0.5 * (hi - lo).max() + pad, 1.0))
 
 
-def plot_overtake_snapshot(track, record: dict, ax: Axes | None = None, frame: str = "global",
+def plot_overtake_snapshot(track, record: StepRecord, ax: Axes | None = None, frame: str = "global",
                            zoom: float | None = None, show_track: bool = True, legend: bool = False,
                            length: float = _VEHICLE_LENGTH, width: float = _VEHICLE_WIDTH,
                            title: bool = True) -> Axes:
@@ -58,7 +62,7 @@ def plot_overtake_snapshot(track, record: dict, ax: Axes | None = None, frame: s
     ----------
     track : racepaper.track.Track
         The track.
-    record : dict
+    record : StepRecord
         One entry of :attr:`racepaper.strategy.RacingStrategy.records` (``t, x, opponents,
         in_range, planner``).
     ax : matplotlib.axes.Axes, optional
@@ -86,7 +90,7 @@ def plot_overtake_snapshot(track, record: dict, ax: Axes | None = None, frame: s
         raise ValueError(f"frame={frame!r}, expected 'global' or 'frenet'")
     ax = _new_axes(ax, figsize=(4.5, 4.5))
     st = OVERTAKE_STYLE
-    x = np.asarray(record["x"], dtype=float)
+    x = np.asarray(record.x, dtype=float)
     if show_track:
         if frame == "global":
             draw_track(track, ax=ax, start_line=False)
@@ -103,8 +107,8 @@ def plot_overtake_snapshot(track, record: dict, ax: Axes | None = None, frame: s
         bs, be = _bezier_dense(cand)
         ax.plot(*_xy(track, bs, be, frame), color=st["bezier"], linestyle="--", linewidth=1.3,
                 zorder=5, label="selected Bezier reference")
-    if cand is not None and cand.get("x") is not None:
-        X = np.asarray(cand["x"], dtype=float)
+    if cand is not None and cand.x is not None:
+        X = np.asarray(cand.x, dtype=float)
         ax.plot(*_xy(track, X[:, 4], X[:, 5], frame), color=st["optimized"], linewidth=2.0,
                 marker="o", markersize=2.5, zorder=6, label="optimized trajectory")
     # legend entries for the opponents' colours
@@ -121,11 +125,11 @@ def plot_overtake_snapshot(track, record: dict, ax: Axes | None = None, frame: s
         z = 1.8 if zoom is None else zoom
         ax.set_xlim(x[4] - 0.3 * z, x[4] + 1.7 * z)
     if title:
-        pr = record["planner"]
-        reg = f"region {int(pr.region)}" if int(pr.get("region", -1)) >= 0 else "no region"
-        if record.get("mode", "overtake") != "overtake":
-            reg += f" ({record['mode']})"
-        ax.set_title(f"t = {record['t']:.1f} s, {int(mask.sum())} in range, {reg}",
+        pr = record.planner
+        reg = f"region {int(pr.region)}" if int(pr.region) >= 0 else "no region"
+        if record.mode != "overtake":
+            reg += f" ({record.mode})"
+        ax.set_title(f"t = {record.t:.1f} s, {int(mask.sum())} in range, {reg}",
                      fontsize="small")
     if legend:
         h, lab = ax.get_legend_handles_labels()
@@ -148,7 +152,7 @@ def _legend_handles_overtake(ax: Axes):
     return list(keep.values()), list(keep.keys())
 
 
-def plot_overtake_snapshots(track, records: Sequence[dict], axes: Sequence[Axes] | None = None,
+def plot_overtake_snapshots(track, records: Sequence[StepRecord], axes: Sequence[Axes] | None = None,
                             zoom: float | None = None, overview: bool = True,
                             path: np.ndarray | None = None, title: str | None = None,
                             length: float = _VEHICLE_LENGTH,
@@ -159,7 +163,7 @@ def plot_overtake_snapshots(track, records: Sequence[dict], axes: Sequence[Axes]
     ----------
     track : racepaper.track.Track
         The track.
-    records : sequence of dict
+    records : sequence of StepRecord
         The steps to show (entries of :attr:`racepaper.strategy.RacingStrategy.records`, e.g.
         chosen by :func:`pick_snapshots`), in time order.
     axes : sequence of matplotlib.axes.Axes, optional
@@ -226,7 +230,7 @@ def plot_overtake_snapshots(track, records: Sequence[dict], axes: Sequence[Axes]
     return fig
 
 
-def plot_planner_candidates(track, record: dict, time_optimal=None, ax: Axes | None = None,
+def plot_planner_candidates(track, record: StepRecord, time_optimal=None, ax: Axes | None = None,
                             frame: str = "frenet", legend: bool = True, margin: float = 0.5,
                             annotate: bool | None = None,
                             length: float = _VEHICLE_LENGTH, width: float = _VEHICLE_WIDTH) -> Axes:
@@ -242,7 +246,7 @@ def plot_planner_candidates(track, record: dict, time_optimal=None, ax: Axes | N
     ----------
     track : racepaper.track.Track
         The track.
-    record : dict
+    record : StepRecord
         One entry of :attr:`racepaper.strategy.RacingStrategy.records`.
     time_optimal : racepaper.planning.trajectory.TimeOptimalTrajectory, optional
         The stored fastest lap (drawn dashed green when given).
@@ -268,14 +272,14 @@ def plot_planner_candidates(track, record: dict, time_optimal=None, ax: Axes | N
         raise ValueError(f"frame={frame!r}, expected 'global' or 'frenet'")
     st = OVERTAKE_STYLE
     ax = _new_axes(ax, figsize=(7.0, 3.6))
-    pr = record["planner"]
-    x = np.asarray(record["x"], dtype=float)
+    pr = record.planner
+    x = np.asarray(record.x, dtype=float)
     if frame == "global":
         draw_track(track, ax=ax, start_line=False)
     else:
         _frenet_axes(ax, track)
     o = np.asarray(pr.opponents, dtype=float).reshape(-1, 3)
-    t_end = float(np.asarray(pr.candidates[0]["t"])[-1]) if pr.candidates else 0.0
+    t_end = float(np.asarray(pr.candidates[0].t)[-1]) if pr.candidates else 0.0
     for i, oi in enumerate(o):
         draw_vehicle(ax, track, oi[0], oi[1], 0.0, st["in_range"], frame, length, width,
                      label="opponents in range" if i == 0 else None)
@@ -292,9 +296,9 @@ def plot_planner_candidates(track, record: dict, time_optimal=None, ax: Axes | N
         ax.plot(*_xy(track, bs, be, frame), color=st["bezier"], linestyle="--", linewidth=1.0,
                 zorder=4, label="Bezier references" if j == 0 else None)
         pts.append(np.column_stack(_xy(track, bs, be, frame)))
-        if c.get("x") is None:
+        if c.x is None:
             continue
-        X = np.asarray(c["x"], dtype=float)
+        X = np.asarray(c.x, dtype=float)
         px, py = _xy(track, X[:, 4], X[:, 5], frame)
         pts.append(np.column_stack([px, py]))
         chosen = j == int(pr.selected)
@@ -305,7 +309,7 @@ def plot_planner_candidates(track, record: dict, time_optimal=None, ax: Axes | N
                 zorder=6 if chosen else 5, label=label)
         if not (frame == "frenet" if annotate is None else annotate):
             continue
-        tag = f"{c['region']}: $J_s$={c['J_s']:.0f}" + ("" if c.get("feasible") else " (slack)")
+        tag = f"{c.region}: $J_s$={c.J_s:.0f}" + ("" if c.feasible else " (slack)")
         # at the trajectory's end, or where it leaves the (s, e_y) view
         lim = 1.1 * track.half_width
         out = np.flatnonzero(np.abs(py) > lim) if frame == "frenet" else np.zeros(0, dtype=int)
@@ -320,7 +324,7 @@ def plot_planner_candidates(track, record: dict, time_optimal=None, ax: Axes | N
     box = np.vstack(pts)
     lo, hi = box.min(axis=0) - margin, box.max(axis=0) + margin
     if time_optimal is not None:
-        s_end = max((c["s_end"] for c in pr.candidates), default=float(x[4]) + 1.0)
+        s_end = max((c.s_end for c in pr.candidates), default=float(x[4]) + 1.0)
         s_to = np.linspace(x[4] - margin, s_end + margin, 200)
         ax.plot(*_xy(track, s_to, time_optimal.ey_at(s_to), frame), color=st["time_optimal"],
                 linestyle="--", linewidth=1.5, zorder=3, label="time-optimal trajectory")
@@ -336,15 +340,15 @@ def plot_planner_candidates(track, record: dict, time_optimal=None, ax: Axes | N
     return ax
 
 
-def _step_candidate(record: dict, candidate: int):
+def _step_candidate(record: StepRecord, candidate: int):
     """A recorded planner step's result, its candidate ``candidate``, the ego state and the
     opponents (n, 3)."""
-    pr = record["planner"]
-    return (pr, pr.candidates[int(candidate)], np.asarray(record["x"], dtype=float),
+    pr = record.planner
+    return (pr, pr.candidates[int(candidate)], np.asarray(record.x, dtype=float),
             np.asarray(pr.opponents, dtype=float).reshape(-1, 3))
 
 
-def plot_bezier_control_points(track, record: dict, candidate: int, ax: Axes | None = None,
+def plot_bezier_control_points(track, record: StepRecord, candidate: int, ax: Axes | None = None,
                                legend: bool = True, margin: float = 0.4,
                                length: float = _VEHICLE_LENGTH,
                                width: float = _VEHICLE_WIDTH) -> Axes:
@@ -358,10 +362,10 @@ def plot_bezier_control_points(track, record: dict, candidate: int, ax: Axes | N
     ----------
     track : racepaper.track.Track
         The track.
-    record : dict
+    record : StepRecord
         One entry of :attr:`racepaper.strategy.RacingStrategy.records`.
     candidate : int
-        Index into ``record["planner"].candidates`` (region 0 or n: next to the boundary;
+        Index into ``record.planner.candidates`` (region 0 or n: next to the boundary;
         otherwise between two opponents).
     ax : matplotlib.axes.Axes, optional
         Where to draw; a new figure is created when omitted.
@@ -380,9 +384,9 @@ def plot_bezier_control_points(track, record: dict, candidate: int, ax: Axes | N
     ax = _new_axes(ax, figsize=(6.0, 3.2))
     pr, c, x, o = _step_candidate(record, candidate)
     _frenet_axes(ax, track)
-    cp = np.asarray(c["control_points"], dtype=float)
-    ax.fill_between([cp[0, 0] - margin, cp[-1, 0] + margin], c["lo"], c["hi"], color="gray",
-                    alpha=0.15, zorder=1, label=f"region {c['region']}")
+    cp = np.asarray(c.control_points, dtype=float)
+    ax.fill_between([cp[0, 0] - margin, cp[-1, 0] + margin], c.lo, c.hi, color="gray",
+                    alpha=0.15, zorder=1, label=f"region {c.region}")
     for i, oi in enumerate(o):
         draw_vehicle(ax, track, oi[0], oi[1], 0.0, st["in_range"], "frenet", length, width,
                      label="opponents in range" if i == 0 else None)
@@ -400,16 +404,16 @@ def plot_bezier_control_points(track, record: dict, candidate: int, ax: Axes | N
                     textcoords="offset points", fontsize="small", color=st["control_points"],
                     zorder=9)
     n = len(pr.candidates) - 1
-    where = ("next to the boundary" if c["above"] is None or c["below"] is None
+    where = ("next to the boundary" if c.above is None or c.below is None
              else "between two opponents")
-    ax.set_title(f"region {c['region']} of {n + 1}: {where}", fontsize="small")
+    ax.set_title(f"region {c.region} of {n + 1}: {where}", fontsize="small")
     ax.set_xlim(cp[0, 0] - margin, cp[-1, 0] + margin)
     if legend:
         ax.legend(loc="best", fontsize="x-small", framealpha=0.9)
     return ax
 
 
-def plot_bezier_corner_case(track, record: dict, candidate: int, ax: Axes | None = None,
+def plot_bezier_corner_case(track, record: StepRecord, candidate: int, ax: Axes | None = None,
                             opponent: int | None = None, legend: bool = True,
                             margin: float = 0.15, view_margin: float = 0.4,
                             length: float = _VEHICLE_LENGTH,
@@ -430,11 +434,10 @@ def plot_bezier_corner_case(track, record: dict, candidate: int, ax: Axes | None
     ----------
     track : racepaper.track.Track
         The track.
-    record : dict
-        One entry of :attr:`racepaper.strategy.RacingStrategy.records` (or a dict with ``x``,
-        ``planner``).
+    record : StepRecord
+        One entry of :attr:`racepaper.strategy.RacingStrategy.records` (or one built by hand).
     candidate : int
-        Index into ``record["planner"].candidates``.
+        Index into ``record.planner.candidates``.
     ax : matplotlib.axes.Axes, optional
         Where to draw; a new figure is created when omitted.
     opponent : int, optional
@@ -464,9 +467,9 @@ def plot_bezier_corner_case(track, record: dict, candidate: int, ax: Axes | None
                                                                 margin))]
         opponent = hits[0] if hits else None
     _frenet_axes(ax, track)
-    cp = np.asarray(c["control_points"], dtype=float)
-    k = np.asarray(c["k"])
-    tk = np.asarray(c["t"], dtype=float)
+    cp = np.asarray(c.control_points, dtype=float)
+    k = np.asarray(c.k)
+    tk = np.asarray(c.t, dtype=float)
     for m, om in enumerate(o):
         if m != opponent:
             draw_vehicle(ax, track, om[0], om[1], 0.0, st["in_range"], "frenet", length, width,
@@ -494,25 +497,25 @@ def plot_bezier_corner_case(track, record: dict, candidate: int, ax: Axes | None
                  zorder=7)
     bs, be = _bezier_dense(c)
     ax.plot(bs, be, color=st["bezier"], linestyle="--", linewidth=1.5, zorder=4,
-            label=f"Bezier reference, region {c['region']}")
-    ax.scatter(c["s"], c["ey"], s=10, color=st["bezier"], zorder=5,
+            label=f"Bezier reference, region {c.region}")
+    ax.scatter(c.s, c.ey, s=10, color=st["bezier"], zorder=5,
                label="reference at steps k (constant-speed guess)")
     if len(conf):
         sel = np.isin(k, conf)
-        ax.scatter(np.asarray(c["s"])[sel], np.asarray(c["ey"])[sel], marker="x", s=45,
+        ax.scatter(np.asarray(c.s)[sel], np.asarray(c.ey)[sel], marker="x", s=45,
                    color=st["conflict"], linewidths=1.5, zorder=9,
                    label=f"conflicting steps ({len(conf)})")
     ax.plot(cp[:, 0], cp[:, 1], color=st["control_points"], linestyle=":", linewidth=1.0, zorder=4)
     ax.scatter(cp[:, 0], cp[:, 1], s=36, color=st["control_points"], zorder=8,
                label="control points")
-    if c.get("x") is not None:
-        X = np.asarray(c["x"], dtype=float)
+    if c.x is not None:
+        X = np.asarray(c.x, dtype=float)
         n_opt = len(curve_conflicts(_trajectory_ref(c), o, length, width, margin))
         ax.plot(X[:, 4], X[:, 5], color=st["optimized"], linewidth=2.2, marker="o", markersize=3,
                 zorder=6, label=f"optimized trajectory ({n_opt} conflicting steps)")
     ax.set_xlim(min(cp[0, 0], x[4]) - view_margin, cp[-1, 0] + view_margin)
     dey = abs(x[5] - o[opponent, 1]) if opponent is not None else float("nan")
-    ax.set_title(f"t = {record.get('t', float('nan')):.1f} s, region {c['region']}: "
+    ax.set_title(f"t = {record.t:.1f} s, region {c.region}: "
                  f"ego {dey:.2f} m to the side of the opponent", fontsize="small")
     if legend:
         ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="x-small",

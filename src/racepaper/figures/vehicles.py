@@ -4,12 +4,17 @@ the (s, e_y) plane, a record's selected candidate and the opponents near it."""
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 from matplotlib.axes import Axes
 
 from ..params import VehicleParams
 from .base import BOUNDARY_STYLE, CENTERLINE_STYLE
+
+if TYPE_CHECKING:
+    from ..planning.results import Candidate
+    from ..strategy import StepRecord
 
 __all__ = ["OVERTAKE_STYLE", "draw_vehicle"]
 
@@ -106,26 +111,26 @@ def _xy(track, s, ey, frame: str) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(X, dtype=float), np.asarray(Y, dtype=float)
 
 
-def _bezier_dense(cand: dict, n: int = 80) -> tuple[np.ndarray, np.ndarray]:
+def _bezier_dense(cand: Candidate, n: int = 80) -> tuple[np.ndarray, np.ndarray]:
     from ..planning.geometry import bezier_point
 
-    return bezier_point(np.linspace(0.0, 1.0, n), cand["control_points"])
+    return bezier_point(np.linspace(0.0, 1.0, n), cand.control_points)
 
 
-def _selected(record: dict) -> dict | None:
-    pr = record["planner"]
-    sel = int(pr.get("selected", -1))
+def _selected(record: StepRecord) -> Candidate | None:
+    pr = record.planner
+    sel = int(pr.selected)
     return pr.candidates[sel] if sel >= 0 else None
 
 
-def _opponents_near(track, record: dict) -> tuple[np.ndarray, np.ndarray]:
+def _opponents_near(track, record: StepRecord) -> tuple[np.ndarray, np.ndarray]:
     """All opponents of a record, ``s`` brought next to the ego's, and the in-range mask."""
-    x = np.asarray(record["x"], dtype=float)
-    o = np.asarray(record["opponents"], dtype=float).reshape(-1, 3).copy()
+    x = np.asarray(record.x, dtype=float)
+    o = np.asarray(record.opponents, dtype=float).reshape(-1, 3).copy()
     if len(o):
         o[:, 0] = x[4] + np.asarray(track.signed_ds(o[:, 0], x[4]), dtype=float)
     mask = np.zeros(len(o), dtype=bool)
-    ids = np.asarray(record.get("in_range", []), dtype=int)
+    ids = np.asarray(record.in_range, dtype=int)
     mask[ids[ids < len(o)]] = True
     return o, mask
 

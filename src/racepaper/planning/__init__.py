@@ -8,6 +8,7 @@ every region.
 from .geometry import (
     PlannerParams,
     Region,
+    RegionReference,
     bezier_control_points,
     bezier_ey_at,
     bezier_point,
@@ -21,6 +22,7 @@ from .geometry import (
 __all__ = [
     "PlannerParams",
     "Region",
+    "RegionReference",
     "bezier_control_points",
     "bezier_ey_at",
     "bezier_point",

@@ -33,6 +33,7 @@ from ..params import PlannerParams
 __all__ = [
     "PlannerParams",
     "Region",
+    "RegionReference",
     "in_overtaking_range",
     "homotopy_regions",
     "bezier_control_points",
@@ -245,8 +246,45 @@ def bezier_reference(s0: float, ey0: float, s_end: float, ey_end: float, ey_mid:
     return s, bezier_ey_at(s, s0, ey0, s_end, ey_end, ey_mid)
 
 
+@dataclass(eq=False)
+class RegionReference:
+    """The reference path of one homotopy region (:func:`region_references`)."""
+
+    region: int
+    """Region number, 0 at the top (``+e_y``)."""
+    lo: float
+    """Lower lateral bound of the region [m]."""
+    hi: float
+    """Upper lateral bound of the region [m]."""
+    above: int | None
+    """Row index of the opponent bounding the region from above (None: the track side)."""
+    below: int | None
+    """Row index of the opponent bounding it from below (None: the track side)."""
+    feasible_width: bool
+    """The region is wider than the car (:attr:`Region.feasible_width`)."""
+    control_points: np.ndarray
+    """The Bezier curve's four control points, shape (4, 2), rows ``(s, e_y)``."""
+    s_end: float
+    """Arc length where the curve ends [m] (cumulative, as the ego's)."""
+    ey_mid: float
+    """``e_y`` of the two inner control points [m]."""
+    k: np.ndarray
+    """Steps ``1..N_p``."""
+    t: np.ndarray
+    """``k dt`` [s]."""
+    s: np.ndarray
+    """Constant-speed guess ``s_ego + vx_ego k dt`` [m], the paper's ``s_{c_k}``."""
+    ey: np.ndarray | None = None
+    """The curve's ``e_y`` at ``s`` [m]."""
+    corridor: tuple[float, float] | None = None
+    """``(lo, hi)`` the ego's centre may use between the bounding opponents and their
+    separation [m]; set by the planner (:meth:`TrajectoryPlanner.plan`)."""
+    open: bool | None = None
+    """The corridor is open (``PlannerParams.corridor_rule``); set by the planner."""
+
+
 def region_references(s_ego: float, ey_ego: float, vx_ego: float, opps, time_optimal_ey_at: Callable,
-                      track, params: PlannerParams | None = None, width: float = 0.2) -> list[dict]:
+                      track, params: PlannerParams | None = None, width: float = 0.2) -> list[RegionReference]:
     """Reference path of every homotopy region for the opponents in range.
 
     Parameters
@@ -269,12 +307,8 @@ def region_references(s_ego: float, ey_ego: float, vx_ego: float, opps, time_opt
 
     Returns
     -------
-    list of dict
-        One per region, top first, with keys ``region`` (int), ``lo``, ``hi`` (float),
-        ``above``, ``below`` (bounding opponents' row indices or None), ``feasible_width``
-        (bool), ``control_points`` ((4, 2) array), ``s_end``, ``ey_mid`` (float), ``k``
-        (steps 1..N_p), ``t`` (``k dt`` [s]), ``s`` (constant-speed guess
-        ``s_ego + vx_ego k dt``, the paper's ``s_{c_k}``) and ``ey`` (the curve at ``s``).
+    list of RegionReference
+        One per region, top first (``corridor`` and ``open`` left for the planner).
 
     Notes
     -----
@@ -307,22 +341,21 @@ def region_references(s_ego: float, ey_ego: float, vx_ego: float, opps, time_opt
         else:
             ey_mid = 0.5 * (o[reg.above, 1] + o[reg.below, 1])
         ctrl = bezier_control_points(s_ego, float(ey_ego), s_end, ey_end, float(ey_mid))
-        out.append({
-            "region": reg.index, "lo": reg.lo, "hi": reg.hi, "above": reg.above, "below": reg.below,
-            "feasible_width": reg.feasible_width, "control_points": ctrl, "s_end": s_end,
-            "ey_mid": float(ey_mid), "k": k, "t": t, "s": s_k,
-        })
+        out.append(RegionReference(
+            region=reg.index, lo=reg.lo, hi=reg.hi, above=reg.above, below=reg.below,
+            feasible_width=reg.feasible_width, control_points=ctrl, s_end=s_end,
+            ey_mid=float(ey_mid), k=k, t=t, s=s_k))
     # every region's curve at the same s_k (as bezier_ey_at): one Bernstein basis, one product
     tau = np.clip((s_k - s_ego) / (s_end - s_ego), 0.0, 1.0)
     u = 1.0 - tau
     basis = np.stack([u**3, 3.0 * u**2 * tau, 3.0 * u * tau**2, tau**3], axis=-1)
-    ey = basis @ np.stack([r["control_points"][:, 1] for r in out], axis=1)
+    ey = basis @ np.stack([r.control_points[:, 1] for r in out], axis=1)
     for j, r in enumerate(out):
-        r["ey"] = ey[:, j]
+        r.ey = ey[:, j]
     return out
 
 
-def curve_conflicts(ref: dict, opps, length: float, width: float, margin: float = 0.15,
+def curve_conflicts(ref: RegionReference, opps, length: float, width: float, margin: float = 0.15,
                     track=None) -> np.ndarray:
     """Steps where a sampled reference path enters an opponent's footprint plus margin.
 
@@ -333,8 +366,8 @@ def curve_conflicts(ref: dict, opps, length: float, width: float, margin: float 
 
     Parameters
     ----------
-    ref : dict
-        One entry of :func:`region_references` (keys ``k``, ``t``, ``s``, ``ey``).
+    ref : RegionReference
+        One entry of :func:`region_references`.
     opps : array_like, shape (n, 3)
         ``(s, e_y, vx)`` of the opponents at the planning time.
     length, width : float
@@ -347,17 +380,17 @@ def curve_conflicts(ref: dict, opps, length: float, width: float, margin: float 
     Returns
     -------
     numpy.ndarray of int
-        The conflicting steps ``k`` (values of ``ref["k"]``), ascending; empty if none.
+        The conflicting steps ``k`` (values of ``ref.k``), ascending; empty if none.
     """
     o = np.asarray(opps, dtype=float).reshape(-1, 3)
-    k = np.asarray(ref["k"])
+    k = np.asarray(ref.k)
     if o.shape[0] == 0:
         return k[:0]
-    t = np.asarray(ref["t"], dtype=float)[:, None]
+    t = np.asarray(ref.t, dtype=float)[:, None]
     s_opp = o[None, :, 0] + o[None, :, 2] * t  # (N, n)
-    s_ref = np.asarray(ref["s"], dtype=float)[:, None]
+    s_ref = np.asarray(ref.s, dtype=float)[:, None]
     ds = track.signed_ds(s_opp, s_ref) if track is not None else s_opp - s_ref
-    dey = np.asarray(ref["ey"], dtype=float)[:, None] - o[None, :, 1]
+    dey = np.asarray(ref.ey, dtype=float)[:, None] - o[None, :, 1]
     hit = (np.abs(ds) < length + margin) & (np.abs(dey) < width + margin)
     return k[hit.any(axis=1)]
 

@@ -63,49 +63,14 @@ import scipy.sparse as sp
 from ..controllers.base import footprint_reach
 from ..params import NU, NX, Limits, PlannerParams, VehicleParams
 from ..qp import DenseQP, SparseQP
-from ..results import SolveResult
 from ..sysid import CurvatureLTI
 from .geometry import corridor_segments, in_overtaking_range, region_references, sweep_corridor
 from .banks import _Region, _RegionBank
 from .reference import TimeOptimalTrajectory, planner_model_from_laps
+from .results import Candidate, PlannerResult
 
-__all__ = ["TimeOptimalTrajectory", "TrajectoryPlanner", "PlannerResult", "planner_model_from_laps"]
-
-
-class PlannerResult(SolveResult):
-    """One planner step: every candidate and the selected one.
-
-    Attributes (besides those of :class:`racepaper.results.SolveResult`)
-    ----------
-    candidates : list of dict
-        One per region, top first: the region description of
-        :func:`racepaper.planning.geometry.region_references` plus ``key`` (the bounding
-        opponents' ids), ``success``, ``status``, ``feasible``, ``max_slack`` [m], ``x``
-        ((N+1, 6), cumulative ``s``), ``u`` ((N, 2)), ``qp_ms``, ``n_inside`` (steps with
-        ``h < 0``) and ``J_s``; ``max_slack`` is the largest separation slack or track-bound
-        slack beyond the car's current excursion past ``ey_limit`` [m], and a candidate is
-        ``feasible`` when it is below ``infeasible_tol``.
-    selected : int
-        Index into ``candidates`` of the chosen one (-1: none usable).
-    region : int
-        Its region number (-1: none).
-    x, u : numpy.ndarray
-        The selected trajectory (cumulative ``s``) and inputs.
-    qp_ms : float
-        Sum of the region QPs' solve times [ms].
-    wall_ms : float
-        Wall time of the whole step (regions, Beziers, QPs, selection) [ms].
-    n_failed : int
-        Region solves that did not succeed.
-    n_skipped : int
-        Closed corridors whose QP was not solved (:attr:`PlannerParams.skip_closed`; their
-        candidates have ``status = "skipped (corridor closed)"`` and no trajectory).  With
-        every corridor closed nothing is solved: ``status = "no open corridor"``, ``success``
-        True, ``selected = -1``, ``usable`` False (the strategy follows).
-    usable : bool
-        The selected candidate is feasible and its corridor open (otherwise the racing
-        strategy follows instead of passing, see :mod:`racepaper.strategy`).
-    """
+__all__ = ["Candidate", "TimeOptimalTrajectory", "TrajectoryPlanner", "PlannerResult",
+           "planner_model_from_laps"]
 
 
 class TrajectoryPlanner:
@@ -458,23 +423,23 @@ class TrajectoryPlanner:
                 + [0] * len(far)
             rank = {int(i): r for r, i in enumerate(order.tolist())}
         for ref in refs:   # the corridor the ego's centre may use (eq. (7)'s separation)
-            lo_c = -p.ey_limit if ref["below"] is None else o[ref["below"], 1] + sep
-            hi_c = p.ey_limit if ref["above"] is None else o[ref["above"], 1] - sep
-            ref["corridor"] = (float(lo_c), float(hi_c))
+            lo_c = -p.ey_limit if ref.below is None else o[ref.below, 1] + sep
+            hi_c = p.ey_limit if ref.above is None else o[ref.above, 1] - sep
+            ref.corridor = (float(lo_c), float(hi_c))
             if p.corridor_rule == "width":
-                ref["open"] = bool(hi_c - lo_c >= p.corridor_min_width)
+                ref.open = bool(hi_c - lo_c >= p.corridor_min_width)
                 continue
             # the region lies below the opponents sorted before it, above the others; the
             # cars near but out of range keep their side, those beyond the range take any
-            j = int(ref["region"])
+            j = int(ref.region)
             sides = [(-1 if rank[i] < j else 1) for i in range(n)] + base_sides[n:]
-            ref["open"] = sweep_corridor(
+            ref.open = sweep_corridor(
                 float(x[5]), segments, seq_ey, sides, sep=sep, ey_limit=p.ey_limit,
                 min_width=p.corridor_min_width, lateral_accel=p.corridor_lateral_accel)
         ey0 = float(x[5])
         excursion = max(abs(ey0) - p.ey_limit, 0.0)
         if p.single_region and len(refs) > 1:
-            dist = [_corridor_distance(r_, ey0) + (0.0 if r_["open"] else 10.0) for r_ in refs]
+            dist = [_corridor_distance(r_, ey0) + (0.0 if r_.open else 10.0) for r_ in refs]
             refs = [refs[int(np.argmin(dist))]]
         shared = None
         if p.condensed:
@@ -483,9 +448,9 @@ class TrajectoryPlanner:
             shared = (self._bank.K1 @ beq, self._bank.K2 @ beq, z0)
 
         def job(ref):
-            j = int(ref["region"])
+            j = int(ref.region)
             q = q_base.copy()
-            q[ey_idx] -= 2.0 * (p.Q_ref * ref["ey"] + p.Q_opt * ey_T)
+            q[ey_idx] -= 2.0 * (p.Q_ref * ref.ey + p.Q_opt * ey_T)
             lo, hi = lo_base.copy(), hi_base.copy()
             # region j lies below the opponents sorted before it, above the others
             above_set = set(order[:j].tolist())
@@ -508,7 +473,7 @@ class TrajectoryPlanner:
         skipped_info = {"success": False, "status": "skipped (corridor closed)",
                         "solve_time": 0.0, "nit": 0}
         sols: list = [None] * len(refs)
-        first = [i for i, ref in enumerate(refs) if ref["open"] or not p.skip_closed
+        first = [i for i, ref in enumerate(refs) if ref.open or not p.skip_closed
                  or solve_closed]
         for i, sol in zip(first, solve(first)):
             sols[i] = sol
@@ -521,11 +486,10 @@ class TrajectoryPlanner:
         cands = []
         rho2, r2 = self.barrier
         for ref, (z, info) in zip(refs, sols):
-            cand = dict(ref)
-            key = (None if ref["above"] is None else int(ids[ref["above"]]),
-                   None if ref["below"] is None else int(ids[ref["below"]]))
-            cand.update(key=key, success=info["success"], status=info["status"],
-                        qp_ms=1e3 * info["solve_time"], nit=info["nit"])
+            key = (None if ref.above is None else int(ids[ref.above]),
+                   None if ref.below is None else int(ids[ref.below]))
+            cand = Candidate.of(ref, key=key, success=info["success"], status=info["status"],
+                                qp_ms=1e3 * info["solve_time"], nit=info["nit"])
             if z is not None:
                 X = np.vstack([xr, z[:NX * N].reshape(N, NX)])
                 X[:, 4] += s0
@@ -540,51 +504,44 @@ class TrajectoryPlanner:
                 J = (-p.K_s * (X[-1, 4] - s0) + p.K_h * n_inside
                      + (p.switch_penalty if (self.last_key is not None and key != self.last_key)
                         else 0.0))
-                cand.update(x=X, u=U, max_slack=slack, feasible=slack <= p.infeasible_tol,
-                            n_inside=n_inside, J_s=float(J))
-            else:
-                cand.update(x=None, u=None, max_slack=np.inf, feasible=False, n_inside=-1,
-                            J_s=np.inf)
+                cand.x, cand.u, cand.max_slack = X, U, slack
+                cand.feasible, cand.n_inside, cand.J_s = slack <= p.infeasible_tol, n_inside, float(J)
             cands.append(cand)
-        ok = [i for i, c_ in enumerate(cands) if c_["success"]]
-        feas = [i for i in ok if cands[i]["feasible"]]
+        ok = [i for i, c_ in enumerate(cands) if c_.success]
+        feas = [i for i in ok if cands[i].feasible]
         # a closed corridor (narrower than the car plus margins) leads into the opponent or a
         # deadlock even while its QP is still feasible (no overlap within the horizon yet)
-        pool_ = ([i for i in feas if cands[i]["open"]] or [i for i in ok if cands[i]["open"]]
+        pool_ = ([i for i in feas if cands[i].open] or [i for i in ok if cands[i].open]
                  or feas or ok)
         n_failed = len(cands) - len(ok) - n_skipped
         self.n_failed_solves += n_failed
         self.n_steps += 1
-        qp_ms = float(sum(c_["qp_ms"] for c_ in cands))
+        qp_ms = float(sum(c_.qp_ms for c_ in cands))
         if pool_:
-            best = min(pool_, key=lambda i: cands[i]["J_s"])
+            best = min(pool_, key=lambda i: cands[i].J_s)
             # ties (within tie_tol): the corridor nearest the ego's e_y, so the ego does not
             # cross in front of an opponent for nothing
-            ties = [i for i in pool_ if cands[i]["J_s"] <= cands[best]["J_s"] + p.tie_tol]
-            best = min(ties, key=lambda i: (_corridor_distance(cands[i], ey0), cands[i]["J_s"]))
+            ties = [i for i in pool_ if cands[i].J_s <= cands[best].J_s + p.tie_tol]
+            best = min(ties, key=lambda i: (_corridor_distance(cands[i], ey0), cands[i].J_s))
             chosen = cands[best]
-            self.last_key = chosen["key"]
+            self.last_key = chosen.key
             res = PlannerResult(success=True, status="solved" if feas else "no feasible region",
-                                solve_time=1e-3 * qp_ms, nit=int(chosen["nit"]),
-                                cost=chosen["J_s"], fallback="", candidates=cands,
-                                selected=best, region=int(chosen["region"]), x=chosen["x"],
-                                u=chosen["u"], qp_ms=qp_ms, n_failed=n_failed,
-                                feasible=bool(feas), open=bool(chosen["open"]),
-                                usable=bool(chosen["open"] and chosen["feasible"]),
+                                solve_time=1e-3 * qp_ms, nit=int(chosen.nit),
+                                cost=chosen.J_s, candidates=cands, selected=best,
+                                region=int(chosen.region), x=chosen.x, u=chosen.u,
+                                qp_ms=qp_ms, n_failed=n_failed, feasible=bool(feas),
+                                open=bool(chosen.open),
+                                usable=bool(chosen.open and chosen.feasible),
                                 opponents=o, ids=ids)
         elif n_skipped == len(cands):
             # every corridor closed: nothing to pass through, the strategy follows
-            res = PlannerResult(success=True, status="no open corridor", solve_time=0.0, nit=0,
-                                cost=np.nan, fallback="", candidates=cands, selected=-1,
-                                region=-1, x=None, u=None, qp_ms=0.0, n_failed=0,
-                                feasible=False, open=False, usable=False, opponents=o, ids=ids)
+            res = PlannerResult(success=True, status="no open corridor", candidates=cands,
+                                opponents=o, ids=ids)
         else:
             self.n_no_candidate += 1
             res = PlannerResult(success=False, status="every region failed",
-                                solve_time=1e-3 * qp_ms, nit=0, cost=np.nan, fallback="",
-                                candidates=cands, selected=-1, region=-1, x=None, u=None,
-                                qp_ms=qp_ms, n_failed=n_failed, feasible=False, open=False,
-                                usable=False, opponents=o, ids=ids)
+                                solve_time=1e-3 * qp_ms, candidates=cands, qp_ms=qp_ms,
+                                n_failed=n_failed, opponents=o, ids=ids)
         res.n_skipped = n_skipped
         res.wall_ms = 1e3 * (time.perf_counter() - t_wall)
         return res
@@ -595,7 +552,7 @@ class TrajectoryPlanner:
         return in_overtaking_range(x[4], x[0], o[:, 0], o[:, 2], self.track, self.params)
 
 
-def _corridor_distance(ref: dict, ey: float) -> float:
+def _corridor_distance(ref: Candidate, ey: float) -> float:
     """Lateral distance [m] from ``ey`` to a region's corridor (0 inside it)."""
-    lo, hi = ref["corridor"]
+    lo, hi = ref.corridor
     return float(max(lo - ey, ey - hi, 0.0))
