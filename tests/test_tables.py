@@ -406,6 +406,14 @@ def test_tables_notebook_writes_every_table(papermill, tmp_path):
     for stem in ("table2", "table3"):
         for ext in ("csv", "md", "tex"):
             assert (out / f"{stem}.{ext}").read_bytes() == (ref / f"{stem}.{ext}").read_bytes()
+    # the notebook's summary in words (racepaper.table_report), one paragraph per table
+    from racepaper.table_report import describe_tables
+    text = describe_tables(t2, t3, pd.read_csv(timings / "solve_time.csv"),
+                           pd.read_csv(timings / "table1.csv"), ab, TRACKS, "smoke")
+    for tr in TRACKS:
+        assert f"Table II on {tr}" in text and f"Table III on {tr}" in text
+        assert f"On {tr}, " in text and "95 % interval" in text
+    assert "Ablation on m_shape_icra2022" in text and "Table I, update frequency" in text
 
 
 def test_tables_notebook_names_make_campaigns_when_inputs_are_missing(papermill, tmp_path):
@@ -480,3 +488,12 @@ def test_check_table_names_what_is_wrong():
         T.check_table("t", ok.assign(rate=[0.5, 1.2]), 2, ["rate"])
     with pytest.raises(ValueError, match="rate outside"):
         T.check_table("t", ok.assign(rate=[0.5, np.nan]), 2, ["rate"])
+
+
+def test_stack_tracks_concatenates_in_track_order_and_names_a_missing_campaign():
+    a = pd.DataFrame({"track": ["t1", "t1"], "case": [0, 1]})
+    b = pd.DataFrame({"track": ["t2"], "case": [0]})
+    both = T.stack_tracks({"t1": {"table3": a}, "t2": {"table3": b}}, "table3")
+    assert both["track"].tolist() == ["t1", "t1", "t2"] and both.index.tolist() == [0, 1, 2]
+    with pytest.raises(KeyError, match=r"'table2' not loaded for track\(s\) \['t2'\]"):
+        T.stack_tracks({"t1": {"table2": a}, "t2": {"table3": b}}, "table2")

@@ -58,7 +58,7 @@ from .track import PAPER_TRACK
 __all__ = [
     "PAPER_CASES", "PAPER_TABLE2", "PAPER_TABLE3", "PAPER_SOLVE_MS", "PAPER_TABLE1",
     "CAMPAIGN_NAMES", "ABLATION_VARIANTS", "DEFINITIONS", "CAPTIONS", "DECIMALS",
-    "load_campaigns", "check_table", "table2", "table3", "solve_time_table", "table1", "ablation_table",
+    "load_campaigns", "stack_tracks", "check_table", "table2", "table3", "solve_time_table", "table1", "ablation_table",
     "markdown_table", "latex_table", "write_table", "bin_label",
 ]
 
@@ -178,6 +178,15 @@ def load_campaigns(campaign_dir, names: Sequence[str] = CAMPAIGN_NAMES) -> dict[
             raise ValueError(f"{folder / (n + '.csv')}: the campaign has no case")
         out[n] = df
     return out
+
+
+def stack_tracks(campaigns: Mapping[str, Mapping[str, pd.DataFrame]], name: str) -> pd.DataFrame:
+    """The campaign ``name`` of every track of ``campaigns`` (track -> :func:`load_campaigns`),
+    one table, the tracks in their order; a track without it is a ``KeyError`` naming both."""
+    missing = [tr for tr, c in campaigns.items() if name not in c]
+    if missing:
+        raise KeyError(f"campaign {name!r} not loaded for track(s) {missing}")
+    return pd.concat([c[name] for c in campaigns.values()], ignore_index=True)
 
 
 def check_table(name: str, df: pd.DataFrame, n_rows: int, rate_cols: Sequence[str]) -> None:
