@@ -12,15 +12,8 @@ offset ``e_y``, positive to the LEFT of the direction of travel::
 All queries are vectorised over points (numpy loops run over segments only); a scalar input
 gives a Python scalar back, an array input an array (with numpy broadcasting).
 
-The project's layouts (:mod:`racepaper.track_layouts`) are available by name, see
-:data:`TRACK_NAMES` and :meth:`Track.from_name`: ``l_shape``, ``m_shape``, ``goggle``, ``ellipse`` (the authors' public
-code) and ``m_shape_icra2022``, ``m_shape`` as it was in the authors' code when the paper was
-written (their commit 1733ad2: the first straight 7.0 m instead of 3.0 m, the closing straight
-7.66 m instead of 11.66 m; the same loop, 49.84 m, with its start/finish line 4 m further
-along).  The paper's Monte Carlo tables almost certainly ran on ``m_shape_icra2022``: its
-overtaking zone at s = 17.44-27.59 m is longer than an ``l_shape`` lap, Table II's 10-30 m
-start range exceeds one ``l_shape`` lap, and the straight of its Fig. 7 at s = 10.5-11.5 m
-exists on that layout only.
+The project's layouts are available by name (:data:`TRACK_NAMES`, :meth:`Track.from_name`;
+the data and which one the paper raced on: :mod:`racepaper.track_layouts`).
 """
 
 from __future__ import annotations

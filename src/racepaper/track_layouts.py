@@ -3,7 +3,12 @@
 
 ``l_shape``, ``m_shape``, ``goggle``, ``ellipse`` are the authors' public code's layouts;
 ``m_shape_icra2022`` is ``m_shape`` as it was in the authors' code when the paper was written
-(see :mod:`racepaper.track`).
+(their commit 1733ad2: the first straight 7.0 m instead of 3.0 m, the closing straight
+7.66 m instead of 11.66 m; the same loop, 49.84 m, with its start/finish line 4 m further
+along).  The paper's Monte Carlo tables almost certainly ran on ``m_shape_icra2022``: its
+overtaking zone at s = 17.44-27.59 m is longer than an ``l_shape`` lap, Table II's 10-30 m
+start range exceeds one ``l_shape`` lap, and the straight of its Fig. 7 at s = 10.5-11.5 m
+exists on that layout only.
 """
 
 from __future__ import annotations
@@ -16,7 +21,7 @@ __all__ = ["TRACK_NAMES", "PAPER_TRACK", "LAYOUTS"]
 TRACK_NAMES: tuple[str, ...] = ("l_shape", "m_shape", "goggle", "ellipse", "m_shape_icra2022")
 
 #: The track the paper's Monte Carlo tables (II, III) ran on, as far as can be established
-#: (see :mod:`racepaper.track`); the default of the tables and figures.
+#: (see above); the default of the tables and figures.
 PAPER_TRACK: str = "m_shape_icra2022"
 
 _PI = math.pi
