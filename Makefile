@@ -159,9 +159,10 @@ CAMPAIGN_DEPS := $(STAMP) $(if $(SCHEDULER)$(RACEPAPER_DASK_SCHEDULER),$(DASK_ST
 test: $(STAMP) $(FULL_DATA_FILES) smoke-tables | $(KERNEL) ## run the test suite (extra pytest flags: PYTEST_ARGS=...)
 	$(VENV)/bin/pytest -q $(PYTEST_ARGS)
 
-bench: $(STAMP) $(DATA_DIR_full)/l_shape/laps.csv ## print benchmark medians (+ the safety set) into build/bench.json
-	@mkdir -p $(BUILD)
-	$(PY) -m racepaper.bench --profile $(PROFILE) --out $(BUILD)/bench.json
+bench: $(STAMP) $(DATA_DIR_full)/l_shape/laps.csv ## print benchmark medians (+ the safety set) into build/<profile>/bench.json; full: the README's bench block too
+	@mkdir -p $(BUILD)/$(PROFILE)
+	$(PY) -m racepaper.bench --profile $(PROFILE) --out $(BUILD)/$(PROFILE)/bench.json
+	$(if $(filter full,$(PROFILE)),$(PY) -m racepaper.readme_results README.md --bench $(BUILD)/full/bench.json)
 
 data: $(DATA_FILES) ## offline LMPC laps + minimum-lap-time limit per track into data/ (DATA_PROFILE=smoke: build/data-smoke/)
 
@@ -201,7 +202,7 @@ $(TABLE_STAMP): notebooks/05_tables.ipynb $(STAMP) $(PACKAGE_SOURCES) $(CAMPAIGN
 		-p timing_dir ../$(TIMING_DIR) -p profile $(PROFILE) -y "tracks: $(call yaml_list,$(TABLE_TRACKS))" \
 		$< $(NB_DIR)/05_tables.ipynb
 ifeq ($(TABLE_DIR),tables)
-	@$(PY) -m racepaper.readme_results README.md $(TABLE_DIR)
+	@$(PY) -m racepaper.readme_results README.md $(TABLE_DIR) --laps $(DATA_DIR)
 endif
 
 smoke-tables: ## the smoke profile's campaigns and tables on the full data (what CI checks), into build/smoke/

@@ -45,6 +45,20 @@ def test_bench_smoke_planner_rows(tmp_path):
             >= b["planner_ms_n3"]["extra"]["region_qps_per_step"])
     assert b["planner_ms_n3_rebuild_ipopt"]["extra"]["ratio"] > 1.0
     assert rep["machine"]["daqp"] is not None
+    # the README's bench block is drawn from such a report: one row per timed benchmark, the
+    # sets' outcomes in words; a smoke report is never published
+    from racepaper.bench.report import markdown_report
+    from racepaper.readme_results import BENCH_BEGIN, BENCH_END, update_bench
+    md = markdown_report(rep)
+    assert md.startswith("`make bench` (smoke profile)")
+    rows = [line for line in md.splitlines() if line.startswith("| `")]
+    assert [r.split("`")[1] for r in rows] == [n for n in names if not n.endswith("_set")]
+    assert "Safety set (6 races, one lap each): 6 complete, 0 with a collision" in md
+    readme = tmp_path / "README.md"
+    readme.write_text(f"{BENCH_BEGIN}\nold\n{BENCH_END}\n", encoding="utf-8")
+    with pytest.raises(ValueError, match="'smoke' profile report"):
+        update_bench(readme, out)
+    assert readme.read_text(encoding="utf-8") == f"{BENCH_BEGIN}\nold\n{BENCH_END}\n"
 
 
 def test_bench_smoke_whole_race_rows(tmp_path):

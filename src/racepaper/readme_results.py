@@ -12,21 +12,33 @@ README's markers::
 
 ``make tables`` runs it for the full profile (the tables are deterministic, so the README
 changes only when a result does), and a test checks that the README holds exactly what the
-committed tables give.  Machine timings are not here: they live in ``build/`` (see the README).
+committed tables give.
+
+The machine's timings have a block of their own, written by ``make bench`` (full profile) from
+its report (:func:`racepaper.bench.report.markdown_report`, ``--bench build/full/bench.json``)
+between ``<!-- BEGIN generated: bench ... -->`` and ``<!-- END generated: bench -->``: they
+are one machine's measurement at one time, dated and with the probe, never retyped.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
-__all__ = ["BEGIN", "END", "render", "update", "main"]
+__all__ = ["BEGIN", "END", "BENCH_BEGIN", "BENCH_END", "LAPS_BEGIN", "LAPS_END", "render",
+           "render_laps", "update", "update_bench", "update_laps", "main"]
 
 BEGIN = "<!-- BEGIN generated: results (python -m racepaper.readme_results) -->"
 END = "<!-- END generated: results -->"
+BENCH_BEGIN = "<!-- BEGIN generated: bench (make bench) -->"
+BENCH_END = "<!-- END generated: bench -->"
+LAPS_BEGIN = "<!-- BEGIN generated: laps (python -m racepaper.readme_results --laps data) -->"
+LAPS_END = "<!-- END generated: laps -->"
 
 
 def _plural(n: int) -> str:
@@ -111,28 +123,96 @@ def render(table_dir) -> str:
     return "\n".join(out) + "\n"
 
 
-def update(readme, table_dir) -> bool:
-    """Write :func:`render` between the markers of ``readme``; True if the file changed.
-    A README without both markers (in order) is a ``ValueError``, and is left as it is."""
+def render_laps(data_dir) -> str:
+    """The lap-time block from the stored LMPC data (``<data_dir>/<track>/lap_times.csv`` and
+    ``ocp.csv`` of every track there): the tracking laps, the first LMPC laps, the best, the
+    minimum-lap-time limit, the gap and the worst slow-down (the most a lap is slower than the
+    best lap before it), then every later lap."""
+    from .track import TRACK_NAMES
+    d = Path(data_dir)
+    tracks = [t for t in TRACK_NAMES if (d / t / "lap_times.csv").is_file()]
+    if not tracks:
+        raise ValueError(f"{d}: no <track>/lap_times.csv (run `make data`)")
+    rows, later = [], []
+    n_laps = set()
+    for t in tracks:
+        lt = pd.read_csv(d / t / "lap_times.csv")
+        ocp = float(pd.read_csv(d / t / "ocp.csv")["t"].iloc[-1])
+        track_laps = lt.loc[lt["controller"].isin(["pid", "mpc"]), "lap_time"].to_numpy()
+        laps = lt.loc[lt["controller"] == "lmpc", "lap_time"].to_numpy()
+        n_laps.add(len(laps))
+        slow = float(np.max(laps[1:] - np.minimum.accumulate(laps)[:-1])) if len(laps) > 1 \
+            else float("nan")
+        rows.append(f"| `{t}` | {', '.join(f'{v:.2f}' for v in track_laps)} | "
+                    f"{', '.join(f'{v:.2f}' for v in laps[:5])} | {laps.min():.2f} | {ocp:.2f} | "
+                    f"{100 * (laps.min() / ocp - 1):.1f} % | {slow:.2f} |")
+        if len(laps) > 5:
+            later.append(f"- `{t}`: {' '.join(f'{v:.2f}' for v in laps[5:])}.")
+    n = "/".join(str(k) for k in sorted(n_laps))
+    out = [f"Lap times [s] of the stored offline data (`{d.name}/`, `make data`: {n} LMPC laps per "
+           "track, seed 0, noise on) against the minimum-lap-time OCP over the same model and "
+           "bounds:", "",
+           "| track | tracking (PID, MPC) | LMPC laps 1-5 | best LMPC lap | OCP limit | gap | "
+           "worst slow-down |", "| --- | --- | --- | --- | --- | --- | --- |", *rows]
+    if later:
+        out += ["", "LMPC laps from the sixth on:", *later]
+    return "\n".join(out) + "\n"
+
+
+def _fill(readme, begin: str, end: str, body: str) -> bool:
+    """Write ``body`` between the markers of ``readme``; True if the file changed.  A README
+    without both markers (in order) is a ``ValueError``, and is left as it is."""
     path = Path(readme)
     text = path.read_text(encoding="utf-8")
-    i, j = text.find(BEGIN), text.find(END)
+    i, j = text.find(begin), text.find(end)
     if i < 0 or j < i:
-        raise ValueError(f"{path}: no '{BEGIN}' ... '{END}' block to fill")
-    new = text[:i + len(BEGIN)] + "\n" + render(table_dir) + text[j:]
+        raise ValueError(f"{path}: no '{begin}' ... '{end}' block to fill")
+    new = text[:i + len(begin)] + "\n" + body + text[j:]
     if new == text:
         return False
     path.write_text(new, encoding="utf-8")
     return True
 
 
+def update(readme, table_dir) -> bool:
+    """Write :func:`render` of ``table_dir`` between the results markers of ``readme``; True
+    if the file changed."""
+    return _fill(readme, BEGIN, END, render(table_dir))
+
+
+def update_laps(readme, data_dir) -> bool:
+    """Write :func:`render_laps` of ``data_dir`` between the laps markers of ``readme``; True
+    if the file changed."""
+    return _fill(readme, LAPS_BEGIN, LAPS_END, render_laps(data_dir))
+
+
+def update_bench(readme, bench_json) -> bool:
+    """Write the bench block of ``readme`` from a ``make bench`` report; True if it changed.
+    Only a full-profile report is accepted (a smoke run's few repetitions are no measurement
+    to publish): anything else is a ``ValueError`` and the README is left as it is."""
+    from .bench.report import markdown_report
+    report = json.loads(Path(bench_json).read_text(encoding="utf-8"))
+    if report.get("profile") != "full":
+        raise ValueError(f"{bench_json}: a {report.get('profile')!r} profile report; the README "
+                         "shows the full profile's (make bench PROFILE=full)")
+    return _fill(readme, BENCH_BEGIN, BENCH_END, markdown_report(report))
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("readme", help="the README to update")
-    ap.add_argument("table_dir", help="folder of table2.csv, table3.csv, ablation.csv")
+    ap.add_argument("table_dir", nargs="?",
+                    help="folder of table2.csv, table3.csv, ablation.csv (the results block)")
+    ap.add_argument("--laps", metavar="DATA_DIR", help="the offline data (the laps block)")
+    ap.add_argument("--bench", metavar="JSON", help="a make bench report (the bench block)")
     a = ap.parse_args(argv)
-    changed = update(a.readme, a.table_dir)
-    print(f"{a.readme}: results {'updated' if changed else 'unchanged'} from {a.table_dir}/")
+    if a.table_dir is None and a.laps is None and a.bench is None:
+        ap.error("nothing to write: give table_dir, --laps DATA_DIR and/or --bench JSON")
+    for what, src, fn in (("results", a.table_dir, update), ("laps", a.laps, update_laps),
+                          ("bench", a.bench, update_bench)):
+        if src is not None:
+            changed = fn(a.readme, src)
+            print(f"{a.readme}: {what} {'updated' if changed else 'unchanged'} from {src}")
     return 0
 
 
