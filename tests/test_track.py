@@ -26,7 +26,7 @@ LAYOUTS_DEG: dict[str, list[tuple[float, float | None]]] = {
         (3.0, None), (2.3562, -90.0), (2.0, None), (2.3562, -90.0),
         (6.0, None), (2.3562, -90.0), (2.0, None), (2.3562, -90.0),
     ],
-    # m_shape as when the paper was written: the first straight 7.0 m (DESIGN.md section 1)
+    # m_shape as when the paper was written: the first straight 7.0 m (racepaper.track_layouts)
     "m_shape_icra2022": [
         (7.0, None), (2.3562, 90.0), (2.5, None), (9.1630, 150.0), (2.0, None),
         (3.1416, -120.0), (2.0, None), (9.1630, 150.0), (2.5, None), (2.3562, 90.0),

@@ -50,13 +50,14 @@ import numpy as np
 import pandas as pd
 
 from .experiments import Scenario, sample_scenario
+from .params import HORIZON_LAPS
 from .sim import Opponent
 from .track import PAPER_TRACK
 
 __all__ = ["SPEED_BINS", "Case", "table2_cases", "table3_cases", "campaign_cases",
            "run_campaign", "run_case", "CampaignResult", "code_fingerprint", "wilson_interval",
            "deterministic_columns",
-           "SCHEDULER_ENV"]
+           "SCHEDULER_ENV", "HORIZON_LAPS"]
 
 #: The paper's speed bins [m/s] (the last one closed).
 SPEED_BINS: tuple[tuple[float, float], ...] = ((0.0, 0.4), (0.4, 0.8), (0.8, 1.2), (1.2, 1.6))
@@ -129,8 +130,6 @@ def _check_track(track):
     return track
 
 
-#: Scenarios are drawn physically possible over this many minimum lap times of the track.
-HORIZON_LAPS: float = 1.5
 
 
 def _cases(campaign, seed, cells, per_cell, start, stop, t_max, variant, track, data_dir,
@@ -176,7 +175,7 @@ def table2_cases(n_per_bin: int = 100, seed: int = 2022, bins=SPEED_BINS, start=
 
     ``data_dir`` holds the track's LMPC data and its minimum-lap-time lap (``make data``):
     the scenarios are drawn physically possible over 1.5 of that lap time
-    (:data:`HORIZON_LAPS`), with the ego at its flying start.
+    (:data:`racepaper.params.HORIZON_LAPS`), with the ego at its flying start.
     """
     n = _check_count("n_per_bin", n_per_bin)
     bins = _check_bins(bins)

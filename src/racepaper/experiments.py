@@ -24,8 +24,8 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from .params import Config, VehicleParams
-from .passing import DEADLOCK_S, OvertakeMonitor, overtakes
+from .params import DEADLOCK_S, Config, VehicleParams
+from .passing import OvertakeMonitor, overtakes
 from .sim import Opponent, Simulator, first_overlap, run_closed_loop
 
 __all__ = ["Scenario", "RaceMetrics", "sample_scenario", "safety_scenarios", "run_scenario",
@@ -226,7 +226,7 @@ class RaceMetrics:
     min_distance: float
     """Smallest centre distance to any opponent [m] (NaN: no opponent)."""
     deadlock: bool
-    """More than :data:`racepaper.passing.DEADLOCK_S` in a row in range of an opponent and not
+    """More than :data:`racepaper.params.DEADLOCK_S` in a row in range of an opponent and not
     ahead of it."""
     success: bool
     """Complete, no collision, no departure, every opponent overtaken."""

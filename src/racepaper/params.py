@@ -18,6 +18,12 @@ INPUT_NAMES: tuple[str, ...] = ("a", "delta")
 NX = len(STATE_NAMES)
 NU = len(INPUT_NAMES)
 
+#: The metrics' constants (:mod:`racepaper.passing`, :mod:`racepaper.campaign`).
+#: A deadlock is more than this many seconds in a row in range of an opponent, not ahead [s].
+DEADLOCK_S: float = 10.0
+#: Scenarios are drawn physically possible over this many minimum lap times of the track.
+HORIZON_LAPS: float = 1.5
+
 
 @dataclass(frozen=True)
 class VehicleParams:

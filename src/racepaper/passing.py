@@ -38,13 +38,11 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from .params import PlannerParams
+from .params import DEADLOCK_S, PlannerParams
 
 __all__ = ["DEADLOCK_S", "gap", "window", "OvertakeOutcome", "overtakes", "UnobstructedEgo",
            "bound_outcome", "OvertakeMonitor"]
 
-#: A deadlock is more than this many seconds in a row in range of an opponent, not ahead [s].
-DEADLOCK_S: float = 10.0
 
 
 def gap(track, s_ego, s_opp):
@@ -96,7 +94,8 @@ class OvertakeOutcome:
     """Overtaken at the finish line (ended by then and still behind); with no finish line
     given, True as soon as the overtake ended."""
     behind_s: float
-    """Longest run [s] in range and not ahead (a deadlock when above :data:`DEADLOCK_S`)."""
+    """Longest run [s] in range and not ahead (a deadlock when above
+    :data:`racepaper.params.DEADLOCK_S`)."""
 
     @property
     def time(self) -> float:

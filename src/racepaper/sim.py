@@ -25,7 +25,7 @@ import pandas as pd
 
 from .codegen import BufferedFunction
 from .dynamics import NXG, VehicleModel
-from .params import Config, NX, STATE_NAMES
+from .params import NX, STATE_NAMES, Config, VehicleParams
 
 __all__ = [
     "Opponent", "RaceState", "ControlAction", "Controller", "Simulator", "SimulationError",
@@ -92,8 +92,8 @@ def opponent_poses(opponents: Sequence[Opponent], track, t) -> np.ndarray:
     return np.stack([np.asarray(X), np.asarray(Y), np.asarray(psi)], axis=-1)
 
 
-def first_overlap(opponents, track, horizon: float, length: float = 0.4, width: float = 0.2,
-                  dt: float = 0.1, ego_pose=None):
+def first_overlap(opponents, track, horizon: float, length: float | None = None,
+                  width: float | None = None, dt: float = 0.1, ego_pose=None):
     """The first step at which two cars' rectangles overlap, driving as drawn, or None.
 
     Parameters
@@ -104,8 +104,8 @@ def first_overlap(opponents, track, horizon: float, length: float = 0.4, width: 
         The track (rectangles in the global frame, headings of the centre line).
     horizon : float
         Checked at ``t = 0, dt, ...`` up to ``horizon`` [s].
-    length, width : float
-        Car size [m].
+    length, width : float, optional
+        Car size [m]; default :class:`racepaper.params.VehicleParams`'s.
     dt : float
         Step [s].
     ego_pose : array_like, shape (3,), optional
@@ -116,6 +116,9 @@ def first_overlap(opponents, track, horizon: float, length: float = 0.4, width: 
     tuple or None
         ``(t, i, j)`` (``j = -1`` for the ego), None when no two cars ever overlap.
     """
+    veh = VehicleParams()
+    length = veh.length if length is None else float(length)
+    width = veh.width if width is None else float(width)
     opp = list(opponents)
     if ego_pose is not None and opp:
         hit = rectangles_overlap(np.asarray(ego_pose, dtype=float),
@@ -156,7 +159,6 @@ def check_opponents(opponents: Sequence[Opponent], track, vehicle=None, ego_pose
         track (``|e_y| > half_width - width / 2``), or its rectangle overlapping the ego's or
         another opponent's at the start (:func:`first_overlap` at ``t = 0``).
     """
-    from .params import VehicleParams
     veh = vehicle or VehicleParams()
     opp = list(opponents)
     for i, o in enumerate(opp):

@@ -48,7 +48,7 @@ def _record(key: str, scenarios) -> list:
 
 def _horizon() -> float:
     """Scenarios are drawn physically possible over 1.5 minimum lap times of the track."""
-    from ..campaign import HORIZON_LAPS
+    from ..params import HORIZON_LAPS
     racer, data = _racer()
     return HORIZON_LAPS * data.min_lap_time
 

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..params import PlannerParams
+from ..params import PlannerParams, VehicleParams
 
 __all__ = [
     "PlannerParams",
@@ -284,7 +284,8 @@ class RegionReference:
 
 
 def region_references(s_ego: float, ey_ego: float, vx_ego: float, opps, time_optimal_ey_at: Callable,
-                      track, params: PlannerParams | None = None, width: float = 0.2) -> list[RegionReference]:
+                      track, params: PlannerParams | None = None,
+                      width: float | None = None) -> list[RegionReference]:
     """Reference path of every homotopy region for the opponents in range.
 
     Parameters
@@ -303,7 +304,7 @@ def region_references(s_ego: float, ey_ego: float, vx_ego: float, opps, time_opt
     params : PlannerParams, optional
         Defaults to ``PlannerParams()``.
     width : float, optional
-        Vehicle width d [m]. Default 0.2.
+        Vehicle width d [m]. Default ``VehicleParams().width``.
 
     Returns
     -------
@@ -320,6 +321,7 @@ def region_references(s_ego: float, ey_ego: float, vx_ego: float, opps, time_opt
     region's inner points take ``ey_end``.
     """
     p = params or PlannerParams()
+    width = VehicleParams().width if width is None else float(width)
     o = np.asarray(opps, dtype=float).reshape(-1, 3)
     n = o.shape[0]
     s_ego = float(s_ego)
