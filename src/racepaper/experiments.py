@@ -260,12 +260,15 @@ class RaceMetrics:
 
 
 def race_metrics(res, scenario: Scenario, track, length: float | None = None, racer=None,
-                 planner_params=None, dt: float = 0.1, stop: str = "lap") -> RaceMetrics:
+                 planner_params=None, dt: float = 0.1, stop: str = "lap",
+                 opponents_from_log: bool = False) -> RaceMetrics:
     """Outcome of one race (definitions: :mod:`racepaper.passing`).
 
     ``stop="lap"`` (Table III): an opponent is overtaken when it is at the finish line (the
     first step with the lap complete); ``stop="overtake"`` (Table II): when its overtake ended.
     With ``racer`` its solvers' counters go to :attr:`RaceMetrics.solver`.
+    ``opponents_from_log``: the opponents' ``s`` and ``v_x`` at each step are read from the
+    log (opponents that react, :mod:`racepaper.traffic`) instead of their constant speeds.
     """
     from .planning.geometry import in_overtaking_range
 
@@ -292,14 +295,25 @@ def race_metrics(res, scenario: Scenario, track, length: float | None = None, ra
     # a complete race's last row is the step at which the lap was done: the finish line
     finish = len(s_all) - 1 if stop == "lap" else None
     opp = scenario.opponents
-    s_opp = np.stack([o.s_at(t_all) for o in opp], axis=1) if opp else np.zeros((len(t_all), 0))
-    res_o = overtakes(t_all, s_all, ego_all["vx"].to_numpy(), s_opp, [o.vx for o in opp],
+    if opponents_from_log:
+        rows = [res.log[res.log["vehicle"] == f"opp{i}"] for i in range(len(opp))]
+        s_opp = np.stack([r["s"].to_numpy(float) for r in rows], axis=1) if opp \
+            else np.zeros((len(t_all), 0))
+        v_opp = np.stack([r["vx"].to_numpy(float) for r in rows], axis=1) if opp \
+            else np.zeros((len(t_all), 0))
+    else:
+        s_opp = np.stack([o.s_at(t_all) for o in opp], axis=1) if opp \
+            else np.zeros((len(t_all), 0))
+        v_opp = [o.vx for o in opp]
+    res_o = overtakes(t_all, s_all, ego_all["vx"].to_numpy(), s_opp, v_opp,
                       track, length, planner_params, finish=finish)
     if stop == "lap" and res.status != "ok":
         res_o = [r.__class__(r.start, r.end, False, r.behind_s) for r in res_o]
     n_in_range = np.zeros(len(t), dtype=int)
-    for o in opp:
-        n_in_range += np.asarray(in_overtaking_range(s, vx, o.s_at(t), o.vx, track,
+    for i, o in enumerate(opp):
+        s_i, v_i = (s_opp[:len(t), i], v_opp[:len(t), i]) if opponents_from_log \
+            else (o.s_at(t), o.vx)
+        n_in_range += np.asarray(in_overtaking_range(s, vx, s_i, v_i, track,
                                                      planner_params), dtype=int)
     durations = [r.time for r in res_o]
     # centre distance to every opponent over the race

@@ -122,8 +122,8 @@ def overtakes(t, s_ego, vx_ego, s_opp, vx_opp, track, length: float,
         The ego's arc length (cumulative or wrapped) and speed at each step.
     s_opp : array_like, shape (K, n)
         Each opponent's arc length at each step.
-    vx_opp : array_like, shape (n,)
-        Each opponent's speed [m/s].
+    vx_opp : array_like, shape (n,) or (K, n)
+        Each opponent's speed [m/s]: constant, or at each step (an opponent that reacts).
     track : racepaper.track.Track
         The track (its lap length makes the circle).
     length : float
@@ -143,7 +143,8 @@ def overtakes(t, s_ego, vx_ego, s_opp, vx_opp, track, length: float,
     s_ego = np.asarray(s_ego, dtype=float)
     vx_ego = np.asarray(vx_ego, dtype=float)
     s_opp = np.asarray(s_opp, dtype=float).reshape(len(t), -1)
-    vx_opp = np.asarray(vx_opp, dtype=float).reshape(-1)
+    vx_opp = np.asarray(vx_opp, dtype=float)
+    vx_opp = vx_opp.reshape(len(t), -1).T if vx_opp.ndim == 2 else vx_opp.reshape(-1)
     dt = float(t[1] - t[0]) if len(t) > 1 else 0.1
     out = []
     for i in range(s_opp.shape[1]):

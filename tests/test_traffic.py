@@ -1,0 +1,150 @@
+"""Opponents that react (racepaper.traffic): the policies, the pairwise contacts with their
+fault, and the multi-car loop, which races the paper's constant opponents exactly as
+run_closed_loop does."""
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from racepaper.controllers.tracking import PIDController
+from racepaper.params import BlockParams, FollowParams, Limits, PIDParams, VehicleParams
+from racepaper.sim import Opponent, Simulator, run_closed_loop
+from racepaper.track import Track
+from racepaper.traffic import (BlockPolicy, FollowPolicy, ReactiveOpponent, contact_fault,
+                               predict, run_traffic)
+
+VEH = VehicleParams()
+
+
+@pytest.fixture(scope="module")
+def track():
+    return Track.from_name("m_shape_icra2022")         # a 7 m straight from the start
+
+
+def _cars(*rows):
+    """Frenet rows (vx, vy, wz, epsi, s, ey) from (s, ey, vx) triples."""
+    return np.array([[vx, 0.0, 0.0, 0.0, s, ey] for s, ey, vx in rows], dtype=float)
+
+
+def test_reactive_opponents_are_checked_and_named():
+    with pytest.raises(ValueError, match="behaviour 'race'"):
+        ReactiveOpponent(3.0, 0.0, 0.5, "race")
+    with pytest.raises(ValueError, match="field vx"):
+        ReactiveOpponent(3.0, 0.0, -0.5, "follow")
+    with pytest.raises(ValueError, match="Opponent or a ReactiveOpponent"):
+        run_traffic(Simulator(Track.from_name("l_shape"), rng=np.random.default_rng(0)),
+                    PIDController(), np.zeros(6), [(3.0, 0.0, 0.5)])
+
+
+def test_follow_keeps_its_speed_on_a_free_road_and_brakes_behind_a_slower_car(track):
+    p = FollowPolicy(0.3, 1.0)
+    free = _cars((0.0, -0.6, 0.5), (2.0, 0.3, 0.6))              # the ego is in another lane
+    assert p.leader(1, free, track) is None
+    assert p.acceleration(1, free, track) == pytest.approx(1.5 * 0.4)    # k_v (v0 - v)
+    close = _cars((0.0, -0.6, 0.5), (2.0, 0.3, 1.0), (2.6, 0.32, 0.2))  # 0.2 m bumper gap
+    j, gap = p.leader(1, close, track)
+    assert j == 2 and gap == pytest.approx(0.2)
+    assert p.acceleration(1, close, track) == Limits().a_min             # brake hard
+    # a car in the lane 3 m ahead at the same speed: the gap rule's term is small
+    far = _cars((0.0, -0.6, 0.5), (2.0, 0.3, 1.0), (5.4, 0.3, 1.0))
+    assert -0.1 < p.acceleration(1, far, track) < 0.0
+
+
+def test_a_follower_never_drives_into_the_slow_car_ahead_in_its_lane(track):
+    """Closed loop: a follower at 1.0 m/s, 1.5 m behind a constant car at 0.2 m/s in its lane
+    (the ego far behind in another lane): it slows to the leader's speed and keeps a gap of
+    at least the jam distance minus the noise's few centimetres, never touching it."""
+    sim = Simulator(track, rng=np.random.default_rng(3))
+    ego = PIDController(PIDParams(v_target=0.3, ey_target=-0.6))
+    x0 = sim.initial_state(0.0, -0.6, 0.3)
+    res = run_traffic(sim, ego, x0, [Opponent(3.0, 0.3, 0.2),
+                                     ReactiveOpponent(1.5, 0.3, 1.0, "follow")], t_max=15.0)
+    log = res.closed_loop.log
+    lead, foll = (log[log["vehicle"] == v].reset_index(drop=True) for v in ("opp0", "opp1"))
+    gap = lead["s"] - foll["s"] - VEH.length
+    assert len(res.contacts) == 0 and res.closed_loop.status == "timeout"
+    assert gap.min() > FollowParams().min_gap - 0.05
+    assert foll["vx"].iloc[-20:].mean() == pytest.approx(0.2, abs=0.05)
+    assert (foll["ey"] - 0.3).abs().max() < 0.05                        # it kept its lane
+
+
+def test_a_blocker_moves_towards_the_car_behind_at_a_bounded_rate_after_its_delay(track):
+    """The ego closes on a blocker from its right: the blocker's lane target follows the
+    ego's e_y seen a reaction delay ago, never faster than the lateral speed, and returns
+    nowhere beyond its bound."""
+    b = BlockParams()
+    p = BlockPolicy(0.4, 0.3, block=b, dt=0.1)
+    cars = _cars((0.0, -0.5, 1.0), (1.5, 0.4, 0.3))
+    lanes = []
+    for k in range(20):
+        p.control(0.1 * k, 1, cars, track)
+        lanes.append(p.lane)
+    steps = np.diff([0.4] + lanes)
+    delay = round(b.reaction_delay / 0.1)
+    assert np.all(steps[:delay] == 0.0)                        # not seen long enough yet
+    assert np.all(steps[delay:] < 0) and np.max(np.abs(steps)) <= b.lateral_speed * 0.1 + 1e-12
+    far = _cars((0.0, -0.5, 1.0), (5.0, 0.4, 0.3))            # nobody within range behind
+    q = BlockPolicy(0.4, 0.3, block=b, dt=0.1)
+    for k in range(10):
+        q.control(0.1 * k, 1, far, track)
+    assert q.lane == 0.4
+    edge = _cars((0.0, -0.95, 1.0), (1.5, -0.6, 0.3))
+    r = BlockPolicy(-0.6, 0.3, block=b, dt=0.1)
+    for k in range(30):
+        r.control(0.1 * k, 1, edge, track)
+    assert r.lane == pytest.approx(-b.ey_limit)
+
+
+def test_a_blocker_never_moves_into_a_car_alongside(track):
+    """A car beside the blocker (within a car length) bounds its lane: the ego behind on the
+    far side pulls the lane towards it only up to a car width plus the lane margin from the
+    car alongside (measured before this rule: 3 of 48 races with three blockers had two of
+    them side by side in contact)."""
+    p = BlockPolicy(0.5, 0.3, dt=0.1)
+    cars = _cars((0.0, -0.6, 1.0), (1.5, 0.5, 0.3), (1.6, 0.1, 0.3))   # car 2 alongside, below
+    for k in range(40):
+        p.control(0.1 * k, 1, cars, track)
+    room = VEH.width + FollowParams().lane_margin
+    assert p.lane == pytest.approx(0.1 + room)
+
+
+def test_contact_fault_the_car_behind_or_the_one_that_moved_across():
+    L, W = VEH.length, VEH.width
+    a, b = _cars((0.0, 0.0, 1.0), (0.35, 0.02, 0.5))            # a's front into b's rear
+    assert contact_fault(a, (0.0, 0.0, 0.0), b, (0.35, 0.02, 0.0), L, W) == ("rear_end", "a")
+    assert contact_fault(b, (0.35, 0.02, 0.0), a, (0.0, 0.0, 0.0), L, W) == ("rear_end", "b")
+    # side by side, b to a's left; a steers left (towards b) while b goes straight
+    a = np.array([1.0, 0.0, 0.0, 0.3, 0.0, 0.0])
+    b = np.array([1.0, 0.0, 0.0, 0.0, 0.05, 0.18])
+    assert contact_fault(a, (0.0, 0.0, 0.3), b, (0.05, 0.18, 0.0), L, W) == ("side_contact", "a")
+    b_in = np.array([1.0, 0.0, 0.0, -0.5, 0.05, 0.18])           # b cuts down harder
+    assert contact_fault(a, (0.0, 0.0, 0.3), b_in, (0.05, 0.18, -0.5), L, W)[1] == "b"
+
+
+def test_predict_extrapolates_the_current_measurement():
+    o = predict([0.8, 0.0, 0.0, 0.1, 12.0, -0.3], t=5.0)
+    assert (o.s_at(5.0), o.ey, o.vx) == (pytest.approx(12.0), -0.3, 0.8)
+    assert float(o.s_at(6.0)) == pytest.approx(12.8)
+
+
+def test_constant_opponents_race_exactly_as_in_run_closed_loop(track):
+    """With the paper's opponents only, run_traffic is run_closed_loop: the same ego states,
+    inputs, laps and contacts, bit for bit (the same simulator calls in the same order)."""
+    opps = [Opponent(3.0, 0.3, 0.2), Opponent(5.0, -0.4, 0.4)]
+    ego = PIDController(PIDParams(v_target=0.8, ey_target=-0.6))
+    runs = []
+    for run in (run_closed_loop, run_traffic):
+        sim = Simulator(track, rng=np.random.default_rng(11))
+        out = run(sim, ego, sim.initial_state(0.0, -0.6, 0.8), opps, t_max=12.0)
+        runs.append(out if run is run_closed_loop else out.closed_loop)
+    a, b = runs
+    cols = ["t", "vx", "vy", "wz", "epsi", "s", "ey", "X", "Y", "psi", "a", "delta", "lap"]
+    pd.testing.assert_frame_equal(a.ego[cols], b.ego[cols])
+    for v in ("opp0", "opp1"):
+        pd.testing.assert_frame_equal(
+            a.log.loc[a.log["vehicle"] == v, ["t", "s", "ey", "X", "Y"]].reset_index(drop=True),
+            b.log.loc[b.log["vehicle"] == v, ["t", "s", "ey", "X", "Y"]].reset_index(drop=True))
+    assert a.status == b.status and a.laps.equals(b.laps) and a.collisions.equals(b.collisions)
+    assert math.isclose(a.n_departures, b.n_departures)
