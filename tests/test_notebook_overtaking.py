@@ -39,8 +39,9 @@ def test_overtaking_notebook_writes_every_figure(executed):
             path = out_dir / f"{stem}.{ext}"
             assert path.is_file(), f"{path.name} was not written"
             assert path.stat().st_size > 1000, f"{path.name} is only {path.stat().st_size} bytes"
-    gif = out_dir / "overtake.gif"
-    assert gif.is_file() and gif.stat().st_size > 1000
+    for name in ("overtake.gif", "overtake_block.gif"):
+        gif = out_dir / name
+        assert gif.is_file() and gif.stat().st_size > 1000, name
 
 
 def test_overtaking_gif_is_an_animation(executed):

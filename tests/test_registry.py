@@ -21,8 +21,8 @@ DATA = ROOT / "data"
 def test_every_strategy_variant_is_an_ablation_in_table_order():
     assert ("full",) + R.ABLATION_VARIANTS == tuple(VARIANTS)
     assert T.ABLATION_VARIANTS == tuple(VARIANTS)
-    assert T.CAMPAIGN_NAMES == ("table2", "table3") + tuple(f"ablation_{v}"
-                                                            for v in R.ABLATION_VARIANTS)
+    assert T.CAMPAIGN_NAMES == ("table2", "table3") + tuple(
+        f"ablation_{v}" for v in R.ABLATION_VARIANTS) + ("table4",)
     assert R.DATA_TRACKS == TRACK_NAMES and R.TABLE_TRACKS[0] == PAPER_TRACK
 
 
@@ -47,7 +47,8 @@ def test_the_makefile_reads_the_registry():
     assert v["TRACKS"].split() == list(TRACK_NAMES)
     assert v["CAMPAIGN_RUNS"].split()[:4] == [f"{t}/{n}" for n in ("table2", "table3")
                                               for t in R.TABLE_TRACKS]
-    assert len(v["CAMPAIGN_RUNS"].split()) == 2 * len(R.TABLE_TRACKS) + len(R.ABLATION_VARIANTS)
+    assert len(v["CAMPAIGN_RUNS"].split()) == 2 * len(R.TABLE_TRACKS) + len(R.ABLATION_VARIANTS) + 1
+    assert v["CAMPAIGN_RUNS"].split()[-1] == f"{PAPER_TRACK}/table4"
     assert v["PER_CELL_table3_full"] == "100" and v["SEED_table2"] == "2022"
     assert v["N_LMPC_LAPS_full"] == "15" and v["N_LMPC_LAPS_smoke"] == "4"
     # make itself: the campaign recipes are the registry's runs
@@ -78,8 +79,8 @@ def test_adding_a_campaign_is_one_entry():
 
 
 def test_bad_registry_entries_fail_clearly():
-    with pytest.raises(ValueError, match="unknown campaign 'table4'"):
-        R.campaign("table4")
+    with pytest.raises(ValueError, match="unknown campaign 'table5'"):
+        R.campaign("table5")
     spec = replace(R.campaign("table2"), per_cell=(("full", 100),))
     with pytest.raises(ValueError, match="no size for profile 'smoke'"):
         spec.cases_per_cell("smoke")

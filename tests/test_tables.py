@@ -380,7 +380,7 @@ def test_tables_notebook_writes_every_table(papermill, tmp_path):
     _run(papermill, "05_tables", tmp_path, campaign_dir=str(SMOKE), table_dir=str(out),
          timing_dir=str(timings), profile="smoke")
     # the deterministic tables in table_dir, the wall-clock ones (this machine's) apart
-    for folder, stems in ((out, ("table2", "table3", "ablation")),
+    for folder, stems in ((out, ("table2", "table3", "ablation", "table4")),
                           (timings, ("solve_time", "table1"))):
         for stem in stems:
             for ext in ("csv", "md", "tex"):
@@ -426,7 +426,8 @@ def test_tables_notebook_names_make_campaigns_when_inputs_are_missing(papermill,
 def test_campaign_figures_notebook_writes_its_figures(papermill, tmp_path):
     _run(papermill, "06_campaign_figures", tmp_path, campaign_dir=str(SMOKE),
          fig_dir=str(tmp_path), profile="smoke")
-    for stem in ("solve_time_boxplot", "success_rates", "overtaking_time_distributions"):
+    for stem in ("solve_time_boxplot", "success_rates", "overtaking_time_distributions",
+                 "success_by_behaviour"):
         for ext in ("pdf", "png"):
             assert (tmp_path / f"{stem}.{ext}").stat().st_size > 5000
 

@@ -148,3 +148,61 @@ def test_constant_opponents_race_exactly_as_in_run_closed_loop(track):
             b.log.loc[b.log["vehicle"] == v, ["t", "s", "ey", "X", "Y"]].reset_index(drop=True))
     assert a.status == b.status and a.laps.equals(b.laps) and a.collisions.equals(b.collisions)
     assert math.isclose(a.n_departures, b.n_departures)
+
+
+def test_table4_cases_race_the_same_starts_once_per_behaviour():
+    from pathlib import Path
+
+    from racepaper.campaign import campaign_cases
+    data = Path(__file__).resolve().parent.parent / "data"
+    if not (data / "m_shape_icra2022" / "ocp.csv").is_file():
+        pytest.skip("no LMPC data: run `make data`")
+    cases = campaign_cases("table4", 2, data_dir=data)
+    per = len(cases) // 3
+    assert len(cases) == 3 * 3 * 2 * 2 and [c.index for c in cases] == list(range(len(cases)))
+    assert [c.behaviour for c in cases[::per]] == ["constant", "follow", "block"]
+    assert {c.speed_bin for c in cases} == {(0.4, 0.8), (0.8, 1.2)}
+    for j in range(per):             # a paired comparison: the same draw for each behaviour
+        assert cases[j].opponents == cases[per + j].opponents == cases[2 * per + j].opponents
+    assert all(type(o).__name__ == "ReactiveOpponent" for o in cases[-1].opponent_cars())
+    assert all(type(o).__name__ == "Opponent" for o in cases[0].opponent_cars())
+
+
+def test_table4_counts_success_and_collisions_by_fault():
+    from racepaper.table4 import table4
+    rows = []
+    for b in ("constant", "follow", "block"):
+        for k in range(4):
+            rows.append({"campaign": "table4", "case": len(rows), "n_opponents": 1,
+                         "speed_lo": 0.4, "speed_hi": 0.8, "complete": True,
+                         "success": k < 3 or b == "constant", "collisions": int(b == "block" and k == 3),
+                         "departures": 0, "deadlock": False, "bound_success": True,
+                         "behaviour": b, "ego_fault_steps": 0,
+                         "opponent_fault_steps": int(b == "block" and k == 3),
+                         "between_opponents_steps": 0, "overtake_time_max": 1.0 + k})
+    t = table4(pd.DataFrame(rows), counts=(1,), bins=((0.4, 0.8),))
+    assert t["behaviour"].tolist() == ["constant", "follow", "block"]
+    assert t["successes"].tolist() == [4, 3, 3] and t["cases"].tolist() == [4, 4, 4]
+    assert t.loc[2, "opponent_fault_collision_cases"] == 1 and t["ego_fault_collision_cases"].sum() == 0
+    assert t.loc[0, "overtake_time_mean_s"] == pytest.approx(2.5)
+    with pytest.raises(ValueError, match="behaviour \\['race'\\]"):
+        table4(pd.DataFrame([dict(rows[0], behaviour="race")]), counts=(1,), bins=((0.4, 0.8),))
+
+
+def test_a_policy_that_fails_stops_the_race_naming_the_car(track):
+    class Broken(FollowPolicy):
+        def control(self, t, me, cars, track):
+            return np.array([np.nan, 0.0])
+
+    import racepaper.traffic as tr
+    orig = tr.make_policy
+    tr.make_policy = lambda o, *a, **k: Broken(o.ey, o.vx)
+    try:
+        sim = Simulator(track, rng=np.random.default_rng(0))
+        res = run_traffic(sim, PIDController(PIDParams(ey_target=-0.6)),
+                          sim.initial_state(0.0, -0.6, 0.5),
+                          [ReactiveOpponent(3.0, 0.3, 0.5)], t_max=2.0)
+    finally:
+        tr.make_policy = orig
+    assert res.closed_loop.status == "error"
+    assert res.closed_loop.message.startswith("step 0 (t = 0.0 s), opp0: input must be")

@@ -43,7 +43,7 @@ import math
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -54,7 +54,8 @@ from .params import HORIZON_LAPS
 from .sim import Opponent
 from .track import PAPER_TRACK
 
-__all__ = ["SPEED_BINS", "Case", "table2_cases", "table3_cases", "campaign_cases",
+__all__ = ["SPEED_BINS", "TABLE4_BINS", "Case", "table2_cases", "table3_cases",
+           "table4_cases", "campaign_cases",
            "run_campaign", "run_case", "CampaignResult", "code_fingerprint", "wilson_interval",
            "deterministic_columns",
            "SCHEDULER_ENV", "HORIZON_LAPS"]
@@ -91,6 +92,18 @@ class Case:
     """Track name."""
     redraws: int = 0
     """Draws rejected before this one (:func:`racepaper.experiments.sample_scenario`)."""
+    behaviour: str | None = None
+    """The opponents' behaviour in a Table IV case (:data:`racepaper.traffic.BEHAVIOURS`:
+    raced by :func:`racepaper.traffic.race_traffic`, every contact with its fault); None: the
+    paper's opponents, raced by :func:`racepaper.experiments.run_scenario`."""
+
+    def opponent_cars(self) -> list:
+        """The opponents: :class:`racepaper.sim.Opponent` (``constant``, or the paper's) or
+        :class:`racepaper.traffic.ReactiveOpponent`."""
+        if self.behaviour in (None, "constant"):
+            return [Opponent(*o) for o in self.opponents]
+        from .traffic import ReactiveOpponent
+        return [ReactiveOpponent(*o, behaviour=self.behaviour) for o in self.opponents]
 
     def scenario(self) -> Scenario:
         """The :class:`racepaper.experiments.Scenario` of this case."""
@@ -201,15 +214,39 @@ def table3_cases(n_per_cell: int = 100, seed: int = 2023, counts=(1, 2, 3), bins
                   _check_track(track), data_dir)
 
 
+#: Table IV's speed bins [m/s]: the two middle bins of the paper's.
+TABLE4_BINS: tuple[tuple[float, float], ...] = SPEED_BINS[1:3]
+
+
+def table4_cases(n_per_cell: int = 50, seed: int = 2024, behaviours=None, counts=(1, 2, 3),
+                 bins=TABLE4_BINS, start=(5.0, 15.0), track: str = PAPER_TRACK,
+                 variant: str = "full", t_max: float = 60.0, *, data_dir) -> list[Case]:
+    """Table IV (beyond the paper): the opponents' behaviour x 1-3 opponents ``U(start)`` m
+    ahead x speed bin, one lap, ``n_per_cell`` cases per cell.  Every behaviour races the
+    same scenarios (a paired comparison): the Table III draw of ``seed``, then each case once
+    per behaviour of ``behaviours`` (default :data:`racepaper.traffic.BEHAVIOURS`)."""
+    from .traffic import BEHAVIOURS
+    behaviours = tuple(BEHAVIOURS if behaviours is None else behaviours)
+    unknown = [b for b in behaviours if b not in BEHAVIOURS]
+    if unknown or not behaviours:
+        raise ValueError(f"behaviours {behaviours!r}: expected some of {', '.join(BEHAVIOURS)}")
+    base = table3_cases(n_per_cell, seed, counts=counts, bins=bins, start=start, track=track,
+                        variant=variant, t_max=t_max, data_dir=data_dir)
+    name = "table4" if variant == "full" else f"table4_{variant}"
+    return [replace(c, campaign=name, index=j * len(base) + c.index, behaviour=b)
+            for j, b in enumerate(behaviours) for c in base]
+
+
 def campaign_cases(name: str, per_cell: int, seed: int | None = None,
-                   track: str = PAPER_TRACK, *, data_dir, bins=SPEED_BINS,
+                   track: str = PAPER_TRACK, *, data_dir, bins=None,
                    campaigns=None) -> list[Case]:
     """The cases of a campaign of the registry (:data:`racepaper.registry.CAMPAIGNS`, or
     ``campaigns``): its kind's cases (:func:`table2_cases` or :func:`table3_cases`) with its
     strategy variant, ``per_cell`` per cell, on ``track`` (one of the campaign's tracks).
 
-    ``seed`` defaults to the campaign's.  An ablation races the Table III scenarios (same seed,
-    hence the same opponents) with another strategy variant.
+    ``seed`` defaults to the campaign's, ``bins`` to its speed bins
+    (:attr:`racepaper.registry.CampaignSpec.bins`).  An ablation races the Table III scenarios
+    (same seed, hence the same opponents) with another strategy variant.
     """
     from .registry import campaign
     spec = campaign(name, campaigns)
@@ -217,9 +254,13 @@ def campaign_cases(name: str, per_cell: int, seed: int | None = None,
     if track not in spec.tracks:
         raise ValueError(f"campaign {name!r} runs on {', '.join(spec.tracks)}, not on {track!r}")
     seed = spec.seed if seed is None else seed
-    make = {"table2": table2_cases, "table3": table3_cases}.get(spec.kind)
+    make = {"table2": table2_cases, "table3": table3_cases,
+            "table4": table4_cases}.get(spec.kind)
     if make is None:
-        raise ValueError(f"campaign {name!r}: unknown kind {spec.kind!r} (table2 or table3)")
+        raise ValueError(f"campaign {name!r}: unknown kind {spec.kind!r} "
+                         "(table2, table3 or table4)")
+    if bins is None:
+        bins = spec.bins if spec.bins is not None else SPEED_BINS
     return make(per_cell, seed, bins=bins, track=track, data_dir=data_dir, variant=spec.variant)
 
 
@@ -271,8 +312,16 @@ def run_case(case: Case, data_dir: str, cache_dir: str | None = None,
     racer, data = _racer(case.track, case.variant, data_dir)
     t0 = time.perf_counter()
     scenario = case.scenario()
-    res, m = run_scenario(racer, scenario, data, t_max=case.t_max, case=case.index,
-                          stop=case.stop)
+    faults = {}
+    if case.behaviour is None:
+        res, m = run_scenario(racer, scenario, data, t_max=case.t_max, case=case.index,
+                              stop=case.stop)
+    else:
+        from .traffic import race_traffic
+        _, m, faults = race_traffic(racer, case.opponent_cars(), data, case.seed,
+                                    t_max=case.t_max, case=case.index, label=scenario.label)
+        faults = {"behaviour": case.behaviour, **faults}
+    # the bound: the unobstructed ego against the opponents as drawn, at constant speed
     bound = bound_outcome(UnobstructedEgo(data.ocp, racer.track.lap_length),
                           scenario.opponents, racer.track, racer.planner.vehicle.length,
                           racer.planner.params, stop=case.stop, t_max=case.t_max)
@@ -282,7 +331,7 @@ def run_case(case: Case, data_dir: str, cache_dir: str | None = None,
            **{f"opp{i}_{k}": v for i, o in enumerate(case.opponents)
               for k, v in zip(("s0", "ey", "vx"), o)},
            **{k: v for k, v in m.as_row().items() if k not in ("label", "pass_times")},
-           **{f"bound_{k}": v for k, v in bound.items()},
+           **faults, **{f"bound_{k}": v for k, v in bound.items()},
            "wall_s": time.perf_counter() - t0}
     row["seed"] = case.seed
     if cache_dir is not None:

@@ -537,12 +537,15 @@ class BlockParams:
     position, with a bounded lateral speed and after a reaction delay; the defaults are those
     of a plausible defensive driver."""
 
-    range_behind: float = 2.0
-    """A car behind within this gap [m] (centre to centre, on the lap circle) is blocked:
-    the paper's overtaking range ahead at small speed differences (eq. (5), 1.8 m + 0.5 |dv|)."""
+    range_base: float = 1.8
+    """A car behind within ``range_base + range_gamma max(v_behind - v, 0)`` [m] (centre to
+    centre, on the lap circle) is blocked: the paper's overtaking range (eq. (5)) seen from
+    the car being overtaken."""
+    range_gamma: float = 0.5
+    """[s] See :attr:`range_base`."""
     reaction_delay: float = 0.3
     """[s] The blocker reacts to the car behind as it was this long ago."""
-    lateral_speed: float = 0.3
+    lateral_speed: float = 0.5
     """Largest rate [m/s] at which the blocker's lane target moves towards the car behind."""
     ey_limit: float = 0.7
     """The blocker's lane target stays within ``|e_y| <= ey_limit`` [m] (its footprint on

@@ -103,6 +103,23 @@ def _ablation(ab: pd.DataFrame) -> list[str]:
     return out
 
 
+def _table4(t4: pd.DataFrame) -> list[str]:
+    bins = list(dict.fromkeys(t4["speed_bin"].astype(str)))
+    out = ["| Table IV, behaviour | " + " | ".join(f"{b} m/s" for b in bins) + " |",
+           "| --- |" + " --- |" * len(bins)]
+    for (b, n), a in t4.groupby(["behaviour", "n_opponents"], sort=False):
+        out.append(f"| {b}, {_plural(int(n))} | " + " | ".join(
+            f"{x.success_rate:.2f} [{x.ci_low:.2f}, {x.ci_high:.2f}] / {x.bound:.2f}"
+            for x in a.itertuples()) + " |")
+    tot = t4.groupby("behaviour", sort=False)[["successes", "cases", "collision_cases",
+                                               "ego_fault_collision_cases", "deadlocks"]].sum()
+    out += ["", "Table IV: " + "; ".join(
+        f"{b} {x.successes:,} / {x.cases:,} ({x.collision_cases} collision cases, "
+        f"{x.ego_fault_collision_cases} caused by the ego, {x.deadlocks} deadlocks)"
+        for b, x in tot.iterrows()) + "."]
+    return out
+
+
 def render(table_dir) -> str:
     """The generated block (markers excluded) from ``table_dir``'s CSVs."""
     d = Path(table_dir)
@@ -120,6 +137,10 @@ def render(table_dir) -> str:
         out += _table2(t2, tr) + [""]
     out += ["Ablation on the paper's track (the Table III scenarios; the last column is the full "
             "strategy on the same scenarios):", ""] + _ablation(ab)
+    if (d / "table4.csv").is_file():
+        out += ["", "Beyond the paper, on the paper's track: opponents that react "
+                "(`racepaper.traffic`), the Table III draw raced once per behaviour; each cell "
+                "reads: success [Wilson 95 %] / bound.", ""] + _table4(pd.read_csv(d / "table4.csv"))
     return "\n".join(out) + "\n"
 
 

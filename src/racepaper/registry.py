@@ -57,8 +57,9 @@ class CampaignSpec:
     name: str
     """Its name: the CSV's stem and the ``campaign`` column (``table2``, ``ablation_paper``)."""
     kind: str
-    """The cases it races: ``"table2"`` (one opponent 10-30 m ahead, until overtaken) or
-    ``"table3"`` (1-3 opponents 5-15 m ahead, one lap)."""
+    """The cases it races: ``"table2"`` (one opponent 10-30 m ahead, until overtaken),
+    ``"table3"`` (1-3 opponents 5-15 m ahead, one lap) or ``"table4"`` (Table III's draw
+    raced once per opponent behaviour, :mod:`racepaper.traffic`)."""
     variant: str
     """Strategy variant (:data:`racepaper.strategy.VARIANTS`)."""
     per_cell: tuple[tuple[str, int], ...]
@@ -67,6 +68,8 @@ class CampaignSpec:
     """Campaign seed (case ``i`` of cell ``c`` draws from ``[seed, c, i]``)."""
     tracks: tuple[str, ...]
     """Tracks it runs on."""
+    bins: tuple[tuple[float, float], ...] | None = None
+    """Its speed bins [m/s] (None: the paper's four, :data:`racepaper.campaign.SPEED_BINS`)."""
 
     def cases_per_cell(self, profile: str) -> int:
         """Cases per cell in ``profile``."""
@@ -82,11 +85,14 @@ def _ablation(variant: str) -> CampaignSpec:
                         (("full", 25), ("smoke", 1)), 2023, (PAPER_TRACK,))
 
 
-#: Every campaign, in the order of the tables (Table II, Table III, the ablations).
+#: Every campaign, in the order of the tables (Table II, Table III, the ablations, Table IV).
 CAMPAIGNS: tuple[CampaignSpec, ...] = (
     CampaignSpec("table2", "table2", "full", (("full", 100), ("smoke", 2)), 2022, TABLE_TRACKS),
     CampaignSpec("table3", "table3", "full", (("full", 100), ("smoke", 2)), 2023, TABLE_TRACKS),
     *(_ablation(v) for v in ABLATION_VARIANTS),
+    # beyond the paper: opponents that react (constant, follow, block) at 0.4-1.2 m/s
+    CampaignSpec("table4", "table4", "full", (("full", 50), ("smoke", 1)), 2024,
+                 (PAPER_TRACK,), ((0.4, 0.8), (0.8, 1.2))),
 )
 
 

@@ -12,7 +12,7 @@ a policy:
   drives through another car;
 * ``block`` (:class:`BlockPolicy`): as ``follow``, and when a car behind comes within the
   overtaking range it moves its lane towards that car's lateral position, at a bounded
-  lateral speed and after a reaction delay.
+  lateral speed (0.5 m/s) and after a reaction delay (0.3 s).
 
 :func:`run_traffic` races an ego controller against such a field.  The ego no longer knows
 the opponents' future: at every step it sees each reacting opponent as a constant-speed car
@@ -160,8 +160,8 @@ class FollowPolicy:
 
 
 class BlockPolicy(FollowPolicy):
-    """As :class:`FollowPolicy`; in addition, when a car behind comes within
-    :attr:`BlockParams.range_behind`, the lane target moves towards that car's ``e_y`` as it
+    """As :class:`FollowPolicy`; in addition, when a car behind comes within the overtaking
+    range seen from this car (:attr:`BlockParams.range_base`, eq. (5)), the lane target moves towards that car's ``e_y`` as it
     was :attr:`BlockParams.reaction_delay` ago, at most :attr:`BlockParams.lateral_speed`,
     within ``|e_y| <= ey_limit``, and never nearer to a car alongside than a car width plus
     :attr:`FollowParams.lane_margin`; with nobody behind it drifts back to its own lane at
@@ -199,7 +199,9 @@ class BlockPolicy(FollowPolicy):
             return None
         old = self._seen[0]
         ds = np.asarray(track.signed_ds(old[:, 4], old[me, 4]), dtype=float)
-        behind = (ds < 0.0) & (ds >= -self.block.range_behind)
+        reach = self.block.range_base + self.block.range_gamma * np.maximum(
+            old[:, 0] - old[me, 0], 0.0)
+        behind = (ds < 0.0) & (ds >= -reach)
         behind[me] = False
         if not behind.any():
             return None
@@ -386,13 +388,16 @@ def run_traffic(sim: Simulator, controller, x0, opponents, t_max: float = 60.0, 
             break
         seen = [o if i not in react else predict(cars[i + 1], t) for i, o in enumerate(opps)]
         state = RaceState(t=t, x=cars[0].copy(), track=track, opponents=seen, dt=dt)
+        who = "ego"
         try:
             act = controller.control(state)
             u = sim.check_input(act.u)
-            u_opp = {i: sim.check_input(p.control(t, i + 1, cars, track))
-                     for i, p in react.items()}
+            u_opp = {}
+            for i, p in react.items():
+                who = names[i + 1]
+                u_opp[i] = sim.check_input(p.control(t, i + 1, cars, track))
         except SimulationError as err:
-            status, message = "error", f"step {k} (t = {t:.1f} s): {err}"
+            status, message = "error", f"step {k} (t = {t:.1f} s), {who}: {err}"
             break
         ctrl_ms = act.solve_ms if np.isnan(act.controller_ms) else act.controller_ms
         rows.append(_row(case, t, "ego", cars[0], poses[0], u, L, act.mode, act.region,
@@ -403,11 +408,13 @@ def run_traffic(sim: Simulator, controller, x0, opponents, t_max: float = 60.0, 
                              react[i].behaviour if i in react else "opponent"))
         prev_s = float(xg[4])
         try:
+            who = "ego"
             xg = sim.step(xg, u)
             for i in react:
+                who = names[i + 1]
                 states[i] = sim.step(states[i], u_opp[i])
         except SimulationError as err:
-            status, message = "error", f"step {k} (t = {t:.1f} s): {err}"
+            status, message = "error", f"step {k} (t = {t:.1f} s), {who}: {err}"
             break
     log = pd.DataFrame(rows, columns=LOG_COLUMNS)
     cl = ClosedLoopResult(

@@ -35,6 +35,7 @@ from .animation import animate_overtake
 from .strategy import plot_strategy_diagram
 from .campaigns import (CAMPAIGN_STYLE, plot_solve_time_boxplot, plot_success_rates,
                         plot_overtaking_time_distributions)
+from .traffic import BEHAVIOUR_STYLE, plot_success_by_behaviour
 
 __all__ = ["BOUNDARY_STYLE", "CENTERLINE_STYLE", "START_STYLE", "SPEED_CMAP", "draw_track",
            "plot_tracks", "plot_path_speed", "plot_speed_profile", "plot_lateral_error",
@@ -43,4 +44,5 @@ __all__ = ["BOUNDARY_STYLE", "CENTERLINE_STYLE", "START_STYLE", "SPEED_CMAP", "d
            "plot_overtake_snapshot", "plot_overtake_snapshots", "plot_planner_candidates",
            "plot_bezier_control_points", "plot_bezier_corner_case", "plot_speed_ey_comparison",
            "animate_overtake", "CAMPAIGN_STYLE", "plot_solve_time_boxplot",
-           "plot_success_rates", "plot_overtaking_time_distributions", "plot_strategy_diagram"]
+           "plot_success_rates", "plot_overtaking_time_distributions", "plot_strategy_diagram",
+           "BEHAVIOUR_STYLE", "plot_success_by_behaviour"]

@@ -208,15 +208,20 @@ def plot_success_rates(t3: pd.DataFrame, ax: Axes | None = None, paper: bool = T
     if bound:
         ax.plot([], [], "_", color="black", ms=14, mew=2.5,
                 label="physical bound (unobstructed minimum-time lap)")
-    ax.set_xticks(range(len(bins)))
-    ax.set_xticklabels(bins)
+    _success_axes(ax, bins, 1.38)
     ax.set_xlabel("opponents' speed [m/s]")
+    return ax
+
+
+def _success_axes(ax: Axes, ticklabels, top: float, fontsize=None) -> None:
+    """The success-rate figures' axes: one tick per cell, rates 0-1, the legend on top."""
+    ax.set_xticks(range(len(ticklabels)))
+    ax.set_xticklabels(ticklabels, fontsize=fontsize)
     ax.set_ylabel("success rate after one lap")
-    ax.set_ylim(-0.05, 1.38)
+    ax.set_ylim(-0.05, top)
     ax.set_yticks(np.linspace(0, 1, 6))
     ax.grid(True, axis="y", alpha=0.3)
     ax.legend(loc="upper center", ncol=2, fontsize="x-small", framealpha=0.9)
-    return ax
 
 
 def plot_overtaking_time_distributions(df: pd.DataFrame, bins=None, ax: Axes | None = None,
