@@ -103,7 +103,8 @@ DESCRIPTIONS: dict[str, str] = {
     "planner_ms_n3_all_regions": "as planner_ms_n3, all 4 region QPs solved (closed corridors too)",
     "planner_ms_n1_threads": "as planner_ms_n1_all_regions, on a persistent 2-thread pool",
     "planner_ms_n3_threads": "as planner_ms_n3_all_regions, on a persistent 2-thread pool",
-    "mpc_cbf_ms_n3": "MPCCBF.solve (SQP on DAQP, the whole call), 3 opponents in range, closed loop",
+    "mpc_cbf_ms_n3": "MPCCBF.solve (SQP on DAQP, the whole call), 3 opponents in range, "
+                     "timed in the safety and cluster sets' races",
     "planner_ms_n3_rebuild_ipopt": "planner step, each region problem rebuilt (Opti) + IPOPT",
     "race_step_ms": "one 0.1 s control step of a safety-set race, everything included",
     "campaign_case_s": "one Table III case on the paper's track, one worker, racer reused [per case]",
@@ -161,7 +162,13 @@ def run(names=None, profile: str = "full", echo: Callable[[str], None] | None = 
             ea["ratio_to_n1"] = results[a]["median_ms"] / results[b]["median_ms"]
             if "median_ms_solving" in ea and "median_ms_solving" in eb:
                 ea["ratio_to_n1_solving"] = ea["median_ms_solving"] / eb["median_ms_solving"]
-    # top-level: the median in the name's unit (ms, or s for the *_s rows)
+    # the MPC-CBF row reads the solve times the safety and cluster sets' races recorded: the
+    # machine's speed is that of those rows, not of the moment the row is read
+    if "mpc_cbf_ms_n3" in results and "safety_set" in results:
+        r = results["mpc_cbf_ms_n3"]
+        r["probe_ms_before"] = results["safety_set"]["probe_ms_before"]
+        r["probe_ms_after"] = results.get("cluster_set", results["safety_set"])["probe_ms_after"]
+        # top-level: the median in the name's unit (ms, or s for the *_s rows)
     report: dict = {name: r["median_ms"] / (1e3 if name.endswith("_s") else 1.0)
                     for name, r in results.items()}
     report.update({
