@@ -8,8 +8,9 @@ import pandas as pd
 import pytest
 
 from racepaper.analysis import (ShowcaseRace, choose_race, find_corner_case, is_clean,
-                                lmpc_terminal_in_hull, overtake_intervals, pick_planner_step,
-                                pick_snapshots, race_summary_row)
+                                lmpc_terminal_in_hull, overtake_intervals,
+                                pick_control_point_regions, pick_planner_step, pick_snapshots,
+                                race_summary_row)
 from racepaper.planning.results import Candidate, PlannerResult
 from racepaper.strategy import StepRecord
 from racepaper.track import Track
@@ -143,3 +144,16 @@ def test_is_clean_and_the_summary_row(track):
     row = race_summary_row(_race("a"))
     assert row["following steps"] == 1 and row["passed at s [m]"] == [2.3]
     assert row["overtaken"] == "1/1"
+
+
+def test_pick_control_point_regions_a_boundary_one_and_a_middle_one():
+    def cand(j, feasible=True, J=0.0):
+        return _cand(j, success=True, feasible=feasible, n_inside=0, J_s=J)
+
+    pr = _record(1.0, 2, candidates=[cand(0, J=5.0), cand(1, J=3.0), cand(2, False, 1.0)],
+                 selected=1).planner
+    assert pick_control_point_regions(pr) == (0, 1)      # region 2 is infeasible
+    pr.selected = 2
+    assert pick_control_point_regions(pr) == (2, 1)      # the selected one comes first
+    with pytest.raises(ValueError, match="need 2"):
+        pick_control_point_regions(_record(1.0, 1).planner)

@@ -19,7 +19,7 @@ from .params import VehicleParams
 from .planning.results import Candidate
 from .strategy import StepRecord
 
-__all__ = ["pick_snapshots", "pick_planner_step", "CornerCase", "find_corner_case", "overtake_intervals",
+__all__ = ["pick_snapshots", "pick_planner_step", "pick_control_point_regions", "CornerCase", "find_corner_case", "overtake_intervals",
            "lmpc_terminal_in_hull", "ShowcaseRace", "race_showcase", "is_clean", "choose_race",
            "race_summary_row"]
 
@@ -111,6 +111,22 @@ def pick_planner_step(records: Sequence[StepRecord], min_in_range: int = 2) -> i
         if best_key is None or key > best_key:
             best, best_key = i, key
     return best
+
+
+def pick_control_point_regions(pr) -> tuple[int, int]:
+    """The two candidates of a planner step that the paper's Fig. 5 shows: one region next to
+    the track boundary (region ``0`` or ``n``) and one between two opponents, each the selected
+    one if it is of that kind, else the feasible one of least selection cost.  A
+    ``ValueError`` for a step with fewer than two opponents (no middle region)."""
+    n = len(pr.candidates)
+    if n < 3:
+        raise ValueError(f"pick_control_point_regions: {n - 1} opponent(s) in range, need 2 "
+                         "for a region between two opponents")
+
+    def by_cost(j):
+        return (j != pr.selected, not pr.candidates[j].feasible, pr.candidates[j].J_s)
+
+    return min((0, n - 1), key=by_cost), min(range(1, n - 1), key=by_cost)
 
 
 def _trajectory_ref(cand: Candidate) -> Candidate:

@@ -36,6 +36,8 @@ from .strategy import plot_strategy_diagram
 from .campaigns import (CAMPAIGN_STYLE, plot_solve_time_boxplot, plot_success_rates,
                         plot_overtaking_time_distributions)
 from .traffic import BEHAVIOUR_STYLE, plot_success_by_behaviour
+from .compose import (figure_control_points, figure_lmpc_step, figure_overtaking_times,
+                      figure_planner_step, figure_success_rates)
 
 __all__ = ["BOUNDARY_STYLE", "CENTERLINE_STYLE", "START_STYLE", "SPEED_CMAP", "draw_track",
            "plot_tracks", "plot_path_speed", "plot_speed_profile", "plot_lateral_error",
@@ -45,4 +47,6 @@ __all__ = ["BOUNDARY_STYLE", "CENTERLINE_STYLE", "START_STYLE", "SPEED_CMAP", "d
            "plot_bezier_control_points", "plot_bezier_corner_case", "plot_speed_ey_comparison",
            "animate_overtake", "CAMPAIGN_STYLE", "plot_solve_time_boxplot",
            "plot_success_rates", "plot_overtaking_time_distributions", "plot_strategy_diagram",
-           "BEHAVIOUR_STYLE", "plot_success_by_behaviour"]
+           "BEHAVIOUR_STYLE", "plot_success_by_behaviour", "figure_lmpc_step",
+           "figure_planner_step", "figure_control_points", "figure_success_rates",
+           "figure_overtaking_times"]
