@@ -136,7 +136,7 @@ def test_closed_corridors_are_skipped_without_changing_the_selection(track, plan
     wall = np.array([[4.2, 0.45, 0.5], [4.4, 0.0, 0.5], [4.6, -0.45, 0.5]])
     c = planner.plan(x, wall)
     assert c.success and not c.usable and c.status == "no open corridor"
-    assert c.n_skipped == 4 and c.selected == -1 and c.qp_ms == 0.0
+    assert c.n_skipped == 4 and c.selected == -1 and c.solve_time == 0.0
 
 
 @pytest.mark.parametrize("s0, ey0, region", [(3.0, 0.6, 0), (3.0, -0.7, 1), (12.0, 0.6, 0),

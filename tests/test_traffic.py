@@ -164,8 +164,12 @@ def test_table4_cases_race_the_same_starts_once_per_behaviour():
     assert {c.speed_bin for c in cases} == {(0.4, 0.8), (0.8, 1.2)}
     for j in range(per):             # a paired comparison: the same draw for each behaviour
         assert cases[j].opponents == cases[per + j].opponents == cases[2 * per + j].opponents
-    assert all(type(o).__name__ == "ReactiveOpponent" for o in cases[-1].opponent_cars())
-    assert all(type(o).__name__ == "Opponent" for o in cases[0].opponent_cars())
+    from racepaper.traffic import reacting
+    assert all(isinstance(o, ReactiveOpponent) and o.behaviour == "block"
+               for o in reacting(cases[-1].opponents, cases[-1].behaviour))
+    assert all(type(o) is Opponent for o in reacting(cases[0].opponents, "constant"))
+    with pytest.raises(ValueError, match="behaviour 'race'"):
+        reacting(cases[0].opponents, "race")
 
 
 def test_table4_counts_success_and_collisions_by_fault():

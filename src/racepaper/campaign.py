@@ -97,14 +97,6 @@ class Case:
     raced by :func:`racepaper.traffic.race_traffic`, every contact with its fault); None: the
     paper's opponents, raced by :func:`racepaper.experiments.run_scenario`."""
 
-    def opponent_cars(self) -> list:
-        """The opponents: :class:`racepaper.sim.Opponent` (``constant``, or the paper's) or
-        :class:`racepaper.traffic.ReactiveOpponent`."""
-        if self.behaviour in (None, "constant"):
-            return [Opponent(*o) for o in self.opponents]
-        from .traffic import ReactiveOpponent
-        return [ReactiveOpponent(*o, behaviour=self.behaviour) for o in self.opponents]
-
     def scenario(self) -> Scenario:
         """The :class:`racepaper.experiments.Scenario` of this case."""
         return Scenario(seed=self.seed, opponents=tuple(Opponent(*o) for o in self.opponents),
@@ -318,8 +310,8 @@ def run_case(case: Case, data_dir: str, cache_dir: str | None = None,
                               stop=case.stop)
     else:
         from .traffic import race_traffic
-        _, m, faults = race_traffic(racer, case.opponent_cars(), data, case.seed,
-                                    t_max=case.t_max, case=case.index, label=scenario.label)
+        _, m, faults = race_traffic(racer, scenario, data, case.behaviour, t_max=case.t_max,
+                                    case=case.index)
         faults = {"behaviour": case.behaviour, **faults}
     # the bound: the unobstructed ego against the opponents as drawn, at constant speed
     bound = bound_outcome(UnobstructedEgo(data.ocp, racer.track.lap_length),

@@ -149,3 +149,16 @@ def _outcomes(df, what):
             "deadlock": _flag(df, "deadlock", what),
             "collisions": _count(df, "collisions", what),
             "departures": _count(df, "departures", what)}
+
+
+def _success_block(o, m) -> dict:
+    """The outcome columns of the cases selected by ``m`` (``o``: :func:`_outcomes`): counts,
+    the success rate with its Wilson interval, and the failure kinds."""
+    n = int(m.sum())
+    k = int((m & o["success"]).sum())
+    lo, hi = _wilson(k, n)
+    return {"cases": n, "successes": k, "success_rate": _rate(k, n), "ci_low": lo,
+            "ci_high": hi, "collision_cases": int((m & (o["collisions"] > 0)).sum()),
+            "departure_cases": int((m & (o["departures"] > 0)).sum()),
+            "deadlocks": int((m & o["deadlock"]).sum()),
+            "incomplete_cases": int((m & ~o["complete"]).sum())}

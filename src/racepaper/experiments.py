@@ -200,7 +200,8 @@ class RaceMetrics:
     follow_steps: int
     """Steps in mode ``"follow"``."""
     planner_ms_mean: float
-    """Mean planner time over the overtaking and following steps [ms] (so the next)."""
+    """Mean planner time over the overtaking and following steps [ms] (the next five
+    fields: over the same steps)."""
     controller_ms_mean: float
     """Mean MPC-CBF time [ms]."""
     planner_ms_median: float
@@ -310,10 +311,9 @@ def race_metrics(res, scenario: Scenario, track, length: float | None = None, ra
     if stop == "lap" and res.status != "ok":
         res_o = [r.__class__(r.start, r.end, False, r.behind_s) for r in res_o]
     n_in_range = np.zeros(len(t), dtype=int)
-    for i, o in enumerate(opp):
-        s_i, v_i = (s_opp[:len(t), i], v_opp[:len(t), i]) if opponents_from_log \
-            else (o.s_at(t), o.vx)
-        n_in_range += np.asarray(in_overtaking_range(s, vx, s_i, v_i, track,
+    for i in range(len(opp)):
+        v_i = v_opp[:len(t), i] if opponents_from_log else v_opp[i]
+        n_in_range += np.asarray(in_overtaking_range(s, vx, s_opp[:len(t), i], v_i, track,
                                                      planner_params), dtype=int)
     durations = [r.time for r in res_o]
     # centre distance to every opponent over the race

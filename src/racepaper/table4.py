@@ -18,7 +18,7 @@ import pandas as pd
 
 from .campaign import TABLE4_BINS
 from .campaign_rows import (_BASE_COLS, _bin_index, _count, _flag, _outcomes, _rate, _require,
-                            _wilson, bin_label)
+                            _success_block, bin_label)
 from .traffic import BEHAVIOURS
 
 __all__ = ["table4", "CAPTION"]
@@ -42,10 +42,10 @@ def table4(df: pd.DataFrame, behaviours: Sequence[str] = BEHAVIOURS,
     pandas.DataFrame
         One row per cell, behaviours outer, then counts, then bins: ``behaviour,
         n_opponents, speed_bin, speed_lo, speed_hi, cases, successes, success_rate, ci_low,
-        ci_high, bound, success_over_bound, overtake_time_mean_s`` (over the cases whose
-        every overtake ended), ``deadlocks, departure_cases, collision_cases`` (any contact
-        of the ego), ``ego_fault_collision_cases, opponent_fault_collision_cases,
-        between_opponents_cases``.
+        ci_high, collision_cases`` (any contact of the ego), ``departure_cases, deadlocks,
+        incomplete_cases, bound, success_over_bound, overtake_time_mean_s`` (over the cases
+        whose every overtake ended), ``ego_fault_collision_cases,
+        opponent_fault_collision_cases, between_opponents_cases``.
 
     Raises
     ------
@@ -76,21 +76,15 @@ def table4(df: pd.DataFrame, behaviours: Sequence[str] = BEHAVIOURS,
         for c in counts:
             for k, b in enumerate(tuple((float(a), float(h)) for a, h in bins)):
                 m = (beh == b_name) & (n_opp == int(c)) & (idx == k)
-                n, ks = int(m.sum()), int((m & o["success"]).sum())
-                lo, hi = _wilson(ks, n)
-                bound = _rate(int((m & bound_ok).sum()), n)
+                row = {"behaviour": b_name, "n_opponents": int(c), "speed_bin": bin_label(b),
+                       "speed_lo": b[0], "speed_hi": b[1], **_success_block(o, m)}
+                bound = _rate(int((m & bound_ok).sum()), int(m.sum()))
                 done = ot[m][np.isfinite(ot[m])]
                 rows.append({
-                    "behaviour": b_name, "n_opponents": int(c), "speed_bin": bin_label(b),
-                    "speed_lo": b[0], "speed_hi": b[1], "cases": n, "successes": ks,
-                    "success_rate": _rate(ks, n), "ci_low": lo, "ci_high": hi,
-                    "bound": bound,
-                    "success_over_bound": (_rate(ks, n) / bound if np.isfinite(bound)
+                    **row, "bound": bound,
+                    "success_over_bound": (row["success_rate"] / bound if np.isfinite(bound)
                                            and bound > 0 else np.nan),
                     "overtake_time_mean_s": float(done.mean()) if done.size else np.nan,
-                    "deadlocks": int((m & o["deadlock"]).sum()),
-                    "departure_cases": int((m & (o["departures"] > 0)).sum()),
-                    "collision_cases": int((m & (o["collisions"] > 0)).sum()),
                     "ego_fault_collision_cases": int((m & faults["ego_fault"]).sum()),
                     "opponent_fault_collision_cases": int((m & faults["opponent_fault"]).sum()),
                     "between_opponents_cases": int((m & faults["between_opponents"]).sum()),

@@ -48,7 +48,7 @@ import pandas as pd
 
 from .campaign import SPEED_BINS
 from .campaign_rows import (_BASE_COLS, _bin_index, _count, _flag, _numeric, _outcomes,
-                            _per_track, _rate, _require, _wilson, bin_label)
+                            _per_track, _rate, _require, _success_block, _wilson, bin_label)
 from .paper import PAPER_CASES, PAPER_SOLVE_MS, PAPER_TABLE1, PAPER_TABLE2, PAPER_TABLE3
 from .sim import COLLISION_CAUSES
 from . import registry
@@ -284,17 +284,6 @@ def _table2_block(df, bins, what) -> pd.DataFrame:
 
 
 # --------------------------------------------------------------------------- Table III
-def _success_block(o, m) -> dict:
-    n = int(m.sum())
-    k = int((m & o["success"]).sum())
-    lo, hi = _wilson(k, n)
-    return {"cases": n, "successes": k, "success_rate": _rate(k, n), "ci_low": lo,
-            "ci_high": hi, "collision_cases": int((m & (o["collisions"] > 0)).sum()),
-            "departure_cases": int((m & (o["departures"] > 0)).sum()),
-            "deadlocks": int((m & o["deadlock"]).sum()),
-            "incomplete_cases": int((m & ~o["complete"]).sum())}
-
-
 def table3(df: pd.DataFrame, counts: Sequence[int] = (1, 2, 3), bins=SPEED_BINS,
            tracks: Sequence[str] | None = None) -> pd.DataFrame:
     """Table III: success rate after one lap per (track, number of opponents, speed bin).

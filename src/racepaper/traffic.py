@@ -38,7 +38,7 @@ from .sim import (LOG_COLUMNS, ClosedLoopResult, Opponent, RaceState, Simulation
 
 __all__ = ["BEHAVIOURS", "ReactiveOpponent", "OpponentPolicy", "FollowPolicy", "BlockPolicy",
            "make_policy", "predict", "contact_fault", "TrafficResult", "run_traffic",
-           "fault_counts", "race_traffic"]
+           "fault_counts", "reacting", "race_traffic"]
 
 #: The opponents' behaviours: ``constant`` is the paper's :class:`racepaper.sim.Opponent`.
 BEHAVIOURS: tuple[str, ...] = ("constant", "follow", "block")
@@ -277,13 +277,8 @@ class TrafficResult:
     state; ``collisions`` are the ego's contacts, ``opponent`` the opponent's index)."""
     contacts: pd.DataFrame = field(default_factory=pd.DataFrame)
     """Every pair of cars in contact, one row per step: ``t, a, b`` (``"ego"`` or
-    ``"opp<i>"``), ``cause`` (``rear_end`` or ``side_contact``) and ``at_fault``."""
-
-    @property
-    def ego_fault_contacts(self) -> int:
-        """Steps with a contact the ego is at fault for."""
-        c = self.contacts
-        return int((c["at_fault"] == "ego").sum()) if len(c) else 0
+    ``"opp<i>"``), ``cause`` (``rear_end`` or ``side_contact``) and ``at_fault``
+    (:func:`fault_counts` counts them by fault)."""
 
 
 def _frenet(xg) -> np.ndarray:
@@ -441,24 +436,35 @@ def fault_counts(contacts: pd.DataFrame) -> dict[str, int]:
             "between_opponents_steps": int(contacts.loc[~ego, "t"].nunique())}
 
 
-def race_traffic(racer, opponents, data, seed: int, t_max: float = 60.0, case: int = 0,
-                 label: str = "", follow: FollowParams | None = None,
-                 block: BlockParams | None = None):
+def reacting(opponents, behaviour: str) -> list:
+    """The opponents ``(s0, e_y, v_x)`` (or :class:`racepaper.sim.Opponent`) as cars of
+    ``behaviour`` (:data:`BEHAVIOURS`; ``constant`` keeps the paper's :class:`Opponent`)."""
+    if behaviour not in BEHAVIOURS:
+        raise ValueError(f"behaviour {behaviour!r}: expected one of {', '.join(BEHAVIOURS)}")
+    rows = [(o.s0, o.ey, o.vx) if isinstance(o, (Opponent, ReactiveOpponent)) else tuple(o)
+            for o in opponents]
+    if behaviour == "constant":
+        return [Opponent(*r) for r in rows]
+    return [ReactiveOpponent(*r, behaviour=behaviour) for r in rows]
+
+
+def race_traffic(racer, scenario, data, behaviour: str, t_max: float = 60.0, case: int = 0,
+                 follow: FollowParams | None = None, block: BlockParams | None = None):
     """One lap of ``racer`` (a :class:`racepaper.strategy.RacingStrategy`) from the flying
-    start against ``opponents`` (any mix of constant and reacting ones), the noise from
-    ``numpy.random.default_rng([seed, 1])`` as :func:`racepaper.experiments.run_scenario`.
+    start against the opponents of ``scenario`` (a :class:`racepaper.experiments.Scenario`)
+    driving as ``behaviour``, the noise from ``numpy.random.default_rng([seed, 1])`` as
+    :func:`racepaper.experiments.run_scenario`.
 
     Returns ``(TrafficResult, RaceMetrics, fault_counts)``: the race, its outcome under the
     definitions of :mod:`racepaper.passing` on the opponents' simulated paths, and the
     contact steps by fault (:func:`fault_counts`).
     """
-    from .experiments import Scenario, flying_start, race_metrics
+    from .experiments import flying_start, race_metrics
     track = racer.track
-    sim = Simulator(track, rng=np.random.default_rng([int(seed), 1]), model=racer.lmpc.model)
-    res = run_traffic(sim, racer, flying_start(data), opponents, t_max=t_max, case=case,
-                      follow=follow, block=block)
-    stand_in = Scenario(seed=int(seed), label=label,
-                        opponents=tuple(Opponent(o.s0, o.ey, o.vx) for o in opponents))
-    m = race_metrics(res.closed_loop, stand_in, track, sim.config.vehicle.length, racer=racer,
+    sim = Simulator(track, rng=np.random.default_rng([int(scenario.seed), 1]),
+                    model=racer.lmpc.model)
+    res = run_traffic(sim, racer, flying_start(data), reacting(scenario.opponents, behaviour),
+                      t_max=t_max, case=case, follow=follow, block=block)
+    m = race_metrics(res.closed_loop, scenario, track, sim.config.vehicle.length, racer=racer,
                      planner_params=racer.planner.params, dt=sim.dt, opponents_from_log=True)
     return res, m, fault_counts(res.contacts)

@@ -72,8 +72,6 @@ class PlannerResult:
     """The selected inputs."""
     solve_time: float = 0.0
     """Sum of the region QPs' solve times [s]."""
-    qp_ms: float = 0.0
-    """The same in milliseconds."""
     wall_ms: float = 0.0
     """Wall time of the whole step (regions, Beziers, QPs, selection) [ms]."""
     nit: int = 0

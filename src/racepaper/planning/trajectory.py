@@ -529,7 +529,7 @@ class TrajectoryPlanner:
                                 solve_time=1e-3 * qp_ms, nit=int(chosen.nit),
                                 cost=chosen.J_s, candidates=cands, selected=best,
                                 region=int(chosen.region), x=chosen.x, u=chosen.u,
-                                qp_ms=qp_ms, n_failed=n_failed, feasible=bool(feas),
+                                n_failed=n_failed, feasible=bool(feas),
                                 open=bool(chosen.open),
                                 usable=bool(chosen.open and chosen.feasible),
                                 opponents=o, ids=ids)
@@ -540,7 +540,7 @@ class TrajectoryPlanner:
         else:
             self.n_no_candidate += 1
             res = PlannerResult(success=False, status="every region failed",
-                                solve_time=1e-3 * qp_ms, candidates=cands, qp_ms=qp_ms,
+                                solve_time=1e-3 * qp_ms, candidates=cands,
                                 n_failed=n_failed, opponents=o, ids=ids)
         res.n_skipped = n_skipped
         res.wall_ms = 1e3 * (time.perf_counter() - t_wall)
