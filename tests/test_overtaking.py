@@ -240,6 +240,71 @@ def test_mpc_cbf_agrees_with_ipopt_and_keeps_the_barrier(track, cbf, s0, oey, ov
     assert cbf_rows.min() >= -5e-3
 
 
+def _grown_barrier(params, vehicle, X, opp, tk):
+    """The barrier grown by ``prediction_growth * min(t_k, prediction_growth_until)`` along
+    ``X``, normalized so that its boundary is 0 (``(ds / a_s)^2 + (de / a_e)^2 - 1``; on the
+    straight, where ``c = 1``)."""
+    g_s, g_e = params.prediction_growth
+    rho2, r2 = params.barrier_constants(vehicle)
+    tg = np.minimum(tk, params.prediction_growth_until)
+    a_e, a_s = np.sqrt(r2) + g_e * tg, np.sqrt(r2 / rho2) + g_s * tg
+    ds = X[:, 4] - (opp[0] + opp[2] * tk)
+    return (ds / a_s) ** 2 + ((X[:, 5] - opp[1]) / a_e) ** 2 - 1.0
+
+
+def test_a_predicted_opponents_barrier_grows_along_the_horizon(track, cbf):
+    """An opponent whose future the ego only predicts (a reacting car) is kept outside the
+    barrier grown by ``prediction_growth * min(t_k, prediction_growth_until)`` (0.4 and
+    0.2 m/s up to 0.3 s: semi-axes 0.76 m and 0.41 m instead of 0.64 and 0.35 from 0.3 s on):
+    on the straight, a slower car 1.3 m ahead and 0.2 m to the side, the prediction stays
+    outside the grown barrier (within 2 % of its normalized value), which the paper's car's
+    solution enters by more than 10 %.  ``predicted=False`` is the paper's problem, bit for
+    bit."""
+    s0 = 12.3
+    x = np.array([2.0, 0.0, 0.0, 0.0, s0, 0.0])
+    xr = np.zeros((13, 6))
+    xr[:, 0] = 2.0
+    xr[:, 4] = s0 + 0.2 * np.arange(13)
+    opp = np.array([s0 + 1.3, 0.2, 1.0])
+    tk = 0.1 * np.arange(cbf.N + 1)
+    cbf.reset()
+    exact = cbf.solve(x, xr, None, opp[None])
+    cbf.reset()
+    same = cbf.solve(x, xr, None, opp[None], predicted=[False])
+    np.testing.assert_array_equal(exact.u, same.u)
+    np.testing.assert_array_equal(exact.x, same.x)
+    cbf.reset()
+    pred = cbf.solve(x, xr, None, opp[None], predicted=[True])
+    assert exact.success and pred.success, (exact.status, pred.status)
+    grown_exact = _grown_barrier(cbf.params, cbf.vehicle, exact.x, opp, tk)
+    grown_pred = _grown_barrier(cbf.params, cbf.vehicle, pred.x, opp, tk)
+    assert grown_pred.min() >= -0.02, grown_pred
+    assert grown_exact.min() < -0.1, grown_exact
+    # the reported h is the grown barrier's
+    assert pred.h[:, 0].min() >= -5e-3
+    with pytest.raises(ValueError, match="predicted has 2 flags for 1 opponents"):
+        cbf.solve(x, xr, None, opp[None], predicted=[True, False])
+    with pytest.raises(ValueError, match="prediction_growth must be two rates >= 0"):
+        MPCCBF(track, MPCCBFParams(prediction_growth=(-0.1, 0.2)))
+
+
+def test_the_footprint_barrier_solves_with_any_number_of_opponents(track):
+    """``barrier="footprint"`` (the ego's footprint turned by its heading error) has a shape
+    per step: with 1 and 2 opponents the SQP solves and keeps h >= 0 along its prediction."""
+    ctrl = MPCCBF(track, MPCCBFParams(barrier="footprint"))
+    s0 = 12.3
+    x = np.array([2.0, 0.0, 0.0, 0.0, s0, 0.0])
+    xr = np.zeros((13, 6))
+    xr[:, 0] = 2.0
+    xr[:, 4] = s0 + 0.2 * np.arange(13)
+    for opps in ([[s0 + 1.3, 0.2, 1.0]], [[s0 + 1.3, 0.2, 1.0], [s0 + 3.0, -0.4, 0.8]]):
+        ctrl.reset()
+        res = ctrl.solve(x, xr, None, np.array(opps))
+        assert res.success, res.status
+        assert res.h.shape == (ctrl.N + 1, len(opps))
+        assert res.h.min() >= -5e-3
+
+
 def test_absent_opponents_are_switched_off(track, planner, cbf):
     """No opponent and one far away (h >> 0) are the same problem: from the same cold start,
     the same solution.  (Both start cold: the SQP's answer also depends on its warm start.)"""

@@ -10,7 +10,7 @@ import pytest
 
 from racepaper.controllers.tracking import PIDController
 from racepaper.params import BlockParams, FollowParams, Limits, PIDParams, VehicleParams
-from racepaper.sim import Opponent, Simulator, run_closed_loop
+from racepaper.sim import Opponent, RaceState, Simulator, run_closed_loop
 from racepaper.track import Track
 from racepaper.traffic import (BlockPolicy, FollowPolicy, ReactiveOpponent, contact_fault,
                                predict, run_traffic)
@@ -127,6 +127,11 @@ def test_predict_extrapolates_the_current_measurement():
     o = predict([0.8, 0.0, 0.0, 0.1, 12.0, -0.3], t=5.0)
     assert (o.s_at(5.0), o.ey, o.vx) == (pytest.approx(12.0), -0.3, 0.8)
     assert float(o.s_at(6.0)) == pytest.approx(12.8)
+    # only a prediction, so the ego's barriers keep a margin for it; the paper's car is exact
+    assert o.predicted and not Opponent(1.0, 0.0, 0.5).predicted
+    state = RaceState(t=5.0, x=np.zeros(6), track=None, opponents=[Opponent(1.0, 0.0, 0.5), o])
+    np.testing.assert_array_equal(state.predicted(), [False, True])
+    assert state.opponents_at(0).shape == (2, 3)
 
 
 def test_constant_opponents_race_exactly_as_in_run_closed_loop(track):

@@ -442,6 +442,21 @@ class MPCCBFParams:
             return (d_eff / l_eff) ** 2, 2.0 * d_eff ** 2
         raise ValueError(f"MPCCBFParams.barrier must be 'circle', 'ellipse' or 'footprint', "
                          f"got {self.barrier!r}")
+    prediction_growth: tuple[float, float] = (0.4, 0.2)
+    """Growth [m/s] of the barrier's semi-axes along ``s`` and ``e_y`` per second of the
+    horizon (``t_k = k dt``, none at ``k = 0``, the measured state), for an opponent whose
+    future the ego only predicts (:attr:`racepaper.sim.Opponent.predicted`: a reacting car
+    seen as a constant-speed car, :func:`racepaper.traffic.predict`); the paper's opponents,
+    whose future is known, get none.  The error of that prediction grows about linearly with
+    the time ahead: over development ``block`` races (Table IV's draw with seed 7, 36 cases,
+    the opponents within 3 m of the ego) its 99th percentile was 0.039 m in ``s`` and 0.022 m
+    in ``e_y`` per 0.1 s (0.39 and 0.22 m at 1 s; maxima 0.54 and 0.28 m)."""
+    prediction_growth_until: float = 0.3
+    """Time ahead [s] after which the barrier of :attr:`prediction_growth` grows no more
+    (``t_k`` is taken as ``min(k dt, prediction_growth_until)``): the ego measures the car
+    again at every step, so the first steps' error is the one that can bring it into
+    contact; grown over the whole horizon (1 s) the barrier closes gaps the planner judged
+    open.  Tuning history: ``docs/tuning.md``, MPCCBFParams.prediction_growth."""
     max_opponents: int = 6
     """Most opponents the controller guards with a barrier: one problem is built for every
     count 1 .. max_opponents; more raise ``ValueError`` (no car is dropped), and a race with

@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Protocol, Sequence
+from typing import ClassVar, Protocol, Sequence
 
 import numpy as np
 import pandas as pd
@@ -61,6 +61,10 @@ class Opponent:
     """Constant lateral offset [m]."""
     vx: float
     """Constant speed [m/s], >= 0."""
+    predicted: ClassVar[bool] = False
+    """Whether the controller knows this car's future only by a prediction from its
+    measurement (:class:`racepaper.traffic.PredictedOpponent`): False for the paper's
+    opponent, whose future is exactly this constant-speed motion."""
 
     def __post_init__(self):
         for name in ("s0", "ey", "vx"):
@@ -219,6 +223,11 @@ class RaceState:
         """Opponents' ``(s, ey, vx)`` at ``t + k dt``, shape (n, 3) (``s`` cumulative)."""
         tk = self.t + k * self.dt
         return np.array([[o.s_at(tk), o.ey, o.vx] for o in self.opponents]).reshape(-1, 3)
+
+    def predicted(self) -> np.ndarray:
+        """Per opponent, whether its future is only predicted (:attr:`Opponent.predicted`),
+        shape (n,) bool, in the order of :meth:`opponents_at`."""
+        return np.array([bool(o.predicted) for o in self.opponents], dtype=bool)
 
 
 @dataclass

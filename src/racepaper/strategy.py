@@ -294,14 +294,15 @@ class RacingStrategy:
         xr[0] = x
         return xr, np.zeros((N, NU))
 
-    def _control_without_planner(self, state, x, guarded, ids, u_prev) -> ControlAction:
+    def _control_without_planner(self, state, x, guarded, ids, u_prev,
+                                 predicted=None) -> ControlAction:
         """Ablation: the MPC-CBF tracks the time-optimal lap (no planner)."""
         N = self.controller.N
         to = self.planner.time_optimal
         s_k = x[4] + np.cumsum(np.r_[0.0, [to.vx_at(x[4])] * N]) * self.controller.dt
         xr = to.state_at(s_k)
         xr[0] = x
-        res = self.controller.solve(x, xr, None, guarded, u_prev=u_prev)
+        res = self.controller.solve(x, xr, None, guarded, u_prev=u_prev, predicted=predicted)
         u, kind = self.controller.action(res, float(x[0]))
         self._u_last = u
         return ControlAction(u=u, mode="overtake", solve_ms=1e3 * res.solve_time,
@@ -348,10 +349,12 @@ class RacingStrategy:
         # behind, out of the planner's range, can still touch a yawing ego)
         ds_all = np.asarray(self.track.signed_ds(opps[:, 0], x[4]), dtype=float)
         close = np.abs(ds_all)
-        guarded = opps[in_range | (close <= self.barrier_radius)]
+        guard = in_range | (close <= self.barrier_radius)
+        guarded = opps[guard]
+        predicted = state.predicted()[guard]      # reacting cars: only predicted
         u_prev = self._u_last.copy()
         if not self.use_planner:
-            return self._control_without_planner(state, x, guarded, ids, u_prev)
+            return self._control_without_planner(state, x, guarded, ids, u_prev, predicted)
         # the planner keeps the ego on its side of the guarded cars out of range too
         others = opps[~in_range & (close <= self.barrier_radius)] if self.plan_around_others \
             else opps[:0]
@@ -376,7 +379,7 @@ class RacingStrategy:
         else:
             self.n_planner_failures += 1
             xr, ur = self._fallback_reference(x)
-        res = self.controller.solve(x, xr, ur, guarded, u_prev=u_prev)
+        res = self.controller.solve(x, xr, ur, guarded, u_prev=u_prev, predicted=predicted)
         u, kind = self.controller.action(res, float(x[0]))
         self._u_last = u
         if self.record:

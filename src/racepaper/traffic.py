@@ -17,7 +17,9 @@ a policy:
 :func:`run_traffic` races an ego controller against such a field.  The ego no longer knows
 the opponents' future: at every step it sees each reacting opponent as a constant-speed car
 fitted to its current measurement (:func:`predict`: its ``s``, ``e_y`` and ``v_x`` now), which
-is what its planner and barriers then extrapolate.  Contacts are detected between every pair
+is what its planner and barriers then extrapolate; marked as only predicted
+(:class:`PredictedOpponent`), it gets a barrier that grows with the time ahead by the error of
+that prediction (:attr:`racepaper.params.MPCCBFParams.prediction_growth`).  Contacts are detected between every pair
 of cars, not only with the ego, and each is given a fault (:func:`contact_fault`).
 """
 
@@ -27,7 +29,7 @@ import math
 import time
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import ClassVar, Protocol
 
 import numpy as np
 import pandas as pd
@@ -36,7 +38,7 @@ from .params import NX, BlockParams, FollowParams, Limits, VehicleParams
 from .sim import (LOG_COLUMNS, ClosedLoopResult, Opponent, RaceState, SimulationError,
                   Simulator, check_opponents, collision_cause, rectangles_overlap)
 
-__all__ = ["BEHAVIOURS", "ReactiveOpponent", "OpponentPolicy", "FollowPolicy", "BlockPolicy",
+__all__ = ["BEHAVIOURS", "ReactiveOpponent", "PredictedOpponent", "OpponentPolicy", "FollowPolicy", "BlockPolicy",
            "make_policy", "predict", "contact_fault", "TrafficResult", "run_traffic",
            "fault_counts", "reacting", "race_traffic"]
 
@@ -238,12 +240,22 @@ def make_policy(opp: ReactiveOpponent, vehicle: VehicleParams, limits: Limits, d
     return BlockPolicy(opp.ey, opp.vx, follow, vehicle, limits, block, dt)
 
 
-def predict(row, t: float) -> Opponent:
+@dataclass(frozen=True)
+class PredictedOpponent(Opponent):
+    """The ego's model of a reacting car (:func:`predict`): a constant-speed car along a
+    constant offset, like the paper's :class:`racepaper.sim.Opponent`, but only a prediction,
+    so the ego's barriers keep a margin for its error
+    (:attr:`racepaper.params.MPCCBFParams.prediction_growth`)."""
+
+    predicted: ClassVar[bool] = True
+
+
+def predict(row, t: float) -> PredictedOpponent:
     """The ego's model of a reacting opponent: a constant-speed car along its current offset,
     fitted to its measured Frenet ``row`` at time ``t`` (``s0 = s - v_x t``), so that
     :meth:`racepaper.sim.RaceState.opponents_at` extrapolates it from now on."""
     vx = max(float(row[0]), 0.0)
-    return Opponent(float(row[4]) - vx * float(t), float(row[5]), vx)
+    return PredictedOpponent(float(row[4]) - vx * float(t), float(row[5]), vx)
 
 
 def contact_fault(row_a, pose_a, row_b, pose_b, length: float, width: float) -> tuple[str, str]:

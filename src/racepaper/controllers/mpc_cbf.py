@@ -86,6 +86,9 @@ class MPCCBF:
         if p.linearize_on not in ("plan", "previous"):
             raise ValueError(f"MPCCBFParams.linearize_on must be plan or previous, "
                              f"got {p.linearize_on!r}")
+        if len(p.prediction_growth) != 2 or min(p.prediction_growth) < 0:
+            raise ValueError(f"MPCCBFParams.prediction_growth must be two rates >= 0 [m/s], "
+                             f"got {p.prediction_growth!r}")
         if int(p.max_opponents) < 1:
             raise ValueError(f"MPCCBFParams.max_opponents must be >= 1, got {p.max_opponents}")
         self.N = int(p.N)
@@ -107,23 +110,41 @@ class MPCCBF:
         self.fallback = Fallback(self.limits, self.dt)
         self.reset()
 
-    def _shape(self, epsi):
+    def _shape(self, epsi, grow=None):
         """``(rho^2, r^2)`` of the barrier at the ego's heading errors ``epsi`` (N+1,)
-        (:meth:`racepaper.params.MPCCBFParams.barrier_constants`)."""
-        if self._shape_const is not None:
+        (:meth:`racepaper.params.MPCCBFParams.barrier_constants`): floats for a shape without
+        heading dependence, else (N+1,) arrays; with ``grow`` (``(g_s, g_e)``, each (M, N+1))
+        the semi-axes along ``s`` and ``e_y`` grown by them, (M, N+1) arrays."""
+        if self._shape_const is not None and grow is None:
             return self._shape_const              # circle, ellipse: no heading dependence
-        rho2, r2 = self.params.barrier_constants(self.vehicle, epsi)
-        n = np.shape(epsi)
-        return np.broadcast_to(rho2, n), np.broadcast_to(r2, n)
+        if self._shape_const is not None:
+            rho2, r2 = self._shape_const
+        else:
+            rho2, r2 = self.params.barrier_constants(self.vehicle, epsi)
+            rho2 = np.broadcast_to(rho2, np.shape(epsi))
+            r2 = np.broadcast_to(r2, np.shape(epsi))
+            if grow is None:
+                return rho2, r2
+        a_e = np.sqrt(r2) + grow[1]                # semi-axis along e_y, (M, N+1)
+        a_s = np.sqrt(r2 / rho2) + grow[0]         # along s
+        return (a_e / a_s) ** 2, a_e * a_e
 
-    def _barrier_lin(self, Xp, Wb, ods, oey, oc, on):
+    @staticmethod
+    def _by_step(v):
+        """A shape constant as :meth:`_barrier_lin` broadcasts it, against (N+1, M)."""
+        v = np.asarray(v)
+        return v.T if v.ndim == 2 else (v[:, None] if v.ndim == 1 else v)
+
+    def _barrier_lin(self, Xp, Wb, ods, oey, oc, on, grow=None):
         """The barrier rows ``h_i(x_{k+1}) - gamma w_ki h_i(x_k) >= 0`` linearized at the
         iterate ``Xp`` (``x_0 .. x_N``, (N+1, 6)) and ``Wb`` (N, M): the gradients on
         ``s_{k+1}, e_y,k+1, s_k, e_y,k, w_ki`` and the rows' values there, each (N, M).
         ``x_0`` is not a variable (its gradients are 0); the opponents not ``on`` get zero
-        gradients (their rows are left free by the caller)."""
+        gradients (their rows are left free by the caller); ``grow`` as :meth:`_shape`."""
         gam = self.params.gamma
-        rho2, r2 = self._shape(Xp[:, 3])
+        rho2, r2 = self._shape(Xp[:, 3], grow)
+        if not isinstance(rho2, float):
+            rho2, r2 = self._by_step(rho2), self._by_step(r2)
         ocT = oc.T
         oc2 = ocT * ocT
         ds = Xp[:, 4:5] - ods.T                         # (N + 1, M): ego - opponent
@@ -143,10 +164,11 @@ class MPCCBF:
                 g_[:, off] = 0.0
         return g1s, g1e, g0s, g0e, gw, gval
 
-    def _cbf_values(self, X, W, ods, oey, oc):
+    def _cbf_values(self, X, W, ods, oey, oc, grow=None):
         """The barrier ``h`` (M, N+1) along ``X`` (``x_0 .. x_N``) and eq. (8)'s CBF rows
-        ``h(x_{k+1}) - gamma w_k h(x_k)`` (M, N) with ``W`` (N, M)."""
-        rho2, r2 = self._shape(X[:, 3])
+        ``h(x_{k+1}) - gamma w_k h(x_k)`` (M, N) with ``W`` (N, M); ``grow`` as
+        :meth:`_shape`."""
+        rho2, r2 = self._shape(X[:, 3], grow)
         h = (rho2 * (oc * (ods - X[:, 4][None, :])) ** 2
              + (oey - X[:, 5][None, :]) ** 2 - r2)
         return h, h[:, 1:] - self.params.gamma * W.T * h[:, :-1]
@@ -177,7 +199,8 @@ class MPCCBF:
                 b.lam_g = None
 
     @timed
-    def solve(self, x, x_ref, u_ref=None, opponents=None, u_prev=None) -> SolveResult:
+    def solve(self, x, x_ref, u_ref=None, opponents=None, u_prev=None,
+              predicted=None) -> SolveResult:
         """Solve eq. (8) from ``x`` tracking ``x_ref``.
 
         Parameters
@@ -194,6 +217,11 @@ class MPCCBF:
             ``max_opponents``, more raise ``ValueError``); constant-speed predictions.
         u_prev : array_like, shape (2,), optional
             The input applied at the last step (for the input-rate cost); default zeros.
+        predicted : array_like of bool, shape (n,), optional
+            Which opponents' futures are only predicted (:attr:`racepaper.sim.Opponent.predicted`):
+            their barriers grow along the horizon by
+            :attr:`racepaper.params.MPCCBFParams.prediction_growth`.  Default: none (the paper's
+            opponents, whose constant-speed future is exact).
 
         Returns
         -------
@@ -254,7 +282,18 @@ class MPCCBF:
                 kap_o = np.asarray(self.track.curvature(s0 + ods[:n]), dtype=float)
                 ey_mid = 0.5 * (oey[:n] + xr[:, 5][None, :])
                 oc[:n] = np.clip(1.0 - kap_o * ey_mid, 0.2, 2.0)
-        u, om, X, info = self.backend.solve(b, x0, lin, ref, ods, oey, oc, actv, ur, up)
+        grow = None
+        if predicted is not None and n:
+            pred = np.asarray(predicted, dtype=bool).reshape(-1)
+            if pred.shape != (n,):
+                raise ValueError(f"predicted has {pred.size} flags for {n} opponents")
+            g_s, g_e = (float(v) for v in p.prediction_growth)
+            if pred.any() and (g_s or g_e):
+                on_pred = np.zeros((M, 1))
+                on_pred[:n, 0] = pred
+                tg = np.minimum(tk, float(p.prediction_growth_until))
+                grow = (on_pred * (g_s * tg)[None, :], on_pred * (g_e * tg)[None, :])
+        u, om, X, info = self.backend.solve(b, x0, lin, ref, ods, oey, oc, actv, ur, up, grow)
         ok = info["success"]
         status, dt, nit, cost = info["status"], info["solve_time"], info["nit"], info["cost"]
         self.n_solves += 1
@@ -266,7 +305,7 @@ class MPCCBF:
             return res
         Xfull = np.vstack([x0, X])
         # the barrier along the prediction, and the worst violation of eq. (8)'s CBF rows
-        hv, cbf = self._cbf_values(Xfull, om, ods, oey, oc)
+        hv, cbf = self._cbf_values(Xfull, om, ods, oey, oc, grow)
         viol = float(np.max(-cbf[actv > 0], initial=0.0))
         res.constraint_violation = viol
         res.barrier_relaxed = bool(viol > p.barrier_tol)

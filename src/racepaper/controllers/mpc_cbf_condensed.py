@@ -28,10 +28,10 @@ class CondensedSQPBackend(Backend):
         self._build_condensed(b)
         return b
 
-    def solve(self, b, x0, lin, ref, ods, oey, oc, actv, ur, u_prev):
+    def solve(self, b, x0, lin, ref, ods, oey, oc, actv, ur, u_prev, grow=None):
         """The SQP on the condensed QP (:meth:`_solve_sqp_condensed`; ``ur`` is not used:
         the inputs are the variables)."""
-        return self._solve_sqp_condensed(b, x0, lin, ref, ods, oey, oc, actv, u_prev)
+        return self._solve_sqp_condensed(b, x0, lin, ref, ods, oey, oc, actv, u_prev, grow)
 
     def _build_condensed(self, b) -> None:
         """The condensed QP of one SQP iteration for DAQP: the states are eliminated through
@@ -93,16 +93,16 @@ class CondensedSQPBackend(Backend):
             S[k, :, NU * k:NU * (k + 1)] = lin.B[k]
         return X0, S.reshape(N * NX, N * NU)
 
-    def _barrier_holds(self, x0, X, W, ods, oey, oc, on, tol) -> bool:
+    def _barrier_holds(self, x0, X, W, ods, oey, oc, on, tol, grow=None) -> bool:
         """Every guarded car's CBF row ``h(x_{k+1}) - gamma w_k h(x_k)`` above ``tol`` at
         ``(X, W)``."""
         Xp = np.empty((X.shape[0] + 1, NX))
         Xp[0] = x0
         Xp[1:] = X
-        g = self._cbf_values(Xp, W, ods, oey, oc)[1]
+        g = self._cbf_values(Xp, W, ods, oey, oc, grow)[1]
         return bool(g[on].min(initial=np.inf) > tol)
 
-    def _solve_sqp_condensed(self, b, x0, lin, ref, ods, oey, oc, actv, u_prev):
+    def _solve_sqp_condensed(self, b, x0, lin, ref, ods, oey, oc, actv, u_prev, grow=None):
         """The SQP of :meth:`_solve_sqp` on the condensed QP (:meth:`_build_condensed`),
         solved by DAQP (a dual active-set method: exact, hot-started from its last working
         set).  Measured on the QPs where OSQP stopped at its 4000-iteration cap (m_shape,
@@ -195,7 +195,7 @@ class CondensedSQPBackend(Backend):
             # the rows h_i(x_{k+1}) - gamma w_ki h_i(x_k) + nu_ki >= 0 linearized at the
             # iterate (MPCCBF._barrier_lin), written in U: X = X0 + S U
             Xp[1:] = Xb
-            g1s, g1e, g0s, g0e, gw, gval = self._barrier_lin(Xp, Wb, ods, oey, oc, on)
+            g1s, g1e, g0s, g0e, gw, gval = self._barrier_lin(Xp, Wb, ods, oey, oc, on, grow)
             cu = g1s[:, :, None] * Ss[:, None, :] + g1e[:, :, None] * Se[:, None, :]
             cu[1:] += g0s[1:, :, None] * Ss[:-1, None, :] + g0e[1:, :, None] * Se[:-1, None, :]
             A[:nw, :nuv] = cu.reshape(nw, nuv)
@@ -247,7 +247,7 @@ class CondensedSQPBackend(Backend):
                 it + 1 < p.max_iter
                 and bool((A[:nw] @ wsol - lo_g[:nw]).reshape(N, M)[:, on].min(
                     initial=np.inf) > p.inactive_tol)
-                and self._barrier_holds(x0, Xn, Wn, ods, oey, oc, on, p.inactive_tol))
+                and self._barrier_holds(x0, Xn, Wn, ods, oey, oc, on, p.inactive_tol, grow))
             Xb, Wb = Xn, Wn
             if done:
                 break

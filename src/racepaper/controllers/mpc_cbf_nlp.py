@@ -117,9 +117,14 @@ class NLPBackend(Backend):
 
     # ------------------------------------------------------------------ online
 
-    def solve(self, b, x0, lin, ref, ods, oey, oc, actv, ur, up):
+    def solve(self, b, x0, lin, ref, ods, oey, oc, actv, ur, up, grow=None):
         """Solve ``nlpsol`` problem ``b`` warm-started from its previous solution shifted;
-        returns ``(u, omega, X, info)`` as every backend does."""
+        returns ``(u, omega, X, info)`` as every backend does.  Its barrier's shape is built
+        in; a grown barrier (predicted opponents) is refused: ``ValueError``."""
+        if grow is not None:
+            raise ValueError("the nlpsol MPC-CBF backends keep the barrier's shape fixed; "
+                             "opponents that are only predicted need MPCCBFParams.solver="
+                             "'sqp' (or prediction_growth = (0, 0))")
         N, M = self.N, b.M
         P = np.concatenate([x0, lin.A.transpose(0, 2, 1).reshape(N, -1).T.ravel(order="F"),
                             lin.B.transpose(0, 2, 1).reshape(N, -1).T.ravel(order="F"),

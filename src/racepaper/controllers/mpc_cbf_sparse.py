@@ -25,7 +25,8 @@ class Backend:
     (``params``, ``N``, ``limits``, ``track``, ``vehicle``) and barrier helpers
     (``_barrier_lin``, ``_cbf_values``) it reads at each call (so a changed ``params`` is
     seen), and the interface ``build(M) -> problem``, ``solve(problem, x0, lin, ref, ods, oey,
-    oc, actv, ur, u_prev) -> (u, omega, X, info)``."""
+    oc, actv, ur, u_prev, grow) -> (u, omega, X, info)`` (``grow``: the barrier's growth for
+    predicted opponents, :meth:`racepaper.controllers.mpc_cbf.MPCCBF._shape`, or None)."""
 
     def __init__(self, ctrl):
         self.ctrl = ctrl
@@ -45,7 +46,7 @@ class Backend:
     def build(self, M: int):
         raise NotImplementedError
 
-    def solve(self, b, x0, lin, ref, ods, oey, oc, actv, ur, u_prev):
+    def solve(self, b, x0, lin, ref, ods, oey, oc, actv, ur, u_prev, grow=None):
         raise NotImplementedError
 
 
@@ -152,7 +153,7 @@ class SparseSQPBackend(Backend):
                             max_iter=4000, polishing=p.polish)
         return b
 
-    def solve(self, b, x0, lin, ref, ods, oey, oc, actv, ur, u_prev):
+    def solve(self, b, x0, lin, ref, ods, oey, oc, actv, ur, u_prev, grow=None):
         """SQP on OSQP (problem ``b``): the barrier linearized at the iterate, the exact-cost
         Hessian (convex).
 
@@ -192,7 +193,7 @@ class SparseSQPBackend(Backend):
         cb = b.n_dyn
         for it in range(max(1, int(p.max_iter))):
             Xp[1:] = Xb
-            g1s, g1e, g0s, g0e, gw, gval = self._barrier_lin(Xp, Wb, ods, oey, oc, on)
+            g1s, g1e, g0s, g0e, gw, gval = self._barrier_lin(Xp, Wb, ods, oey, oc, on, grow)
             # the row is g . (vars) + nu >= rhs; x_0 (no variable) has zero gradients
             lin_lo = (g1s * Xp[1:, 4:5] + g1e * Xp[1:, 5:6] + gw * Wb - gval
                       + g0s * Xp[:-1, 4:5] + g0e * Xp[:-1, 5:6]).ravel()
