@@ -114,8 +114,8 @@ def _table4(t4: pd.DataFrame) -> list[str]:
     tot = t4.groupby("behaviour", sort=False)[["successes", "cases", "collision_cases",
                                                "ego_fault_collision_cases", "deadlocks"]].sum()
     out += ["", "Table IV: " + "; ".join(
-        f"{b} {x.successes:,} / {x.cases:,} ({x.collision_cases} collision cases, "
-        f"{x.ego_fault_collision_cases} caused by the ego, {x.deadlocks} deadlocks)"
+        f"{b} {x.successes:,} / {x.cases:,} ({x.collision_cases} collision, "
+        f"{x.ego_fault_collision_cases} ego-caused collision and {x.deadlocks} deadlock cases)"
         for b, x in tot.iterrows()) + "."]
     return out
 
