@@ -3,6 +3,7 @@ fault, and the multi-car loop, which races the paper's constant opponents exactl
 run_closed_loop does."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -29,8 +30,11 @@ def _cars(*rows):
 
 
 def test_reactive_opponents_are_checked_and_named():
-    with pytest.raises(ValueError, match="behaviour 'race'"):
-        ReactiveOpponent(3.0, 0.0, 0.5, "race")
+    with pytest.raises(ValueError, match="behaviour 'swerve'"):
+        ReactiveOpponent(3.0, 0.0, 0.5, "swerve")
+    with pytest.raises(ValueError, match="needs a racer of its own"):
+        run_traffic(Simulator(Track.from_name("l_shape"), rng=np.random.default_rng(0)),
+                    PIDController(), np.zeros(6), [ReactiveOpponent(3.0, 0.0, 0.5, "race")])
     with pytest.raises(ValueError, match="field vx"):
         ReactiveOpponent(3.0, 0.0, -0.5, "follow")
     with pytest.raises(ValueError, match="Opponent or a ReactiveOpponent"):
@@ -163,18 +167,19 @@ def test_table4_cases_race_the_same_starts_once_per_behaviour():
     if not (data / "m_shape_icra2022" / "ocp.csv").is_file():
         pytest.skip("no LMPC data: run `make data`")
     cases = campaign_cases("table4", 2, data_dir=data)
-    per = len(cases) // 3
-    assert len(cases) == 3 * 3 * 2 * 2 and [c.index for c in cases] == list(range(len(cases)))
-    assert [c.behaviour for c in cases[::per]] == ["constant", "follow", "block"]
+    per = len(cases) // 4
+    assert len(cases) == 4 * 3 * 2 * 2 and [c.index for c in cases] == list(range(len(cases)))
+    assert [c.behaviour for c in cases[::per]] == ["constant", "follow", "block", "race"]
     assert {c.speed_bin for c in cases} == {(0.4, 0.8), (0.8, 1.2)}
     for j in range(per):             # a paired comparison: the same draw for each behaviour
-        assert cases[j].opponents == cases[per + j].opponents == cases[2 * per + j].opponents
+        assert (cases[j].opponents == cases[per + j].opponents == cases[2 * per + j].opponents
+                == cases[3 * per + j].opponents)
     from racepaper.traffic import reacting
-    assert all(isinstance(o, ReactiveOpponent) and o.behaviour == "block"
+    assert all(isinstance(o, ReactiveOpponent) and o.behaviour == "race"
                for o in reacting(cases[-1].opponents, cases[-1].behaviour))
     assert all(type(o) is Opponent for o in reacting(cases[0].opponents, "constant"))
-    with pytest.raises(ValueError, match="behaviour 'race'"):
-        reacting(cases[0].opponents, "race")
+    with pytest.raises(ValueError, match="behaviour 'swerve'"):
+        reacting(cases[0].opponents, "swerve")
 
 
 def test_table4_counts_success_and_collisions_by_fault():
@@ -189,13 +194,14 @@ def test_table4_counts_success_and_collisions_by_fault():
                          "behaviour": b, "ego_fault_steps": 0,
                          "opponent_fault_steps": int(b == "block" and k == 3),
                          "between_opponents_steps": 0, "overtake_time_max": 1.0 + k})
-    t = table4(pd.DataFrame(rows), counts=(1,), bins=((0.4, 0.8),))
+    t = table4(pd.DataFrame(rows), behaviours=("constant", "follow", "block"), counts=(1,),
+               bins=((0.4, 0.8),))
     assert t["behaviour"].tolist() == ["constant", "follow", "block"]
     assert t["successes"].tolist() == [4, 3, 3] and t["cases"].tolist() == [4, 4, 4]
     assert t.loc[2, "opponent_fault_collision_cases"] == 1 and t["ego_fault_collision_cases"].sum() == 0
     assert t.loc[0, "overtake_time_mean_s"] == pytest.approx(2.5)
-    with pytest.raises(ValueError, match="behaviour \\['race'\\]"):
-        table4(pd.DataFrame([dict(rows[0], behaviour="race")]), counts=(1,), bins=((0.4, 0.8),))
+    with pytest.raises(ValueError, match="behaviour \\['swerve'\\]"):
+        table4(pd.DataFrame([dict(rows[0], behaviour="swerve")]), counts=(1,), bins=((0.4, 0.8),))
 
 
 def test_a_policy_that_fails_stops_the_race_naming_the_car(track):
@@ -215,3 +221,43 @@ def test_a_policy_that_fails_stops_the_race_naming_the_car(track):
         tr.make_policy = orig
     assert res.closed_loop.status == "error"
     assert res.closed_loop.message.startswith("step 0 (t = 0.0 s), opp0: input must be")
+
+
+@pytest.fixture(scope="module")
+def race_data(track):
+    from racepaper.offline import load_offline
+    root = Path(__file__).resolve().parent.parent / "data"
+    if not (root / track.name / "laps.csv").is_file():
+        pytest.skip("no LMPC data: run `make data`")
+    return load_offline(root, track.name, require_ocp=True)
+
+
+def test_a_race_opponent_keeps_its_cap_and_lane_and_passes_a_slower_car(track, race_data):
+    """``race``: the racing strategy capped at the car's speed.  On the start straight, a race
+    car at 1.0 m/s in the lane e_y = 0.3, 4 m behind a constant car at 0.3 m/s in the same
+    lane, with the ego (a PID car at 0.3 m/s) far behind on the other side: it cruises in its
+    lane at its cap (speed within 0.03 m/s of it before it reaches the slow car, never above
+    cap + 0.03), then plans around the slow car and passes it within 12 s, no contact
+    between any two cars; alone afterwards, it is back in cruise mode."""
+    from racepaper.strategy import make_racer
+    opp_racer = make_racer(track, race_data)
+    sim = Simulator(track, rng=np.random.default_rng(5))
+    ego = PIDController(PIDParams(v_target=0.3, ey_target=-0.6))
+    opps = [ReactiveOpponent(2.0, 0.3, 1.0, "race"), Opponent(6.0, 0.3, 0.3)]
+    out = run_traffic(sim, ego, sim.initial_state(0.0, -0.6, 0.3), opps, t_max=12.0,
+                      racers=[opp_racer, None])
+    log = out.closed_loop.log
+    car = log[log["vehicle"] == "opp0"].reset_index(drop=True)
+    slow = log[log["vehicle"] == "opp1"].reset_index(drop=True)
+    assert len(out.contacts) == 0, out.contacts
+    assert car["vx"].max() <= 1.0 + 0.03
+    early = car[(car["t"] >= 1.0) & (car["t"] <= 2.0)]
+    np.testing.assert_allclose(early["vx"], 1.0, atol=0.03)
+    np.testing.assert_allclose(early["ey"], 0.3, atol=0.05)
+    assert car["s"].iloc[-1] > slow["s"].iloc[-1] + VEH.length     # passed it
+    assert (car["ey"] - 0.3).abs().max() > 2 * VEH.width - 0.05    # by changing lane
+    assert opp_racer.mode == "cruise"
+    with pytest.raises(ValueError, match="set_cruise: speed"):
+        opp_racer.set_cruise(0.0)
+    opp_racer.set_cruise(None)
+    assert opp_racer.planner.limits.vx_max > 1.0                  # uncapped again

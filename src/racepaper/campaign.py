@@ -292,6 +292,17 @@ def _racer(track: str, variant: str, data_dir: str):
     return _WORKER[key]
 
 
+def _opponent_racer(case: Case, i: int, data_dir: str):
+    """Opponent ``i``'s own racer for the ``race`` behaviour (built once per worker and
+    reused, as the ego's; the full strategy whatever the case's variant)."""
+    key = (case.track, "full", str(data_dir), "opponent", int(i))
+    if key not in _WORKER:
+        from .strategy import make_racer
+        racer, data = _racer(case.track, case.variant, data_dir)
+        _WORKER[key] = make_racer(racer.track, data, model=racer.lmpc.model)
+    return _WORKER[key]
+
+
 def run_case(case: Case, data_dir: str, cache_dir: str | None = None,
              fingerprint: str | None = None) -> dict:
     """Race one case (in whatever process calls it) and return its result row.
@@ -311,7 +322,8 @@ def run_case(case: Case, data_dir: str, cache_dir: str | None = None,
     else:
         from .traffic import race_traffic
         _, m, faults = race_traffic(racer, scenario, data, case.behaviour, t_max=case.t_max,
-                                    case=case.index)
+                                    case=case.index,
+                                    opponent_racers=lambda i: _opponent_racer(case, i, data_dir))
         faults = {"behaviour": case.behaviour, **faults}
     # the bound: the unobstructed ego against the opponents as drawn, at constant speed
     bound = bound_outcome(UnobstructedEgo(data.ocp, racer.track.lap_length),

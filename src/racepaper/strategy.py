@@ -35,6 +35,7 @@ counted.  Every step's planner and controller times go to the log (``planner_ms`
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, fields
 
 import numpy as np
@@ -125,7 +126,61 @@ class RacingStrategy:
         """When True, every planned step (overtaking or following) appends a
         :class:`StepRecord` to :attr:`records`, for figures and the planner's benchmark."""
         self.records: list[StepRecord] = []
+        self._cruise = None          # (speed, lane) of a capped racer, see set_cruise
+        self._limits = (planner.limits, controller.limits)
         self.reset()
+
+    def set_cruise(self, speed: float | None, lane: float = 0.0) -> None:
+        """Race as a car capped at ``speed`` [m/s] (the ``race`` behaviour of
+        :mod:`racepaper.traffic`): its planner and MPC-DCBF never plan or track faster (their
+        ``Limits.vx_max``), and with no car in range, instead of the LMPC (whose safe set holds
+        only the fast laps), the MPC-DCBF keeps the lane ``lane`` at ``speed`` under its
+        barriers (mode ``"cruise"``).  It guards the cars alongside and ahead only and leaves
+        a car behind it to keep clear (racing's rule: the car behind is responsible; guarding
+        it too, a capped car swerved away from a faster car's constant-offset prediction into
+        the side that car was passing on, measured on development races).  ``None``: the
+        racer as built (the ego's)."""
+        from dataclasses import replace
+        lp, lc = self._limits
+        if speed is None:
+            self._cruise = None
+            self.planner.limits, self.controller.limits = lp, lc
+            return
+        v = float(speed)
+        if not (math.isfinite(v) and v > 0.0) or not math.isfinite(float(lane)):
+            raise ValueError(f"set_cruise: speed {speed!r} must be > 0 and lane {lane!r} finite")
+        self._cruise = (v, float(lane))
+        self.planner.limits = replace(lp, vx_max=min(v, lp.vx_max))
+        self.controller.limits = replace(lc, vx_max=min(v, lc.vx_max))
+
+    def _cruise_step(self, state, x, opps) -> ControlAction:
+        """A capped racer with no car in range: the MPC-DCBF along its lane at its speed,
+        every car within :attr:`barrier_radius` guarded (:meth:`set_cruise`)."""
+        if self.mode != "cruise":
+            self.n_mode_switches += 1
+            self.mode = "cruise"
+            self.controller.reset_warm_start()
+            self._plan = None
+        v, lane = self._cruise
+        N, dt = self.controller.N, self.controller.dt
+        if len(opps):
+            ds = np.asarray(self.track.signed_ds(opps[:, 0], x[4]), dtype=float)
+            near = (np.abs(ds) <= self.barrier_radius) & (ds > -self.controller.vehicle.length)
+        else:
+            near = np.zeros(0, dtype=bool)
+        xr = np.zeros((N + 1, x.size))
+        xr[:, 4] = x[4] + v * dt * np.arange(N + 1)
+        xr[:, 0] = v * (1.0 - np.asarray(self.track.curvature(xr[:, 4]), dtype=float) * lane)
+        xr[:, 5] = lane
+        xr[0] = x
+        u_prev = self._u_last.copy()
+        res = self.controller.solve(x, xr, np.zeros((N, NU)), opps[near], u_prev=u_prev,
+                                    predicted=state.predicted()[near])
+        u, kind = self.controller.action(res, float(x[0]))
+        self._u_last = u
+        return ControlAction(u=u, mode="cruise", solve_ms=1e3 * res.solve_time,
+                             controller_ms=1e3 * res.solve_time, success=bool(res.success),
+                             region=-1, info={"controller": res, "fallback": kind})
 
     def reset(self) -> None:
         """Reset every part (the LMPC keeps its data) and the counters."""
@@ -319,6 +374,8 @@ class RacingStrategy:
             in_range = in_range | self._within_stopping_distance(x, opps)
         else:
             self._engaged = None
+        if self._cruise is not None and not in_range.any():
+            return self._cruise_step(state, x, opps)
         rejoining = False
         if not in_range.any() and self.mode != "lmpc":
             # back to the LMPC only once the car is near the time-optimal lap again: handing it
@@ -350,6 +407,8 @@ class RacingStrategy:
         ds_all = np.asarray(self.track.signed_ds(opps[:, 0], x[4]), dtype=float)
         close = np.abs(ds_all)
         guard = in_range | (close <= self.barrier_radius)
+        if self._cruise is not None:              # a capped racer: not the cars behind it
+            guard &= ds_all > -self.controller.vehicle.length
         guarded = opps[guard]
         predicted = state.predicted()[guard]      # reacting cars: only predicted
         u_prev = self._u_last.copy()

@@ -12,7 +12,10 @@ a policy:
   drives through another car;
 * ``block`` (:class:`BlockPolicy`): as ``follow``, and when a car behind comes within the
   overtaking range it moves its lane towards that car's lateral position, at a bounded
-  lateral speed (0.5 m/s) and after a reaction delay (0.3 s).
+  lateral speed (0.5 m/s) and after a reaction delay (0.3 s);
+* ``race`` (:class:`RacePolicy`): the racing strategy itself, a racer of the car's own capped at
+  its speed (:meth:`racepaper.strategy.RacingStrategy.set_cruise`): every car plans around
+  every other, a multi-agent race.
 
 :func:`run_traffic` races an ego controller against such a field.  The ego no longer knows
 the opponents' future: at every step it sees each reacting opponent as a constant-speed car
@@ -43,7 +46,7 @@ __all__ = ["BEHAVIOURS", "ReactiveOpponent", "PredictedOpponent", "OpponentPolic
            "fault_counts", "reacting", "race_traffic"]
 
 #: The opponents' behaviours: ``constant`` is the paper's :class:`racepaper.sim.Opponent`.
-BEHAVIOURS: tuple[str, ...] = ("constant", "follow", "block")
+BEHAVIOURS: tuple[str, ...] = ("constant", "follow", "block", "race")
 
 
 @dataclass(frozen=True)
@@ -64,13 +67,14 @@ class ReactiveOpponent:
     vx: float
     """Start and cruising speed [m/s], >= 0."""
     behaviour: str = "follow"
-    """``"follow"`` or ``"block"``."""
+    """``"follow"``, ``"block"`` or ``"race"``."""
 
     def __post_init__(self):
         Opponent(self.s0, self.ey, self.vx)           # the same checks of s0, ey, vx
-        if self.behaviour not in ("follow", "block"):
+        if self.behaviour not in ("follow", "block", "race"):
             raise ValueError(f"ReactiveOpponent: behaviour {self.behaviour!r}, expected "
-                             "'follow' or 'block' ('constant' is racepaper.sim.Opponent)")
+                             "'follow', 'block' or 'race' ('constant' is "
+                             "racepaper.sim.Opponent)")
 
 
 class OpponentPolicy(Protocol):
@@ -232,11 +236,54 @@ class BlockPolicy(FollowPolicy):
         return super().control(t, me, cars, track)
 
 
+class RacePolicy:
+    """The racing strategy itself (:class:`racepaper.strategy.RacingStrategy`) capped at the
+    car's speed: it keeps its lane at that speed under its barriers, plans around any slower
+    car that comes within its overtaking range with the same planner and MPC-DCBF as the ego
+    (never faster than its cap), and guards every car near it, the ego included, each seen
+    as :func:`predict` sees it (:meth:`RacingStrategy.set_cruise`).
+
+    Parameters
+    ----------
+    racer : racepaper.strategy.RacingStrategy
+        A racer of its own (one per car: its solvers keep state), capped while it drives.
+    lane, v_cruise : float
+        The lateral offset it keeps [m] and its speed cap [m/s].
+    dt : float
+        The control period [s].
+    """
+
+    behaviour = "race"
+
+    def __init__(self, racer, lane: float, v_cruise: float, dt: float = 0.1):
+        self.racer = racer
+        self.lane = float(lane)
+        self.v_cruise = float(v_cruise)
+        self.dt = float(dt)
+
+    def reset(self) -> None:
+        """Cap the racer and forget its last race."""
+        self.racer.set_cruise(max(self.v_cruise, 0.05), self.lane)
+        self.racer.record = False
+        self.racer.reset()
+
+    def control(self, t: float, me: int, cars: np.ndarray, track) -> np.ndarray:
+        others = [predict(cars[j], t) for j in range(len(cars)) if j != me]
+        state = RaceState(t=t, x=cars[me].copy(), track=track, opponents=others, dt=self.dt)
+        return np.asarray(self.racer.control(state).u, dtype=float)
+
+
 def make_policy(opp: ReactiveOpponent, vehicle: VehicleParams, limits: Limits, dt: float,
-                follow: FollowParams | None = None, block: BlockParams | None = None):
-    """The policy of a :class:`ReactiveOpponent`."""
+                follow: FollowParams | None = None, block: BlockParams | None = None,
+                racer=None):
+    """The policy of a :class:`ReactiveOpponent` (``race``: ``racer`` is its own
+    :class:`racepaper.strategy.RacingStrategy`, required)."""
     if opp.behaviour == "follow":
         return FollowPolicy(opp.ey, opp.vx, follow, vehicle, limits)
+    if opp.behaviour == "race":
+        if racer is None:
+            raise ValueError("a 'race' opponent needs a racer of its own (run_traffic(racers=))")
+        return RacePolicy(racer, opp.ey, opp.vx, dt)
     return BlockPolicy(opp.ey, opp.vx, follow, vehicle, limits, block, dt)
 
 
@@ -307,7 +354,7 @@ def _row(case, t, name, frenet, pose, u, L, mode, region=-1, solve_ms=math.nan,
 
 def run_traffic(sim: Simulator, controller, x0, opponents, t_max: float = 60.0, case: int = 0,
                 follow: FollowParams | None = None, block: BlockParams | None = None,
-                stop=None) -> TrafficResult:
+                stop=None, racers=None) -> TrafficResult:
     """Race the ego (``controller``, as :func:`racepaper.sim.run_closed_loop`) one lap
     against ``opponents``: :class:`racepaper.sim.Opponent` (constant, the paper's) and
     :class:`ReactiveOpponent` in any mix.
@@ -326,7 +373,11 @@ def run_traffic(sim: Simulator, controller, x0, opponents, t_max: float = 60.0, 
     ------
     ValueError
         An opponent that is neither kind, one off the track or on top of another car at the
-        start, or more opponents than the controller handles (no car is ignored).
+        start, more opponents than the controller handles (no car is ignored), or a ``race``
+        opponent without a racer.
+
+    ``racers``: one :class:`racepaper.strategy.RacingStrategy` per opponent index (a list,
+    or a callable ``i -> racer``) for the ``race`` opponents; the ego's is never one of them.
     """
     track, dt, veh = sim.track, sim.dt, sim.config.vehicle
     L = track.lap_length
@@ -342,8 +393,17 @@ def run_traffic(sim: Simulator, controller, x0, opponents, t_max: float = 60.0, 
     if cap is not None and len(opps) > int(cap):
         raise ValueError(f"{len(opps)} opponents, but the controller handles at most {int(cap)}")
     lim = sim.config.limits
-    react = {i: make_policy(o, veh, lim, dt, follow, block) for i, o in enumerate(opps)
-             if isinstance(o, ReactiveOpponent)}
+    def racer_of(i):
+        if racers is None:
+            return None
+        r = racers(i) if callable(racers) else racers[i]
+        if r is controller:
+            raise ValueError(f"opponent {i} would race with the ego's own racer")
+        return r
+
+    react = {i: make_policy(o, veh, lim, dt, follow, block,
+                            racer_of(i) if o.behaviour == "race" else None)
+             for i, o in enumerate(opps) if isinstance(o, ReactiveOpponent)}
     states = {i: sim.initial_state(o.s0, o.ey, o.vx) for i, o in enumerate(opps) if i in react}
     for p in react.values():
         p.reset()
@@ -461,11 +521,14 @@ def reacting(opponents, behaviour: str) -> list:
 
 
 def race_traffic(racer, scenario, data, behaviour: str, t_max: float = 60.0, case: int = 0,
-                 follow: FollowParams | None = None, block: BlockParams | None = None):
+                 follow: FollowParams | None = None, block: BlockParams | None = None,
+                 opponent_racers=None):
     """One lap of ``racer`` (a :class:`racepaper.strategy.RacingStrategy`) from the flying
     start against the opponents of ``scenario`` (a :class:`racepaper.experiments.Scenario`)
     driving as ``behaviour``, the noise from ``numpy.random.default_rng([seed, 1])`` as
-    :func:`racepaper.experiments.run_scenario`.
+    :func:`racepaper.experiments.run_scenario`.  ``race`` opponents drive racers of their own:
+    ``opponent_racers`` (a list or ``i -> racer``, reused between races, as a campaign worker
+    does), else each is built here (:func:`racepaper.strategy.make_racer`, slow).
 
     Returns ``(TrafficResult, RaceMetrics, fault_counts)``: the race, its outcome under the
     definitions of :mod:`racepaper.passing` on the opponents' simulated paths, and the
@@ -475,8 +538,13 @@ def race_traffic(racer, scenario, data, behaviour: str, t_max: float = 60.0, cas
     track = racer.track
     sim = Simulator(track, rng=np.random.default_rng([int(scenario.seed), 1]),
                     model=racer.lmpc.model)
+    if behaviour == "race" and opponent_racers is None:
+        from .strategy import make_racer
+        opponent_racers = [make_racer(track, data, model=racer.lmpc.model)
+                           for _ in scenario.opponents]
     res = run_traffic(sim, racer, flying_start(data), reacting(scenario.opponents, behaviour),
-                      t_max=t_max, case=case, follow=follow, block=block)
+                      t_max=t_max, case=case, follow=follow, block=block,
+                      racers=opponent_racers if behaviour == "race" else None)
     m = race_metrics(res.closed_loop, scenario, track, sim.config.vehicle.length, racer=racer,
                      planner_params=racer.planner.params, dt=sim.dt, opponents_from_log=True)
     return res, m, fault_counts(res.contacts)

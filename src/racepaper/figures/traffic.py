@@ -12,7 +12,8 @@ from .campaigns import _campaign_columns, _success_axes
 __all__ = ["BEHAVIOUR_STYLE", "plot_success_by_behaviour"]
 
 #: Colours of the opponents' behaviours.
-BEHAVIOUR_STYLE = {"constant": "tab:gray", "follow": "tab:blue", "block": "tab:red"}
+BEHAVIOUR_STYLE = {"constant": "tab:gray", "follow": "tab:blue", "block": "tab:red",
+                   "race": "tab:purple"}
 
 
 def plot_success_by_behaviour(t4: pd.DataFrame, ax: Axes | None = None) -> Axes:
