@@ -193,13 +193,16 @@ def test_table4_counts_success_and_collisions_by_fault():
                          "departures": 0, "deadlock": False, "bound_success": True,
                          "behaviour": b, "ego_fault_steps": 0,
                          "opponent_fault_steps": int(b == "block" and k == 3),
-                         "between_opponents_steps": 0, "overtake_time_max": 1.0 + k})
+                         "between_opponents_steps": 0, "overtake_time_max": 1.0 + k,
+                         "opponent_cbf_failures": int(b == "follow" and k == 0),
+                         "opponent_planner_fallback_steps": 0})
     t = table4(pd.DataFrame(rows), behaviours=("constant", "follow", "block"), counts=(1,),
                bins=((0.4, 0.8),))
     assert t["behaviour"].tolist() == ["constant", "follow", "block"]
     assert t["successes"].tolist() == [4, 3, 3] and t["cases"].tolist() == [4, 4, 4]
     assert t.loc[2, "opponent_fault_collision_cases"] == 1 and t["ego_fault_collision_cases"].sum() == 0
     assert t.loc[0, "overtake_time_mean_s"] == pytest.approx(2.5)
+    assert t["opponent_fallback_cases"].tolist() == [0, 1, 0]
     with pytest.raises(ValueError, match="behaviour \\['swerve'\\]"):
         table4(pd.DataFrame([dict(rows[0], behaviour="swerve")]), counts=(1,), bins=((0.4, 0.8),))
 
@@ -257,6 +260,7 @@ def test_a_race_opponent_keeps_its_cap_and_lane_and_passes_a_slower_car(track, r
     assert car["s"].iloc[-1] > slow["s"].iloc[-1] + VEH.length     # passed it
     assert (car["ey"] - 0.3).abs().max() > 2 * VEH.width - 0.05    # by changing lane
     assert opp_racer.mode == "cruise"
+    assert opp_racer.stats()["cbf_failures"] == 0        # its own solver, counted
     with pytest.raises(ValueError, match="set_cruise: speed"):
         opp_racer.set_cruise(0.0)
     opp_racer.set_cruise(None)

@@ -32,7 +32,8 @@ CAPTION = ("Table IV (beyond the paper): success rate after one lap on the paper
            "opponents and speed bin, the same starts for every behaviour. Wilson 95 % "
            "intervals; bound: the unobstructed minimum-time ego against the opponents at "
            "their starting speeds; collision cases by fault: the ego into an opponent "
-           "(ego_fault_collision_cases), an opponent into the ego, two opponents.")
+           "(ego_fault_collision_cases), an opponent into the ego, two opponents; "
+           "opponent_fallback_cases: races where a race opponent's own solvers fell back.")
 
 
 def table4(df: pd.DataFrame, behaviours: Sequence[str] = BEHAVIOURS,
@@ -47,7 +48,9 @@ def table4(df: pd.DataFrame, behaviours: Sequence[str] = BEHAVIOURS,
         ci_high, collision_cases`` (any contact of the ego), ``departure_cases, deadlocks,
         incomplete_cases, bound, success_over_bound, overtake_time_mean_s`` (over the cases
         whose every overtake ended), ``ego_fault_collision_cases,
-        opponent_fault_collision_cases, between_opponents_cases``.
+        opponent_fault_collision_cases, between_opponents_cases, opponent_fallback_cases``
+        (cases where a ``race`` opponent's own MPC-DCBF applied a fallback or its planner had
+        no usable plan).
 
     Raises
     ------
@@ -57,7 +60,8 @@ def table4(df: pd.DataFrame, behaviours: Sequence[str] = BEHAVIOURS,
     """
     what = "table4"
     cols = (*_BASE_COLS, "bound_success", "behaviour", "ego_fault_steps",
-            "opponent_fault_steps", "between_opponents_steps", "overtake_time_max")
+            "opponent_fault_steps", "between_opponents_steps", "overtake_time_max",
+            "opponent_cbf_failures", "opponent_planner_fallback_steps")
     _require(df, cols, what, unique=("campaign", "case"))
     beh = df["behaviour"].astype(str).to_numpy()
     bad = sorted(set(beh) - set(behaviours))
@@ -73,6 +77,8 @@ def table4(df: pd.DataFrame, behaviours: Sequence[str] = BEHAVIOURS,
     ot = df["overtake_time_max"].to_numpy(float)
     faults = {k: df[f"{k}_steps"].to_numpy(float) > 0
               for k in ("ego_fault", "opponent_fault", "between_opponents")}
+    fallback = (df["opponent_cbf_failures"].to_numpy(float) > 0) \
+        | (df["opponent_planner_fallback_steps"].to_numpy(float) > 0)
     rows = []
     for b_name in behaviours:
         for c in counts:
@@ -90,5 +96,6 @@ def table4(df: pd.DataFrame, behaviours: Sequence[str] = BEHAVIOURS,
                     "ego_fault_collision_cases": int((m & faults["ego_fault"]).sum()),
                     "opponent_fault_collision_cases": int((m & faults["opponent_fault"]).sum()),
                     "between_opponents_cases": int((m & faults["between_opponents"]).sum()),
+                    "opponent_fallback_cases": int((m & fallback).sum()),
                 })
     return pd.DataFrame(rows)

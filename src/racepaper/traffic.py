@@ -530,9 +530,12 @@ def race_traffic(racer, scenario, data, behaviour: str, t_max: float = 60.0, cas
     ``opponent_racers`` (a list or ``i -> racer``, reused between races, as a campaign worker
     does), else each is built here (:func:`racepaper.strategy.make_racer`, slow).
 
-    Returns ``(TrafficResult, RaceMetrics, fault_counts)``: the race, its outcome under the
+    Returns ``(TrafficResult, RaceMetrics, counts)``: the race, its outcome under the
     definitions of :mod:`racepaper.passing` on the opponents' simulated paths, and the
-    contact steps by fault (:func:`fault_counts`).
+    contact steps by fault (:func:`fault_counts`) with, for ``race`` opponents, their own
+    solvers' fallbacks summed over them (``opponent_cbf_failures``: MPC-DCBF fallbacks
+    applied; ``opponent_planner_fallback_steps``: steps with no usable plan; 0 for the other
+    behaviours, which solve nothing).
     """
     from .experiments import flying_start, race_metrics
     track = racer.track
@@ -547,4 +550,12 @@ def race_traffic(racer, scenario, data, behaviour: str, t_max: float = 60.0, cas
                       racers=opponent_racers if behaviour == "race" else None)
     m = race_metrics(res.closed_loop, scenario, track, sim.config.vehicle.length, racer=racer,
                      planner_params=racer.planner.params, dt=sim.dt, opponents_from_log=True)
-    return res, m, fault_counts(res.contacts)
+    counts = fault_counts(res.contacts)
+    counts["opponent_cbf_failures"] = counts["opponent_planner_fallback_steps"] = 0
+    if behaviour == "race":
+        for i in range(len(scenario.opponents)):
+            st = (opponent_racers(i) if callable(opponent_racers)
+                  else opponent_racers[i]).stats()
+            counts["opponent_cbf_failures"] += int(st["cbf_failures"])
+            counts["opponent_planner_fallback_steps"] += int(st["planner_fallback_steps"])
+    return res, m, counts
