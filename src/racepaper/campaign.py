@@ -322,8 +322,10 @@ def run_case(case: Case, data_dir: str, cache_dir: str | None = None,
     else:
         from .traffic import race_traffic
         _, m, faults = race_traffic(racer, scenario, data, case.behaviour, t_max=case.t_max,
-                                    case=case.index,
-                                    opponent_racers=lambda i: _opponent_racer(case, i, data_dir))
+                                    case=case.index, opponent_racers=[
+                                        _opponent_racer(case, i, data_dir)
+                                        for i in range(len(case.opponents))]
+                                    if case.behaviour == "race" else None)
         faults = {"behaviour": case.behaviour, **faults}
     # the bound: the unobstructed ego against the opponents as drawn, at constant speed
     bound = bound_outcome(UnobstructedEgo(data.ocp, racer.track.lap_length),

@@ -36,7 +36,7 @@ counted.  Every step's planner and controller times go to the log (``planner_ms`
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
@@ -140,7 +140,6 @@ class RacingStrategy:
         it too, a capped car swerved away from a faster car's constant-offset prediction into
         the side that car was passing on, measured on development races).  ``None``: the
         racer as built (the ego's)."""
-        from dataclasses import replace
         lp, lc = self._limits
         if speed is None:
             self._cruise = None
@@ -153,28 +152,42 @@ class RacingStrategy:
         self.planner.limits = replace(lp, vx_max=min(v, lp.vx_max))
         self.controller.limits = replace(lc, vx_max=min(v, lc.vx_max))
 
+    def _guard(self, x, opps, in_range):
+        """Which cars the barriers guard: those in range and any other within
+        :attr:`barrier_radius` (a car just behind, out of the planner's range, can still touch
+        a yawing ego); a capped racer (:meth:`set_cruise`) not the cars behind it.  Also
+        returns every car's signed ``ds`` ahead of the ego."""
+        ds_all = np.asarray(self.track.signed_ds(opps[:, 0], x[4]), dtype=float)
+        guard = in_range | (np.abs(ds_all) <= self.barrier_radius)
+        if self._cruise is not None:
+            guard &= ds_all > -self.controller.vehicle.length
+        return guard, ds_all
+
+    def _lane_reference(self, x, v: float, lane: float):
+        """Along the lane ``e_y = lane`` at ``v`` along ``s`` from ``x``, the body speed that
+        gives it there (``v (1 - kappa lane)``); zero inputs."""
+        N, dt = self.controller.N, self.controller.dt
+        k = np.arange(N + 1)
+        xr = np.zeros((N + 1, x.size))
+        xr[:, 4] = x[4] + v * dt * k
+        xr[:, 0] = v * (1.0 - np.asarray(self.track.curvature(xr[:, 4]), dtype=float) * lane)
+        xr[:, 5] = lane
+        xr[0] = x
+        return xr, np.zeros((N, NU))
+
     def _cruise_step(self, state, x, opps) -> ControlAction:
         """A capped racer with no car in range: the MPC-DCBF along its lane at its speed,
-        every car within :attr:`barrier_radius` guarded (:meth:`set_cruise`)."""
+        the cars of :meth:`_guard` guarded (:meth:`set_cruise`)."""
         if self.mode != "cruise":
             self.n_mode_switches += 1
             self.mode = "cruise"
             self.controller.reset_warm_start()
             self._plan = None
         v, lane = self._cruise
-        N, dt = self.controller.N, self.controller.dt
-        if len(opps):
-            ds = np.asarray(self.track.signed_ds(opps[:, 0], x[4]), dtype=float)
-            near = (np.abs(ds) <= self.barrier_radius) & (ds > -self.controller.vehicle.length)
-        else:
-            near = np.zeros(0, dtype=bool)
-        xr = np.zeros((N + 1, x.size))
-        xr[:, 4] = x[4] + v * dt * np.arange(N + 1)
-        xr[:, 0] = v * (1.0 - np.asarray(self.track.curvature(xr[:, 4]), dtype=float) * lane)
-        xr[:, 5] = lane
-        xr[0] = x
+        near = self._guard(x, opps, np.zeros(len(opps), dtype=bool))[0]
+        xr, ur = self._lane_reference(x, v, lane)
         u_prev = self._u_last.copy()
-        res = self.controller.solve(x, xr, np.zeros((N, NU)), opps[near], u_prev=u_prev,
+        res = self.controller.solve(x, xr, ur, opps[near], u_prev=u_prev,
                                     predicted=state.predicted()[near])
         u, kind = self.controller.action(res, float(x[0]))
         self._u_last = u
@@ -318,8 +331,6 @@ class RacingStrategy:
         whatever its lane braked the ego hard beside cars it was passing (measured on
         m_shape_icra2022, Table III cases 1089 and 507: from 4.8 to 1.2 m/s alongside a car,
         yawing into it)."""
-        N = self.controller.N
-        dt = self.controller.dt
         veh = self.controller.vehicle
         ds = np.asarray(self.track.signed_ds(near[:, 0], x[4]), dtype=float)
         ahead = self._lane_ahead(x, near, ds)
@@ -341,13 +352,7 @@ class RacingStrategy:
             v = float(np.clip(near[j, 2] + closing, 0.0, v_ff))
         else:
             v = v_ff
-        k = np.arange(N + 1)
-        xr = np.zeros((N + 1, x.size))
-        xr[:, 4] = x[4] + v * dt * k
-        xr[:, 0] = v * body_speed(xr[:, 4])
-        xr[:, 5] = x[5]
-        xr[0] = x
-        return xr, np.zeros((N, NU))
+        return self._lane_reference(x, v, x[5])
 
     def _control_without_planner(self, state, x, guarded, ids, u_prev,
                                  predicted=None) -> ControlAction:
@@ -402,13 +407,8 @@ class RacingStrategy:
         self._rejoin_steps = self._rejoin_steps + 1 if rejoining else 0
         ids = np.flatnonzero(in_range)
         near = opps[in_range]
-        # the barriers guard every car in range and any other within barrier_radius (a car just
-        # behind, out of the planner's range, can still touch a yawing ego)
-        ds_all = np.asarray(self.track.signed_ds(opps[:, 0], x[4]), dtype=float)
+        guard, ds_all = self._guard(x, opps, in_range)
         close = np.abs(ds_all)
-        guard = in_range | (close <= self.barrier_radius)
-        if self._cruise is not None:              # a capped racer: not the cars behind it
-            guard &= ds_all > -self.controller.vehicle.length
         guarded = opps[guard]
         predicted = state.predicted()[guard]      # reacting cars: only predicted
         u_prev = self._u_last.copy()

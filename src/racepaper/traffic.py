@@ -22,8 +22,9 @@ the opponents' future: at every step it sees each reacting opponent as a constan
 fitted to its current measurement (:func:`predict`: its ``s``, ``e_y`` and ``v_x`` now), which
 is what its planner and barriers then extrapolate; marked as only predicted
 (:class:`PredictedOpponent`), it gets a barrier that grows with the time ahead by the error of
-that prediction (:attr:`racepaper.params.MPCCBFParams.prediction_growth`).  Contacts are detected between every pair
-of cars, not only with the ego, and each is given a fault (:func:`contact_fault`).
+that prediction (:attr:`racepaper.params.MPCCBFParams.prediction_growth`).  Contacts are
+detected between every pair of cars, not only with the ego, and each is given a fault
+(:func:`contact_fault`).
 """
 
 from __future__ import annotations
@@ -41,9 +42,10 @@ from .params import NX, BlockParams, FollowParams, Limits, VehicleParams
 from .sim import (LOG_COLUMNS, ClosedLoopResult, Opponent, RaceState, SimulationError,
                   Simulator, check_opponents, collision_cause, rectangles_overlap)
 
-__all__ = ["BEHAVIOURS", "ReactiveOpponent", "PredictedOpponent", "OpponentPolicy", "FollowPolicy", "BlockPolicy",
-           "make_policy", "predict", "contact_fault", "TrafficResult", "run_traffic",
-           "fault_counts", "reacting", "race_traffic"]
+__all__ = ["BEHAVIOURS", "ReactiveOpponent", "PredictedOpponent", "OpponentPolicy",
+           "FollowPolicy", "BlockPolicy", "RacePolicy", "make_policy", "predict",
+           "contact_fault", "TrafficResult", "run_traffic", "fault_counts", "reacting",
+           "race_traffic"]
 
 #: The opponents' behaviours: ``constant`` is the paper's :class:`racepaper.sim.Opponent`.
 BEHAVIOURS: tuple[str, ...] = ("constant", "follow", "block", "race")
@@ -376,8 +378,8 @@ def run_traffic(sim: Simulator, controller, x0, opponents, t_max: float = 60.0, 
         start, more opponents than the controller handles (no car is ignored), or a ``race``
         opponent without a racer.
 
-    ``racers``: one :class:`racepaper.strategy.RacingStrategy` per opponent index (a list,
-    or a callable ``i -> racer``) for the ``race`` opponents; the ego's is never one of them.
+    ``racers``: one :class:`racepaper.strategy.RacingStrategy` per opponent index (entries
+    for the other kinds are ignored) for the ``race`` opponents; the ego's is never one.
     """
     track, dt, veh = sim.track, sim.dt, sim.config.vehicle
     L = track.lap_length
@@ -393,16 +395,10 @@ def run_traffic(sim: Simulator, controller, x0, opponents, t_max: float = 60.0, 
     if cap is not None and len(opps) > int(cap):
         raise ValueError(f"{len(opps)} opponents, but the controller handles at most {int(cap)}")
     lim = sim.config.limits
-    def racer_of(i):
-        if racers is None:
-            return None
-        r = racers(i) if callable(racers) else racers[i]
-        if r is controller:
-            raise ValueError(f"opponent {i} would race with the ego's own racer")
-        return r
-
+    if racers is not None and any(r is controller for r in racers):
+        raise ValueError("an opponent would race with the ego's own racer")
     react = {i: make_policy(o, veh, lim, dt, follow, block,
-                            racer_of(i) if o.behaviour == "race" else None)
+                            racers[i] if o.behaviour == "race" and racers is not None else None)
              for i, o in enumerate(opps) if isinstance(o, ReactiveOpponent)}
     states = {i: sim.initial_state(o.s0, o.ey, o.vx) for i, o in enumerate(opps) if i in react}
     for p in react.values():
@@ -527,8 +523,8 @@ def race_traffic(racer, scenario, data, behaviour: str, t_max: float = 60.0, cas
     start against the opponents of ``scenario`` (a :class:`racepaper.experiments.Scenario`)
     driving as ``behaviour``, the noise from ``numpy.random.default_rng([seed, 1])`` as
     :func:`racepaper.experiments.run_scenario`.  ``race`` opponents drive racers of their own:
-    ``opponent_racers`` (a list or ``i -> racer``, reused between races, as a campaign worker
-    does), else each is built here (:func:`racepaper.strategy.make_racer`, slow).
+    ``opponent_racers`` (one per opponent, reused between races, as a campaign worker does),
+    else each is built here (:func:`racepaper.strategy.make_racer`, slow).
 
     Returns ``(TrafficResult, RaceMetrics, counts)``: the race, its outcome under the
     definitions of :mod:`racepaper.passing` on the opponents' simulated paths, and the
@@ -541,21 +537,19 @@ def race_traffic(racer, scenario, data, behaviour: str, t_max: float = 60.0, cas
     track = racer.track
     sim = Simulator(track, rng=np.random.default_rng([int(scenario.seed), 1]),
                     model=racer.lmpc.model)
-    if behaviour == "race" and opponent_racers is None:
+    racers = None
+    if behaviour == "race":
         from .strategy import make_racer
-        opponent_racers = [make_racer(track, data, model=racer.lmpc.model)
-                           for _ in scenario.opponents]
+        racers = list(opponent_racers) if opponent_racers is not None else [
+            make_racer(track, data, model=racer.lmpc.model) for _ in scenario.opponents]
     res = run_traffic(sim, racer, flying_start(data), reacting(scenario.opponents, behaviour),
-                      t_max=t_max, case=case, follow=follow, block=block,
-                      racers=opponent_racers if behaviour == "race" else None)
+                      t_max=t_max, case=case, follow=follow, block=block, racers=racers)
     m = race_metrics(res.closed_loop, scenario, track, sim.config.vehicle.length, racer=racer,
                      planner_params=racer.planner.params, dt=sim.dt, opponents_from_log=True)
     counts = fault_counts(res.contacts)
     counts["opponent_cbf_failures"] = counts["opponent_planner_fallback_steps"] = 0
-    if behaviour == "race":
-        for i in range(len(scenario.opponents)):
-            st = (opponent_racers(i) if callable(opponent_racers)
-                  else opponent_racers[i]).stats()
-            counts["opponent_cbf_failures"] += int(st["cbf_failures"])
-            counts["opponent_planner_fallback_steps"] += int(st["planner_fallback_steps"])
+    for r in racers or ():
+        st = r.stats()
+        counts["opponent_cbf_failures"] += int(st["cbf_failures"])
+        counts["opponent_planner_fallback_steps"] += int(st["planner_fallback_steps"])
     return res, m, counts
