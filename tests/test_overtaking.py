@@ -59,6 +59,26 @@ def planner_all(track, planner):
                              replace(PlannerParams(), skip_closed=False))
 
 
+def test_the_planner_model_is_the_linearization_at_a_stated_speed(track, data):
+    """``planner_model_from_laps`` is ``planner_model_at`` the LMPC laps' median speed (the
+    model records it); the slip stiffness goes as ``1 / v_x``, so ``v_y`` decays within a
+    step at 0.5 m/s (A[1, 1] below 0.1) and not at racing speed (above 0.4); a speed that
+    is not positive is refused."""
+    from racepaper.dynamics import VehicleModel
+    from racepaper.planning.reference import planner_model_at
+    m = VehicleModel()
+    lti = planner_model_from_laps(track, data.laps, model=m)
+    v = float(np.median(data.laps.loc[data.laps["controller"] == "lmpc", "vx"]))
+    assert lti.speed == pytest.approx(v)
+    at = planner_model_at(m, v)
+    for a, b in ((lti.A, at.A), (lti.B, at.B), (lti.C, at.C), (lti.E, at.E)):
+        np.testing.assert_array_equal(a, b)
+    assert planner_model_at(m, 0.5).A[1, 1] < 0.1 < 0.4 < lti.A[1, 1]
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(ValueError, match="must be a positive number"):
+            planner_model_at(m, bad)
+
+
 def test_planner_returns_n_plus_one_candidates_on_their_sides(planner_all):
     planner = planner_all
     x = planner.time_optimal.state_at(3.0)

@@ -265,3 +265,79 @@ def test_a_race_opponent_keeps_its_cap_and_lane_and_passes_a_slower_car(track, r
         opp_racer.set_cruise(0.0)
     opp_racer.set_cruise(None)
     assert opp_racer.planner.limits.vx_max > 1.0                  # uncapped again
+
+
+def test_predict_takes_the_speed_along_s_on_a_curve(track):
+    """With the track, the prediction's speed is the Frenet rate of ``s``: ``v_x`` on a
+    straight at ``e_psi = 0``, ``(v_x cos e_psi - v_y sin e_psi) / (1 - kappa e_y)`` on a
+    curve (0.32 m outside a curve of radius 1 m: 1.12 m/s of body speed is 0.85 m/s of s)."""
+    straight = predict([0.8, 0.0, 0.0, 0.0, 3.0, 0.2], 0.0, track)
+    assert straight.vx == pytest.approx(0.8, abs=1e-12)
+    s_c = next(s for s in np.linspace(0.0, track.lap_length, 2001)
+               if abs(float(track.curvature(s))) > 0.5)
+    k = float(track.curvature(s_c))
+    row = [1.12, 0.05, 0.0, 0.1, s_c, -0.32 * np.sign(k)]
+    o = predict(row, 0.0, track)
+    expect = (1.12 * math.cos(0.1) - 0.05 * math.sin(0.1)) / (1.0 + 0.32 * abs(k))
+    assert o.vx == pytest.approx(expect, rel=1e-12)
+    assert o.vx < 0.95 * 1.12                                  # slower along s outside
+    assert predict(row, 0.0).vx == 1.12                       # no track: v_x itself
+
+
+@pytest.fixture(scope="module")
+def opp_racer(track, race_data):
+    from racepaper.strategy import make_racer
+    return make_racer(track, race_data)
+
+
+def test_a_capped_racer_plans_on_a_model_linearized_at_its_cap(opp_racer):
+    """The planner's model at racing speed (3.8 m/s) is no model of a car at 0.5 m/s: at the
+    first corner's entry it plans ``v_y`` above 0.5 m/s and ``omega`` above 2 rad/s there
+    (measured 1.0 and 2.6), which the MPC-DCBF then cannot follow.  Capped at 0.5 m/s the
+    racer plans on the model at 0.5 m/s (``v_y`` below 0.2 m/s, measured 0.11); the model is
+    kept per speed rounded to 0.05 m/s and the ego's planner comes back uncapped."""
+    from dataclasses import replace
+    r = opp_racer
+    r.set_cruise(None)
+    base = r.planner
+    assert base.model.speed > 3.0
+    x = np.array([0.5, 0.0, 0.0, 0.0, 6.5, -0.3])
+    opps = np.array([[7.5, -0.3, 0.2]])
+    lim = base.limits
+    base.limits = replace(lim, vx_max=0.5)
+    try:
+        pb = base.plan(x, opps, ids=np.array([0]))
+    finally:
+        base.limits = lim
+    r.set_cruise(0.5, -0.3)
+    assert r.planner is not base and r.planner.model.speed == pytest.approx(0.5)
+    pc = r.planner.plan(x, opps, ids=np.array([0]))
+    assert pb.success and pc.success
+    assert np.abs(pb.x[:, 1]).max() > 0.5 and np.abs(pb.x[:, 2]).max() > 2.0
+    assert np.abs(pc.x[:, 1]).max() < 0.2
+    assert pc.x[:, 0].max() <= 0.5 + 1e-6
+    planner_05 = r.planner
+    r.set_cruise(0.51, 0.0)
+    assert r.planner is planner_05                         # one planner per 0.05 m/s
+    r.set_cruise(0.63, 0.0)
+    assert r.planner.model.speed == pytest.approx(0.65)
+    r.set_cruise(10.0, 0.0)
+    assert r.planner is base                               # at racing speed: the ego's
+    r.set_cruise(None)
+    assert r.planner is base and r.planner.limits.vx_max == lim.vx_max
+
+
+def test_a_capped_racer_plans_only_around_slower_cars_ahead_in_its_lane(opp_racer):
+    """Which cars start a capped racer's planner: ahead, in its lane and slower than its cap;
+    not a car beside its lane (0.64 m across), a faster car ahead, or a car behind."""
+    r = opp_racer
+    r.set_cruise(0.9, 0.1)
+    try:
+        x = np.array([0.9, 0.0, 0.0, 0.0, 3.0, 0.1])
+        opps = np.array([[4.0, 0.1, 0.5],        # ahead, in lane, slower: pass it
+                         [4.0, -0.54, 0.5],      # ahead, 0.64 m beside the lane
+                         [4.0, 0.2, 1.2],        # ahead in lane, faster
+                         [2.5, 0.1, 3.0]])       # behind
+        np.testing.assert_array_equal(r._cruise_engages(x, opps), [True, False, False, False])
+    finally:
+        r.set_cruise(None)

@@ -450,7 +450,13 @@ class MPCCBFParams:
     whose future is known, get none.  The error of that prediction grows about linearly with
     the time ahead: over development ``block`` races (Table IV's draw with seed 7, 36 cases,
     the opponents within 3 m of the ego) its 99th percentile was 0.039 m in ``s`` and 0.022 m
-    in ``e_y`` per 0.1 s (0.39 and 0.22 m at 1 s; maxima 0.54 and 0.28 m)."""
+    in ``e_y`` per 0.1 s (0.39 and 0.22 m at 1 s; maxima 0.54 and 0.28 m), with the car's
+    ``v_x`` as its speed along ``s``.  With the Frenet rate of ``s`` instead (the prediction
+    since, :func:`racepaper.traffic.predict`; development seed 7, 120 races per behaviour) the
+    99th percentile at 0.1 / 0.2 / 0.3 s ahead is 0.010 / 0.030 / 0.054 m in ``s`` and
+    0.027 / 0.053 / 0.078 m in ``e_y`` against ``block`` cars, 0.007 / 0.022 / 0.041 and
+    0.022 / 0.043 / 0.061 m against ``race`` cars: these rates bound the error along ``s``
+    twice over and cover three quarters of it across."""
     prediction_growth_until: float = 0.3
     """Time ahead [s] after which the barrier of :attr:`prediction_growth` grows no more
     (``t_k`` is taken as ``min(k dt, prediction_growth_until)``): the ego measures the car

@@ -85,6 +85,12 @@ class StepRecord:
                             solve_closed=self.solve_closed)
 
 
+#: Grid [m/s] of the operating speeds a capped racer's planner model is linearized at
+#: (:meth:`RacingStrategy.set_cruise`): a car capped at 0.63 m/s plans on the model at
+#: 0.65 m/s, so a campaign worker builds few planners.
+CRUISE_MODEL_STEP = 0.05
+
+
 class RacingStrategy:
     """LMPC when alone, overtaking planner + MPC-DCBF when opponents are in range.
 
@@ -128,6 +134,8 @@ class RacingStrategy:
         self.records: list[StepRecord] = []
         self._cruise = None          # (speed, lane) of a capped racer, see set_cruise
         self._limits = (planner.limits, controller.limits)
+        self._planner = planner      # the planner as built (the ego's)
+        self._cruise_planners: dict[float, TrajectoryPlanner] = {}   # by operating speed
         self.reset()
 
     def set_cruise(self, speed: float | None, lane: float = 0.0) -> None:
@@ -138,19 +146,45 @@ class RacingStrategy:
         barriers (mode ``"cruise"``).  It guards the cars alongside and ahead only and leaves
         a car behind it to keep clear (racing's rule: the car behind is responsible; guarding
         it too, a capped car swerved away from a faster car's constant-offset prediction into
-        the side that car was passing on, measured on development races).  ``None``: the
-        racer as built (the ego's)."""
+        the side that car was passing on, measured on development races).
+
+        Below the speed the planner's model is linearized at (the racing laps' median), it
+        plans with the same planner built on the model linearized at ``speed`` rounded to
+        :data:`CRUISE_MODEL_STEP` (:func:`racepaper.planning.reference.planner_model_at`;
+        built once per rounded speed and kept): with the racing-speed model, every one of
+        148 MPC-DCBF fallbacks of development ``race`` opponents (seed 7) was a plan of
+        ``v_y`` 1.5-3 m/s and ``omega`` 3-6.6 rad/s at ``v_x`` below 1 m/s, along which the
+        MPC-DCBF's linearized free response reached 6-9 m/s, which no braking within the
+        hard speed bound could hold.  ``None``: the racer as built (the ego's)."""
         lp, lc = self._limits
         if speed is None:
             self._cruise = None
+            self.planner = self._planner
             self.planner.limits, self.controller.limits = lp, lc
             return
         v = float(speed)
         if not (math.isfinite(v) and v > 0.0) or not math.isfinite(float(lane)):
             raise ValueError(f"set_cruise: speed {speed!r} must be > 0 and lane {lane!r} finite")
         self._cruise = (v, float(lane))
+        self.planner = self._cruise_planner(v)
         self.planner.limits = replace(lp, vx_max=min(v, lp.vx_max))
         self.controller.limits = replace(lc, vx_max=min(v, lc.vx_max))
+
+    def _cruise_planner(self, v: float) -> TrajectoryPlanner:
+        """The planner for a car capped at ``v``: the one as built at or above its model's
+        speed, else one on the model linearized at ``v`` (:meth:`set_cruise`)."""
+        base = self._planner
+        v_model = base.model.speed
+        if v_model is None or v >= v_model:
+            return base
+        key = max(round(v / CRUISE_MODEL_STEP), 1) * CRUISE_MODEL_STEP
+        if key not in self._cruise_planners:
+            from .planning.reference import planner_model_at
+            p = TrajectoryPlanner(self.track, planner_model_at(self.controller.model, key),
+                                  base.time_optimal, base.params, base.limits, base.vehicle)
+            p.barrier = base.barrier
+            self._cruise_planners[key] = p
+        return self._cruise_planners[key]
 
     def _guard(self, x, opps, in_range):
         """Which cars the barriers guard: those in range and any other within
@@ -162,6 +196,17 @@ class RacingStrategy:
         if self._cruise is not None:
             guard &= ds_all > -self.controller.vehicle.length
         return guard, ds_all
+
+    def _cruise_engages(self, x, opps) -> np.ndarray:
+        """The cars a capped racer (:meth:`set_cruise`) plans around: ahead of it, in its
+        lane (:meth:`_in_lane`) and slower than its cap.  A car in another lane needs no
+        pass and is only guarded; a faster one ahead is not to be passed; a car behind is
+        the one to keep clear.  Planning around every car in range, a
+        capped car at 0.907 m/s drifted 0.4 m across the track to pass a car 0.64 m beside
+        its lane at 0.903 m/s and closed the corridor the ego was passing it in (development
+        seed 8, race case 275: the ego's only contact in 600 development races)."""
+        ds = np.asarray(self.track.signed_ds(opps[:, 0], x[4]), dtype=float)
+        return (ds > 0.0) & self._in_lane(x, opps) & (opps[:, 2] < self._cruise[0])
 
     def _lane_reference(self, x, v: float, lane: float):
         """Along the lane ``e_y = lane`` at ``v`` along ``s`` from ``x``, the body speed that
@@ -180,6 +225,10 @@ class RacingStrategy:
         the cars of :meth:`_guard` guarded (:meth:`set_cruise`)."""
         if self.mode != "cruise":
             self.n_mode_switches += 1
+            if self.mode == "overtake":
+                # past the car it planned around: it keeps the lane it is in (going back to
+                # its first lane would cut across the car it has just moved out of the lane of)
+                self._cruise = (self._cruise[0], float(x[5]))
             self.mode = "cruise"
             self.controller.reset_warm_start()
             self._plan = None
@@ -379,6 +428,8 @@ class RacingStrategy:
             in_range = in_range | self._within_stopping_distance(x, opps)
         else:
             self._engaged = None
+        if self._cruise is not None and len(opps):
+            in_range = in_range & self._cruise_engages(x, opps)
         if self._cruise is not None and not in_range.any():
             return self._cruise_step(state, x, opps)
         rejoining = False

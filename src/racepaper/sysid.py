@@ -87,6 +87,9 @@ class CurvatureLTI:
     """Constant term (6,)."""
     E: np.ndarray
     """Curvature column (6,): the effect of the track's curvature at the step's ``s``."""
+    speed: float | None = None
+    """The speed [m/s] a linearized model is exact at (straight driving there,
+    :func:`racepaper.planning.reference.planner_model_at`); None for an identified one."""
 
     def predict(self, X, U, kappa) -> np.ndarray:
         """One-step predictions for rows of ``X`` (n, 6), ``U`` (n, 2), ``kappa`` (n,)."""

@@ -240,10 +240,11 @@ class BlockPolicy(FollowPolicy):
 
 class RacePolicy:
     """The racing strategy itself (:class:`racepaper.strategy.RacingStrategy`) capped at the
-    car's speed: it keeps its lane at that speed under its barriers, plans around any slower
-    car that comes within its overtaking range with the same planner and MPC-DCBF as the ego
-    (never faster than its cap), and guards every car near it, the ego included, each seen
-    as :func:`predict` sees it (:meth:`RacingStrategy.set_cruise`).
+    car's speed: it keeps its lane at that speed under its barriers, plans around a slower
+    car ahead in its lane within its overtaking range with the same planner (on a model
+    linearized at its cap) and MPC-DCBF as the ego (never faster than its cap), and guards
+    the cars alongside and ahead of it, the ego included, each seen as :func:`predict` sees
+    it (:meth:`RacingStrategy.set_cruise`).
 
     Parameters
     ----------
@@ -270,7 +271,7 @@ class RacePolicy:
         self.racer.reset()
 
     def control(self, t: float, me: int, cars: np.ndarray, track) -> np.ndarray:
-        others = [predict(cars[j], t) for j in range(len(cars)) if j != me]
+        others = [predict(cars[j], t, track) for j in range(len(cars)) if j != me]
         state = RaceState(t=t, x=cars[me].copy(), track=track, opponents=others, dt=self.dt)
         return np.asarray(self.racer.control(state).u, dtype=float)
 
@@ -299,11 +300,23 @@ class PredictedOpponent(Opponent):
     predicted: ClassVar[bool] = True
 
 
-def predict(row, t: float) -> PredictedOpponent:
+def predict(row, t: float, track=None) -> PredictedOpponent:
     """The ego's model of a reacting opponent: a constant-speed car along its current offset,
-    fitted to its measured Frenet ``row`` at time ``t`` (``s0 = s - v_x t``), so that
-    :meth:`racepaper.sim.RaceState.opponents_at` extrapolates it from now on."""
-    vx = max(float(row[0]), 0.0)
+    fitted to its measured Frenet ``row`` at time ``t`` (``s0 = s - v_s t``), so that
+    :meth:`racepaper.sim.RaceState.opponents_at` extrapolates it from now on.
+
+    Its speed along ``s`` is the Frenet rate ``v_s = (v_x cos e_psi - v_y sin e_psi) /
+    (1 - kappa(s) e_y)`` on ``track`` (the paper's opponents' ``v_x`` is that rate); without a
+    track, ``v_x`` itself.  Taking ``v_x`` on a curve was 25 % off on the outside of
+    m_shape_icra2022's first corner (development seed 7, race case 254: a car at 1.12 m/s
+    body speed 0.32 m outside the centre line covered 0.92 m/s of ``s``)."""
+    row = np.asarray(row, dtype=float)
+    vx = float(row[0])
+    if track is not None:
+        k = float(track.curvature(float(row[4])))
+        vx = (vx * math.cos(row[3]) - float(row[1]) * math.sin(row[3])) \
+            / max(1.0 - k * float(row[5]), 1e-3)
+    vx = max(vx, 0.0)
     return PredictedOpponent(float(row[4]) - vx * float(t), float(row[5]), vx)
 
 
@@ -449,7 +462,8 @@ def run_traffic(sim: Simulator, controller, x0, opponents, t_max: float = 60.0, 
             if done:
                 status, message = "ok", ""
             break
-        seen = [o if i not in react else predict(cars[i + 1], t) for i, o in enumerate(opps)]
+        seen = [o if i not in react else predict(cars[i + 1], t, track)
+                for i, o in enumerate(opps)]
         state = RaceState(t=t, x=cars[0].copy(), track=track, opponents=seen, dt=dt)
         who = "ego"
         try:

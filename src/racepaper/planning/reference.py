@@ -8,7 +8,7 @@ import numpy as np
 from ..params import NU, NX
 from ..sysid import CurvatureLTI, identify_curvature_lti
 
-__all__ = ["TimeOptimalTrajectory", "planner_model_from_laps"]
+__all__ = ["TimeOptimalTrajectory", "planner_model_at", "planner_model_from_laps"]
 
 
 class TimeOptimalTrajectory:
@@ -110,8 +110,23 @@ def planner_model_from_laps(track, laps, time_optimal: "TimeOptimalTrajectory | 
         raise ValueError(f"method must be 'linearized' or 'identified', got {method!r}")
     if len(X) == 0:
         raise ValueError("the laps table has no LMPC rows: run `make data`")
-    model = model or VehicleModel()
-    xbar = np.array([float(np.median(X[:, 0])), 0.0, 0.0, 0.0, 0.0, 0.0])
+    return planner_model_at(model or VehicleModel(), float(np.median(X[:, 0])))
+
+
+def planner_model_at(model, speed: float) -> CurvatureLTI:
+    """The exact linearization of one control period of ``model`` (the one
+    :class:`racepaper.dynamics.VehicleModel`) at straight driving at ``speed`` [m/s], with
+    the curvature feed-forward ``E`` the model's sensitivity to ``kappa`` there.
+
+    The tyres' slip angles go as ``1 / v_x``, so the model is only good near its ``speed``:
+    linearized at the racing laps' 3.8 m/s (m_shape_icra2022) it plans a car at 0.5 m/s with
+    ``v_y`` of 1.5-3 m/s and ``omega`` of 3-6.6 rad/s (measured on development ``race``
+    opponents), which is why a capped racer plans with its own
+    (:meth:`racepaper.strategy.RacingStrategy.set_cruise`)."""
+    v = float(speed)
+    if not (np.isfinite(v) and v > 0.0):
+        raise ValueError(f"planner_model_at: speed {speed!r} must be a positive number")
+    xbar = np.array([v, 0.0, 0.0, 0.0, 0.0, 0.0])
     ubar = np.zeros(NU)
     lin0 = model.linearize(xbar, ubar, 0.0)
     h = 1e-3
@@ -121,4 +136,4 @@ def planner_model_from_laps(track, laps, time_optimal: "TimeOptimalTrajectory | 
     A = lin0.A.copy()
     A[:, 4] = 0.0
     A[4, 4] = 1.0
-    return CurvatureLTI(A, lin0.B.copy(), lin0.C.copy(), E)
+    return CurvatureLTI(A, lin0.B.copy(), lin0.C.copy(), E, speed=v)
