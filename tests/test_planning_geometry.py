@@ -249,3 +249,22 @@ def test_a_car_beyond_can_close_the_way_past_the_one_being_passed():
         assert corridor_traversable(0.16, 2.63, [near, far], [+1, 0], **_CORRIDOR)
     with pytest.raises(ValueError, match="2 cars but 1 sides"):
         corridor_traversable(0.0, 2.0, [near, near], [1], **_CORRIDOR)
+
+
+def test_a_car_moving_across_closes_the_gap_it_moves_into():
+    """Two blockers side by side 0.85 m apart leave the ego 0.15 m between them; one moving
+    towards the other at 0.25 m/s (a blocker closing on the ego's offset, development seed
+    9, block cases 129 and 135) closes it before the ego, 1.3 s behind, is alongside; moving
+    away it stays open, and so does it once the rate is kept only 0.1 s."""
+    cars = [[4.0, 0.425, 0.5], [4.1, -0.425, 0.5]]
+    assert corridor_traversable(0.0, 3.5, cars, [-1, +1], **_CORRIDOR)
+    closing = dict(ey_rate=[0.0, 0.25], rate_horizon=1.0)
+    assert not corridor_traversable(0.0, 3.5, cars, [-1, +1], **_CORRIDOR, **closing)
+    assert corridor_traversable(0.0, 3.5, cars, [-1, +1], **_CORRIDOR,
+                                ey_rate=[0.0, -0.25], rate_horizon=1.0)
+    assert corridor_traversable(0.0, 3.5, cars, [-1, +1], **_CORRIDOR,
+                                ey_rate=[0.0, 0.25], rate_horizon=0.1)
+    # the other side of the moving car opens as it leaves the edge: below it is free
+    assert corridor_traversable(-0.6, 3.5, cars, [-1, -1], **_CORRIDOR, **closing)
+    with pytest.raises(ValueError, match="2 cars but 1 lateral rates"):
+        corridor_traversable(0.0, 3.5, cars, [-1, +1], **_CORRIDOR, ey_rate=[0.1])

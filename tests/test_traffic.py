@@ -282,6 +282,10 @@ def test_predict_takes_the_speed_along_s_on_a_curve(track):
     assert o.vx == pytest.approx(expect, rel=1e-12)
     assert o.vx < 0.95 * 1.12                                  # slower along s outside
     assert predict(row, 0.0).vx == 1.12                       # no track: v_x itself
+    # its lateral rate, for the planner's corridor check; the paper's car has none
+    assert o.ey_rate == pytest.approx(1.12 * math.sin(0.1) + 0.05 * math.cos(0.1), rel=1e-12)
+    state = RaceState(t=0.0, x=np.zeros(6), track=track, opponents=[Opponent(1.0, 0.0, 0.5), o])
+    np.testing.assert_array_equal(state.lateral_rates(), [0.0, o.ey_rate])
 
 
 @pytest.fixture(scope="module")
@@ -341,3 +345,19 @@ def test_a_capped_racer_plans_only_around_slower_cars_ahead_in_its_lane(opp_race
         np.testing.assert_array_equal(r._cruise_engages(x, opps), [True, False, False, False])
     finally:
         r.set_cruise(None)
+
+
+def test_the_planner_takes_one_lateral_rate_per_car(opp_racer):
+    """``plan(ey_rate=)``: one rate per car of each group, else a ValueError naming the
+    sizes; with every rate 0 the plan is the one without rates."""
+    pl = opp_racer.planner
+    x = np.array([3.0, 0.0, 0.0, 0.0, 1.0, 0.0])
+    opps = np.array([[4.0, 0.3, 0.5], [4.1, -0.4, 0.5]])
+    pl.reset()
+    base = pl.plan(x, opps)
+    pl.reset()
+    same = pl.plan(x, opps, ey_rate=(np.zeros(2), None, None))
+    np.testing.assert_array_equal(base.x, same.x)
+    assert [c.open for c in base.candidates] == [c.open for c in same.candidates]
+    with pytest.raises(ValueError, match=r"expected rates for \(2, 0, 0\) cars"):
+        pl.plan(x, opps, ey_rate=(np.zeros(1), None, None))

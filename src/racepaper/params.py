@@ -340,6 +340,14 @@ class PlannerParams:
     corridor_lookahead: float = 2.5
     """[s] Cars (in range or not) whose overlap with the ego's constant-speed guess begins
     within this time make the corridor's sequence (``corridor_rule="sequence"``)."""
+    corridor_lateral_rate_horizon: float = 1.0
+    """[s] In the corridor check (``corridor_rule="sequence"``) a car whose future the ego
+    only predicts (a reacting car, :attr:`racepaper.sim.Opponent.predicted`) moves across
+    the track at its measured lateral rate ``d e_y / dt`` for up to this long from now, then
+    keeps its offset; the interval it covers while it overlaps the ego closes the corridor
+    on both of its sides.  The paper's opponents have no lateral rate (their tables are
+    unchanged).  0: every car at its current offset.
+    Tuning history: ``docs/tuning.md``, PlannerParams.corridor_lateral_rate_horizon."""
     corridor_lateral_accel: float = 6.0
     """[m/s^2] Lateral acceleration of a lane change between two cars of the sequence: in a
     free time ``T`` the ego's centre moves across by at most ``a T^2 / 4``; 0.5-0.7 of the

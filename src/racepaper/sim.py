@@ -229,6 +229,12 @@ class RaceState:
         shape (n,) bool, in the order of :meth:`opponents_at`."""
         return np.array([bool(o.predicted) for o in self.opponents], dtype=bool)
 
+    def lateral_rates(self) -> np.ndarray:
+        """Per opponent, its measured lateral rate ``d e_y / dt`` [m/s] where the controller
+        has one (:attr:`racepaper.traffic.PredictedOpponent.ey_rate`), else 0 (the paper's
+        opponent keeps its offset), shape (n,), in the order of :meth:`opponents_at`."""
+        return np.array([float(getattr(o, "ey_rate", 0.0)) for o in self.opponents])
+
 
 @dataclass
 class ControlAction:

@@ -474,8 +474,16 @@ class RacingStrategy:
         # a car the ego can no longer stop behind: every corridor is a candidate (see
         # _must_commit), closed ones too
         emergency = self.commit_slack is not None and self._cannot_stop(x, near)
+        rates = state.lateral_rates()
+        ey_rate = None
+        if np.any(rates):
+            near_others = ~in_range & (close <= self.barrier_radius)
+            ey_rate = (rates[in_range],
+                       rates[near_others] if self.plan_around_others else rates[:0],
+                       rates[~in_range & (close > self.barrier_radius) & (ds_all > 0.0)]
+                       if self.plan_around_others else rates[:0])
         pr = self.planner.plan(x, near, ids=ids, u_prev=u_prev, others=others, beyond=beyond,
-                               solve_closed=emergency)
+                               solve_closed=emergency, ey_rate=ey_rate)
         mode = "overtake"
         if pr.success and (pr.usable or self._must_commit(x, near, pr)):
             self._plan = (pr.x, pr.u)

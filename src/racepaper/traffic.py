@@ -295,8 +295,12 @@ class PredictedOpponent(Opponent):
     """The ego's model of a reacting car (:func:`predict`): a constant-speed car along a
     constant offset, like the paper's :class:`racepaper.sim.Opponent`, but only a prediction,
     so the ego's barriers keep a margin for its error
-    (:attr:`racepaper.params.MPCCBFParams.prediction_growth`)."""
+    (:attr:`racepaper.params.MPCCBFParams.prediction_growth`) and its planner's corridor
+    check moves it across at its measured lateral rate
+    (:attr:`racepaper.params.PlannerParams.corridor_lateral_rate_horizon`)."""
 
+    ey_rate: float = 0.0
+    """Its measured lateral rate ``d e_y / dt = v_x sin e_psi + v_y cos e_psi`` [m/s]."""
     predicted: ClassVar[bool] = True
 
 
@@ -317,7 +321,8 @@ def predict(row, t: float, track=None) -> PredictedOpponent:
         vx = (vx * math.cos(row[3]) - float(row[1]) * math.sin(row[3])) \
             / max(1.0 - k * float(row[5]), 1e-3)
     vx = max(vx, 0.0)
-    return PredictedOpponent(float(row[4]) - vx * float(t), float(row[5]), vx)
+    ey_rate = float(row[0]) * math.sin(row[3]) + float(row[1]) * math.cos(row[3])
+    return PredictedOpponent(float(row[4]) - vx * float(t), float(row[5]), vx, ey_rate)
 
 
 def contact_fault(row_a, pose_a, row_b, pose_b, length: float, width: float) -> tuple[str, str]:

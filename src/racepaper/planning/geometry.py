@@ -417,7 +417,8 @@ def _intersect(a: list, b: list) -> list:
 
 def corridor_traversable(ey0: float, vx: float, cars, sides, *, sep: float, lon: float,
                          ey_limit: float, min_width: float, lateral_accel: float,
-                         horizon: float, start_tol: float = 0.05) -> bool:
+                         horizon: float, start_tol: float = 0.05, ey_rate=None,
+                         rate_horizon: float = 0.0) -> bool:
     """Whether the ego can drive through a sequence of cars on the given sides of each.
 
     The cars drive at constant speed along constant ``e_y``; the ego at its current speed
@@ -449,6 +450,9 @@ def corridor_traversable(ey0: float, vx: float, cars, sides, *, sep: float, lon:
     ey_limit, min_width, lateral_accel, horizon, start_tol : float
         The lateral bound [m], the narrowest usable gap [m], the lateral acceleration of a
         lane change [m/s^2], the look-ahead [s] and the tolerance on the start [m].
+    ey_rate : array_like, shape (n,), optional
+        Lateral rate [m/s] per car, kept for the first ``rate_horizon`` [s]
+        (:func:`sweep_corridor`); default: every car keeps its ``e_y``.
 
     Returns
     -------
@@ -459,9 +463,14 @@ def corridor_traversable(ey0: float, vx: float, cars, sides, *, sep: float, lon:
     if len(sides) != len(c):
         raise ValueError(f"{len(c)} cars but {len(sides)} sides")
     segments = corridor_segments(vx, c, lon=lon, horizon=horizon)
+    rates = None if ey_rate is None else np.asarray(ey_rate, dtype=float).reshape(-1)
+    if rates is not None and len(rates) != len(c):
+        raise ValueError(f"{len(c)} cars but {len(rates)} lateral rates")
     return sweep_corridor(ey0, segments, c[:, 1].tolist(), sides.tolist(), sep=sep,
                           ey_limit=ey_limit, min_width=min_width,
-                          lateral_accel=lateral_accel, start_tol=start_tol)
+                          lateral_accel=lateral_accel, start_tol=start_tol,
+                          ey_rate=None if rates is None else rates.tolist(),
+                          rate_horizon=rate_horizon)
 
 
 def corridor_segments(vx: float, cars, *, lon: float, horizon: float) -> list:
@@ -495,24 +504,39 @@ def corridor_segments(vx: float, cars, *, lon: float, horizon: float) -> list:
 
 def sweep_corridor(ey0: float, segments: list, ey: list, sides: list, *, sep: float,
                    ey_limit: float, min_width: float, lateral_accel: float,
-                   start_tol: float = 0.05) -> bool:
+                   start_tol: float = 0.05, ey_rate: list | None = None,
+                   rate_horizon: float = 0.0) -> bool:
     """The reachability sweep of :func:`corridor_traversable` over ``segments``
-    (:func:`corridor_segments`), with the cars' ``e_y`` and the sides as plain lists."""
+    (:func:`corridor_segments`), with the cars' ``e_y`` and the sides as plain lists.
+
+    With ``ey_rate`` (per car, [m/s]) a car moves across at that rate for the first
+    ``rate_horizon`` seconds (its offset clipped to ``+-ey_limit``), and over a stretch of
+    the time line it takes the whole interval it covers there: the ego must stay above its
+    highest offset (side ``+1``) or below its lowest (``-1``)."""
     if not segments:
         return True
     e0 = min(max(float(ey0), -ey_limit), ey_limit)
     reach = [(max(e0 - start_tol, -ey_limit), min(e0 + start_tol, ey_limit))]
     inf = float("inf")
+    moving = ey_rate is not None and rate_horizon > 0.0 and any(ey_rate)
+    ta = 0.0
     for dt, active in segments:
+        tb = ta + dt
         allowed = [(-ey_limit, ey_limit)]
         for i in active:
             side = sides[i]
+            lo_i = hi_i = ey[i]
+            if moving and ey_rate[i]:
+                a = min(max(ey[i] + ey_rate[i] * min(ta, rate_horizon), -ey_limit), ey_limit)
+                b = min(max(ey[i] + ey_rate[i] * min(tb, rate_horizon), -ey_limit), ey_limit)
+                lo_i, hi_i = min(a, b), max(a, b)
             if side > 0:
-                allowed = _intersect(allowed, [(ey[i] + sep, inf)])
+                allowed = _intersect(allowed, [(hi_i + sep, inf)])
             elif side < 0:
-                allowed = _intersect(allowed, [(-inf, ey[i] - sep)])
+                allowed = _intersect(allowed, [(-inf, lo_i - sep)])
             else:
-                allowed = _intersect(allowed, [(-inf, ey[i] - sep), (ey[i] + sep, inf)])
+                allowed = _intersect(allowed, [(-inf, lo_i - sep), (hi_i + sep, inf)])
+        ta = tb
         if active:
             allowed = [(lo, hi) for lo, hi in allowed if hi - lo >= min_width]
         reach = _intersect(reach, allowed)

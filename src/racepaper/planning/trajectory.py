@@ -318,7 +318,7 @@ class TrajectoryPlanner:
                 "vx_cap": np.maximum(np.minimum(cap, min(p.vx_max, self.limits.vx_max)), reach)}
 
     def plan(self, x, opps, ids=None, u_prev=None, others=None, beyond=None,
-             solve_closed: bool = False) -> PlannerResult:
+             solve_closed: bool = False, ey_rate=None) -> PlannerResult:
         """Plan from ego state ``x`` around the opponents ``opps`` (rows ``s, e_y, v_x``).
 
         Parameters
@@ -349,6 +349,12 @@ class TrajectoryPlanner:
             Solve the closed corridors' QPs too at this step (as ``skip_closed=False``), so
             that their candidates can be selected when no open one is usable (the racing
             strategy asks for it when the ego can no longer stop behind the car ahead).
+        ey_rate : tuple of three array_like, optional
+            The measured lateral rates ``d e_y / dt`` [m/s] of the cars of ``opps``,
+            ``others`` and ``beyond`` (each as long as its group; 0 for a car whose future is
+            known): the corridor check moves each at its rate for
+            :attr:`PlannerParams.corridor_lateral_rate_horizon`
+            (:func:`racepaper.planning.geometry.sweep_corridor`).  Default: none moves.
 
         Returns
         -------
@@ -419,6 +425,16 @@ class TrajectoryPlanner:
             segments = corridor_segments(float(x[0]), seq, lon=veh.length + p.separation_margin,
                                          horizon=p.corridor_lookahead)
             seq_ey = seq[:, 1].tolist()
+            seq_rate = None
+            if ey_rate is not None and p.corridor_lateral_rate_horizon > 0.0:
+                groups = [np.asarray(r_, dtype=float).reshape(-1) if r_ is not None
+                          else np.zeros(0) for r_ in ey_rate]
+                sizes = (n, len(oth), len(far))
+                if len(groups) != 3 or any(len(g) != k for g, k in zip(groups, sizes)):
+                    raise ValueError(f"ey_rate: expected rates for {sizes} cars (opponents in "
+                                     f"range, others, beyond), got "
+                                     f"{tuple(len(g) for g in groups)}")
+                seq_rate = np.concatenate(groups).tolist()
             base_sides = [1] * n + [1 if a else -1 for a in above_other.tolist()] \
                 + [0] * len(far)
             rank = {int(i): r for r, i in enumerate(order.tolist())}
@@ -435,7 +451,8 @@ class TrajectoryPlanner:
             sides = [(-1 if rank[i] < j else 1) for i in range(n)] + base_sides[n:]
             ref.open = sweep_corridor(
                 float(x[5]), segments, seq_ey, sides, sep=sep, ey_limit=p.ey_limit,
-                min_width=p.corridor_min_width, lateral_accel=p.corridor_lateral_accel)
+                min_width=p.corridor_min_width, lateral_accel=p.corridor_lateral_accel,
+                ey_rate=seq_rate, rate_horizon=p.corridor_lateral_rate_horizon)
         ey0 = float(x[5])
         excursion = max(abs(ey0) - p.ey_limit, 0.0)
         if p.single_region and len(refs) > 1:
