@@ -12,6 +12,14 @@ PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 BUILD := build
+# The same bytes on every x86-64 machine: OpenBLAS (inside numpy and scipy) picks its kernels
+# for the CPU at run time, and its AVX-512 (SkylakeX) kernels round numpy's matrix products
+# differently from its AVX2 (Haswell) ones: `make data` gave other LMPC laps (lap times off in
+# the second decimal) on an AVX-512 machine than on an AVX2 one, and every table after them.
+# Pinned to Haswell, which every x86-64 CPU with AVX2 runs; set it yourself to override.
+ifeq ($(shell uname -m),x86_64)
+export OPENBLAS_CORETYPE ?= Haswell
+endif
 # Public variables (`make help` lists them with their defaults; a bad value stops make before
 # anything is written).
 PROFILE ?= full

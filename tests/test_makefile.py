@@ -1,6 +1,7 @@
 """The Makefile's contract with its user: bad variables stop it before anything is written,
 `make help` documents every public variable, and each profile has its own folders."""
 
+import glob
 import os
 import shutil
 import subprocess
@@ -80,3 +81,31 @@ def test_make_lab_starts_jupyterlab_on_the_project_kernel():
         import json
         argv = json.loads(kernel.read_text())["argv"]
         assert argv[0].endswith(".venv/bin/python") and "--IPKernelApp.log_level=ERROR" in argv
+
+
+@pytest.mark.skipif(os.uname().machine != "x86_64", reason="the pin is for x86-64 machines")
+def test_make_pins_openblas_to_the_same_kernels_on_every_x86_64_machine():
+    """Every recipe runs with OPENBLAS_CORETYPE=Haswell unless the user sets it: OpenBLAS's
+    AVX-512 kernels, which it picks by itself on such a CPU, gave other LMPC laps than its
+    AVX2 ones.  The numpy of the venv then really runs the Haswell kernels."""
+    env = {k: v for k, v in os.environ.items()
+           if not k.startswith("MAKE") and k != "OPENBLAS_CORETYPE"}
+    probe = ["make", "--no-print-directory", "-s", "--eval",
+             "print-coretype: ; @echo $$OPENBLAS_CORETYPE", "print-coretype"]
+    out = subprocess.run(probe, cwd=ROOT, env=env, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "Haswell"
+    mine = subprocess.run(probe, cwd=ROOT, env={**env, "OPENBLAS_CORETYPE": "Zen"},
+                          capture_output=True, text=True, timeout=60)
+    assert mine.stdout.strip() == "Zen"                   # the user's choice wins
+    code = ("import ctypes, glob, numpy; lib = ctypes.CDLL(glob.glob(numpy.__path__[0] + "
+            "'.libs/libscipy_openblas*.so')[0]); f = lib.scipy_openblas_get_corename64_; "
+            "f.restype = ctypes.c_char_p; print(f().decode())")
+    py = ROOT / ".venv" / "bin" / "python"
+    bundled = glob.glob(str(ROOT / ".venv/lib/python*/site-packages/numpy.libs/"
+                            "libscipy_openblas*.so"))
+    if not py.is_file() or not bundled:
+        pytest.skip("no venv numpy with its bundled OpenBLAS")
+    core = subprocess.run([str(py), "-c", code], env={**env, "OPENBLAS_CORETYPE": "Haswell"},
+                          capture_output=True, text=True, timeout=60)
+    assert core.stdout.strip() == "Haswell", core.stderr
