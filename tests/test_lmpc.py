@@ -237,3 +237,32 @@ def test_the_plan_keeps_the_footprint_on_the_track(offline, tracks, model):
         return worst
     assert worst_excess(LMPCParams()) < 0.005                # measured: -2e-5 m
     assert worst_excess(LMPCParams(footprint_bound=False)) > 0.02   # measured: +0.054 m
+
+
+@pytest.mark.parametrize("cut", [None, -3, 25])
+def test_observe_many_is_observe_row_by_row(offline, tracks, model, cut):
+    """The bulk store (what a racer is built with) leaves the history, the lap bookkeeping and
+    every lap view bit for bit as storing the rows one by one does: the whole data, a stop
+    3 steps after a crossing (mid extension) and 25 steps into a lap."""
+    track = tracks["l_shape"]
+    laps = offline.laps.sort_values(["lap", "step"])
+    X = laps[["vx", "vy", "wz", "epsi", "s", "ey"]].to_numpy(float).copy()
+    X[:, 4] += laps["lap"].to_numpy() * track.lap_length
+    U = laps[["a", "delta"]].to_numpy(float)
+    n = len(X) if cut is None else (len(X) + cut if cut < 0 else
+                                    int(np.flatnonzero(laps["lap"].to_numpy() == 2)[0]) + cut)
+    one, bulk = LMPC(track, model=model), LMPC(track, model=model)
+    for x, u in zip(X[:n], U[:n]):
+        one.observe(x, u)
+    bulk.observe_many(X[:n], U[:n])
+    assert (bulk._last_lap, bulk._since_cross) == (one._last_lap, one._since_cross)
+    assert len(bulk.laps) == len(one.laps) >= 1
+    for a, b in zip(one.laps, bulk.laps):
+        assert (a.lap, a.lap_steps) == (b.lap, b.lap_steps)
+        for f in ("x", "u", "q"):
+            assert getattr(a, f).tobytes() == getattr(b, f).tobytes()
+    np.testing.assert_array_equal(np.asarray(bulk._hist_x), np.asarray(one._hist_x))
+    X[:] = np.nan                                 # the stored rows are copies
+    assert np.isfinite(np.asarray(bulk._hist_x)).all()
+    with pytest.raises(ValueError, match=r"shape \(n, 6\)"):
+        bulk.observe_many(X[:, :5], U)

@@ -358,8 +358,7 @@ def lmpc_from_data(track, data: OfflineData, params: LMPCParams | None = None,
     X = laps[list(STATE_NAMES)].to_numpy(float).copy()
     X[:, 4] += laps["lap"].to_numpy() * track.lap_length
     U = laps[list(INPUT_NAMES)].to_numpy(float)
-    for x, u in zip(X, U):
-        lmpc.observe(x, u)
+    lmpc.observe_many(X, U)
     lmpc._refresh_laps(s_now=(laps["lap"].max() + 1) * track.lap_length)
     lmpc.learning = bool(learning)
     return lmpc
