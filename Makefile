@@ -200,6 +200,26 @@ $(CAMPAIGN_DIR)/%.csv: notebooks/04_campaign.ipynb $(CAMPAIGN_DEPS) $(RACING_SOU
 		-p cache_dir ../$(CACHE_DIR)/$(call run_track,$*) -p scheduler "$(SCHEDULER)" \
 		$< $(NB_DIR)/04_campaign_$(subst /,_,$*).ipynb
 
+# The registry's groups (CAMPAIGN_GROUPS, <track>/<group>; GROUP_<group> its campaigns): one
+# papermill run races the group's campaigns in one pool of workers, each written to its own
+# CSV, step table and run record (a grouped target: one recipe makes them all).  Its cache folder
+# is $(CACHE_DIR)/<track>/<group>, its executed copy 04_campaign_<track>_<group>.ipynb (the
+# members' copies of runs of their own, from before they were grouped, are removed: the closing
+# summary lists every executed copy).
+define CAMPAIGN_GROUP_RULE
+$(patsubst %,$(CAMPAIGN_DIR)/$(call run_track,$(1))/%.csv,$(GROUP_$(call run_name,$(1)))) &: notebooks/04_campaign.ipynb $(CAMPAIGN_DEPS) $(RACING_SOURCES) $(DATA_FILES) | $(KERNEL)
+	@mkdir -p $(NB_DIR) $(CAMPAIGN_DIR)/$(call run_track,$(1))
+	@rm -f $(patsubst %,$(NB_DIR)/04_campaign_$(call run_track,$(1))_%.ipynb,$(GROUP_$(call run_name,$(1))))
+	@echo "campaigns $(1): $(words $(GROUP_$(call run_name,$(1)))) campaigns in one run -> $(CAMPAIGN_DIR)/$(call run_track,$(1))/"
+	@$(PAPERMILL) --execution-timeout 7200 \
+		-p campaign $(call run_name,$(1)) -y "campaigns: $(call yaml_list,$(GROUP_$(call run_name,$(1))))" \
+		-p track_name $(call run_track,$(1)) -p profile $(PROFILE) \
+		-p data_dir ../$(DATA_DIR) -p out_dir ../$(CAMPAIGN_DIR)/$(call run_track,$(1)) \
+		-p cache_dir ../$(CACHE_DIR)/$(call run_track,$(1)) -p scheduler "$(SCHEDULER)" \
+		$$< $(NB_DIR)/04_campaign_$(subst /,_,$(1)).ipynb
+endef
+$(foreach g,$(CAMPAIGN_GROUPS),$(eval $(call CAMPAIGN_GROUP_RULE,$(g))))
+
 tables: $(TABLE_STAMP) ## write Tables I-III, solve times, ablation (csv, md, tex) from the campaigns
 
 $(TABLE_STAMP): notebooks/05_tables.ipynb $(STAMP) $(PACKAGE_SOURCES) $(CAMPAIGN_FILES) | $(KERNEL)

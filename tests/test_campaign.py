@@ -222,6 +222,48 @@ def test_cases_of_several_tracks_in_one_campaign_are_all_kept():
         run_campaign(cases + cases[:1], DATA, workers=1, progress=False)
 
 
+@needs_data
+def test_campaigns_raced_together_give_each_the_table_of_its_own_run():
+    """A group's run (one pool for several campaigns, as the ablations race) hands each
+    campaign the rows, columns and dtypes of a run of it alone, and counts each one's cases."""
+    runs = {v: table3_cases(1, seed=11, counts=(1, 3), bins=[(0.8, 1.2)], track="l_shape",
+                            variant=v, data_dir=DATA) for v in ("paper", "single_region")}
+    together = run_campaign([c for r in runs.values() for c in r], DATA, workers=1,
+                            progress=False)
+    assert len(together.table) == 4 and sorted(together.run_counts.values()) == [(2, 0)] * 2
+    for v, cases in runs.items():
+        alone = run_campaign(cases, DATA, workers=1, progress=False)
+        key = ("l_shape", f"ablation_{v}")
+        assert list(together.tables) == [("l_shape", "ablation_paper"),
+                                         ("l_shape", "ablation_single_region")]
+        got = together.tables[key]
+        assert list(got.columns) == list(alone.table.columns)
+        assert list(got.dtypes) == list(alone.table.dtypes)
+        cols = deterministic_columns(got)
+        pd.testing.assert_frame_equal(got[cols], alone.table[cols])
+        assert len(together.step_tables[key]) == len(alone.steps)
+
+
+@pytest.mark.parametrize("params, match", [
+    (dict(campaign="table3", campaigns=["ablation_paper"]), "name of a group"),
+    (dict(campaign="ablations", campaigns=["table3"]), "distinct campaigns of group"),
+    (dict(campaign="ablations", campaigns=["ablation_paper", "ablation_paper"]),
+     "distinct campaigns"),
+    (dict(campaign="ablations", campaigns="ablation_paper"), "expected a list"),
+    (dict(campaign="ablations", campaigns=["ablation_paper"], speed_bins=[[0, 1]]),
+     "own bins"),
+])
+def test_campaign_notebook_rejects_a_bad_group_before_writing(tmp_path, params, match):
+    papermill = pytest.importorskip("papermill")
+    out = tmp_path / "out"
+    with pytest.raises(papermill.PapermillExecutionError, match=match):
+        run_notebook("04_campaign", tmp_path, timeout=300,
+                     **dict(dict(out_dir=str(out), track_name="m_shape_icra2022",
+                                 cache_dir=str(tmp_path / "cache"), profile="smoke",
+                                 data_dir=str(DATA)), **params))
+    assert not out.exists() and not (tmp_path / "cache").exists()
+
+
 def test_workers_get_one_blas_thread_unless_the_user_chose(monkeypatch):
     """Spawned campaign workers inherit OPENBLAS/OMP/MKL_NUM_THREADS = 1 (the workers fill the
     cores); a value the user set is kept, and the parent's environment is restored after."""

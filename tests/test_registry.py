@@ -55,7 +55,28 @@ def test_the_makefile_reads_the_registry():
     res = subprocess.run(["make", "-n", "-B", "campaigns", "PROFILE=smoke"], cwd=ROOT,
                          capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr
-    assert res.stdout.count("04_campaign.ipynb build/") == len(v["CAMPAIGN_RUNS"].split())
+    # one papermill run per campaign outside a group, one per group (the ablations)
+    groups = R.campaign_groups()
+    assert list(groups) == ["ablations"]
+    assert groups["ablations"] == tuple(f"ablation_{a}" for a in R.ABLATION_VARIANTS)
+    assert v["CAMPAIGN_GROUPS"].split() == [f"{PAPER_TRACK}/ablations"]
+    assert v["GROUP_ablations"].split() == list(groups["ablations"])
+    alone = [r for r in v["CAMPAIGN_RUNS"].split() if r.split("/")[1] not in groups["ablations"]]
+    assert res.stdout.count("04_campaign.ipynb build/") == len(alone) + 1
+    assert res.stdout.count("-y \"campaigns: [ablation_mpc_cbf_only, ") == 1
+    for run in alone:
+        assert f"04_campaign_{run.replace('/', '_')}.ipynb" in res.stdout
+
+
+def test_a_group_runs_on_one_set_of_tracks_and_names_no_campaign():
+    odd = R.CampaignSpec("ablation_l", "table3", "paper", (("full", 1), ("smoke", 1)), 7,
+                         ("l_shape",), group="ablations")
+    with pytest.raises(ValueError, match="different tracks"):
+        R.make_vars(R.CAMPAIGNS + (odd,))
+    clash = R.CampaignSpec("table9", "table3", "paper", (("full", 1), ("smoke", 1)), 7,
+                           (PAPER_TRACK,), group="table2")
+    with pytest.raises(ValueError, match="names no campaign"):
+        R.campaign_groups(R.CAMPAIGNS + (clash,))
 
 
 def test_adding_a_campaign_is_one_entry():

@@ -391,6 +391,14 @@ class CampaignResult:
     steps: pd.DataFrame | None = None
     """Per overtaking step of every case: ``case, n_in_range, planner_ms, controller_ms``
     (wall times: not reproducible bit for bit, unlike :attr:`table`)."""
+    tables: dict = field(default_factory=dict)
+    """``(track, campaign) ->`` that campaign's rows alone, built as :attr:`table` is from
+    them (the same bytes as a run of that campaign alone), for a run of several campaigns."""
+    step_tables: dict = field(default_factory=dict)
+    """``(track, campaign) ->`` that campaign's rows of :attr:`steps`."""
+    run_counts: dict = field(default_factory=dict)
+    """``(track, campaign) -> (raced, cached)``: that campaign's cases raced in this call and
+    read from the cache."""
 
 
 def _deterministic(df: pd.DataFrame) -> pd.DataFrame:
@@ -493,13 +501,28 @@ def run_campaign(cases, data_dir, cache_dir=None, workers: int | None = None,
         if bar is not None:
             bar.close()
     ordered = [rows[k] for k in ident]
+    by_run: dict = {}
+    for r in ordered:
+        by_run.setdefault((r["track"], r["campaign"]), []).append(r)
+    table, steps = _tables(ordered)
+    parts = {k: (table, steps) if len(by_run) == 1 else _tables(v) for k, v in by_run.items()}
+    return CampaignResult(table, n_cached, len(todo), time.perf_counter() - t0, engine,
+                          sorted(c.index for c in todo), steps,
+                          {k: t for k, (t, _) in parts.items()},
+                          {k: st for k, (_, st) in parts.items()},
+                          {k: (sum((c.track, c.campaign) == k for c in todo),
+                               len(v) - sum((c.track, c.campaign) == k for c in todo))
+                           for k, v in by_run.items()})
+
+
+def _tables(rows):
+    """The per-case table and the per-step table of ``rows`` (in case order)."""
     steps = pd.DataFrame(
-        [(r["case"], *st) for r in ordered for st in r.get("steps", [])],
+        [(r["case"], *st) for r in rows for st in r.get("steps", [])],
         columns=["case", "n_in_range", "planner_ms", "controller_ms"])
     table = _deterministic(pd.DataFrame([{k: v for k, v in r.items() if k != "steps"}
-                                         for r in ordered]))
-    return CampaignResult(table, n_cached, len(todo), time.perf_counter() - t0, engine,
-                          sorted(c.index for c in todo), steps)
+                                         for r in rows]))
+    return table, steps
 
 
 def _stop_pool(ex: ProcessPoolExecutor) -> None:

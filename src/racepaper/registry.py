@@ -31,7 +31,7 @@ else:                                       # as a script: python3 src/racepaper
 
 __all__ = ["PROFILES", "LMPC_LAPS", "DATA_TRACKS", "PAPER_TRACK", "TABLE_TRACKS",
            "ABLATION_VARIANTS", "CampaignSpec", "CAMPAIGNS", "campaign", "campaign_names",
-           "make_vars"]
+           "campaign_groups", "make_vars"]
 
 #: Parameter profiles: ``full`` is the paper's experiment (the default of ``make figures``, the
 #: committed tables come from it), ``smoke`` a few cases per cell (CI).
@@ -70,6 +70,12 @@ class CampaignSpec:
     """Tracks it runs on."""
     bins: tuple[tuple[float, float], ...] | None = None
     """Its speed bins [m/s] (None: the paper's four, :data:`racepaper.campaign.SPEED_BINS`)."""
+    group: str | None = None
+    """Campaigns of one group race together on each of their tracks: one papermill run of
+    ``04_campaign.ipynb`` and one pool of workers for all of them, each still written to its
+    own CSV (the same bytes as raced alone).  The ablations form one: twelve small campaigns,
+    each of which alone paid 7-8 s for starting papermill, its kernel and its workers.
+    None: a run of its own."""
 
     def cases_per_cell(self, profile: str) -> int:
         """Cases per cell in ``profile``."""
@@ -82,7 +88,7 @@ class CampaignSpec:
 
 def _ablation(variant: str) -> CampaignSpec:
     return CampaignSpec(f"ablation_{variant}", "table3", variant,
-                        (("full", 25), ("smoke", 1)), 2023, (PAPER_TRACK,))
+                        (("full", 25), ("smoke", 1)), 2023, (PAPER_TRACK,), group="ablations")
 
 
 #: Every campaign, in the order of the tables (Table II, Table III, the ablations, Table IV).
@@ -111,10 +117,32 @@ def campaign_names(track: str | None = None, campaigns=None) -> tuple[str, ...]:
     return tuple(c.name for c in campaigns if track is None or track in c.tracks)
 
 
+def campaign_groups(campaigns=None) -> dict[str, tuple[str, ...]]:
+    """The groups of :attr:`CampaignSpec.group`: name -> its campaigns, in table order.  A
+    group's campaigns run on the same tracks (a ``ValueError`` otherwise), and a group is not
+    named like a campaign (its run's notebook and cache folder take its name)."""
+    campaigns = CAMPAIGNS if campaigns is None else campaigns
+    out: dict[str, list[CampaignSpec]] = {}
+    for spec in campaigns:
+        if spec.group is not None:
+            out.setdefault(spec.group, []).append(spec)
+    names = {c.name for c in campaigns}
+    for g, specs in out.items():
+        if g in names or not g.isidentifier():
+            raise ValueError(f"campaign group {g!r} must be an identifier that names no campaign")
+        if len({s.tracks for s in specs}) != 1:
+            raise ValueError(f"the campaigns of group {g!r} run on different tracks: "
+                             + "; ".join(f"{s.name}: {', '.join(s.tracks)}" for s in specs))
+    return {g: tuple(s.name for s in specs) for g, specs in out.items()}
+
+
 def make_vars(campaigns=None) -> list[str]:
     """The ``Makefile``'s variables as one-word ``make`` assignments (``NAME:=value``,
-    ``NAME+=value``), read there by ``$(foreach v,...,$(eval $(v)))``."""
+    ``NAME+=value``), read there by ``$(foreach v,...,$(eval $(v)))``: ``CAMPAIGN_RUNS`` (every
+    ``<track>/<campaign>``), ``CAMPAIGN_GROUPS`` (every ``<track>/<group>``) with
+    ``GROUP_<group>`` (its campaigns), ``SEED_<campaign>``, ``PER_CELL_<campaign>_<profile>``."""
     campaigns = CAMPAIGNS if campaigns is None else campaigns
+    groups = campaign_groups(campaigns)
     out = ["PROFILES:=", *(f"PROFILES+={p}" for p in PROFILES),
            "TRACKS:=", *(f"TRACKS+={t}" for t in DATA_TRACKS),
            f"PAPER_TRACK:={PAPER_TRACK}",
@@ -124,6 +152,11 @@ def make_vars(campaigns=None) -> list[str]:
     for spec in campaigns:
         for tr in spec.tracks:
             out.append(f"CAMPAIGN_RUNS+={tr}/{spec.name}")
+    out.append("CAMPAIGN_GROUPS:=")
+    for g, names in groups.items():
+        for tr in campaign(names[0], campaigns).tracks:
+            out.append(f"CAMPAIGN_GROUPS+={tr}/{g}")
+        out += [f"GROUP_{g}:=", *(f"GROUP_{g}+={n}" for n in names)]
     for spec in campaigns:
         out.append(f"SEED_{spec.name}:={spec.seed}")
         for profile in PROFILES:

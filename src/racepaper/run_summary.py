@@ -82,8 +82,9 @@ def summary(since: float, notebooks, campaigns, written, now: float | None = Non
     if runs:
         raced = sum(int(r.get("raced", 0)) for r in runs)
         cached = sum(int(r.get("cached", 0)) for r in runs)
-        lines.append(f"campaigns: {len(runs)} runs, {raced + cached} cases: {raced} raced, "
-                     f"{cached} read from the cache (at each campaign's last run)")
+        n_runs = len({(r.get("track"), r.get("group") or r.get("campaign")) for r in runs})
+        lines.append(f"campaigns: {len(runs)} in {n_runs} runs, {raced + cached} cases: "
+                     f"{raced} raced, {cached} read from the cache (at each campaign's last run)")
     lines.append("written: " + "; ".join(f"{Path(w)}/ {_count(Path(w))}" for w in written))
     return "\n".join(lines) + "\n"
 

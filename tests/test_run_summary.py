@@ -1,0 +1,34 @@
+"""The closing summary of `make figures`: stages from the executed notebooks, campaigns from
+their run records (a group's campaigns counted as one run)."""
+
+import json
+from datetime import datetime, timezone
+
+from racepaper.run_summary import summary
+
+
+def _notebook(folder, name, end, duration):
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / f"{name}.ipynb").write_text(json.dumps({"metadata": {"papermill": {
+        "end_time": end, "duration": duration}}}))
+
+
+def test_summary_marks_stages_and_counts_grouped_campaigns_as_one_run(tmp_path):
+    nb, camp = tmp_path / "nb", tmp_path / "campaigns" / "m_shape_icra2022"
+    _notebook(nb, "04_campaign_m_shape_icra2022_table3", "2026-12-20T10:00:00+00:00", 120.0)
+    _notebook(nb, "04_campaign_m_shape_icra2022_ablations", "2026-12-20T12:00:00+00:00", 300.0)
+    camp.mkdir(parents=True)
+    for name, raced, cached, group in [("table3", 0, 1200, None),
+                                       ("ablation_a", 300, 0, "ablations"),
+                                       ("ablation_b", 290, 10, "ablations")]:
+        (camp / f"{name}.run.json").write_text(json.dumps(
+            {"campaign": name, "track": "m_shape_icra2022", "raced": raced, "cached": cached,
+             **({"group": group} if group else {})}))
+    since = datetime(2026, 12, 20, 10, tzinfo=timezone.utc).timestamp()
+    text = summary(since + 3600, [nb], tmp_path / "campaigns", [], now=since + 7200)
+    lines = text.splitlines()
+    assert lines[0] == "make figures: 1 of 2 stages ran now, 3600 s wall in all"
+    assert lines[1].endswith("120.0 s  up to date") and "table3" in lines[1]
+    assert lines[2].endswith("ran") and "300.0 s" in lines[2]
+    assert lines[3] == ("campaigns: 3 in 2 runs, 1800 cases: 590 raced, 1210 read from the "
+                        "cache (at each campaign's last run)")
