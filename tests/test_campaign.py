@@ -264,6 +264,33 @@ def test_campaign_notebook_rejects_a_bad_group_before_writing(tmp_path, params, 
     assert not out.exists() and not (tmp_path / "cache").exists()
 
 
+def test_ctrl_c_during_the_pool_is_raised_by_the_loop_not_inside_a_lock():
+    """Inside the pool loop a SIGINT only sets the event (the loop raises KeyboardInterrupt
+    itself, between waits); the previous handler is back afterwards, and in another thread
+    the context changes nothing."""
+    import threading
+
+    from racepaper.campaign import _interrupt_at_safe_points
+    before = signal.getsignal(signal.SIGINT)
+    with _interrupt_at_safe_points() as interrupted:
+        assert signal.getsignal(signal.SIGINT) is not before
+        os.kill(os.getpid(), signal.SIGINT)
+        deadline = time.time() + 2.0
+        while not interrupted.is_set() and time.time() < deadline:
+            time.sleep(0.01)
+        assert interrupted.is_set()
+    assert signal.getsignal(signal.SIGINT) is before
+    seen = []
+
+    def other():
+        with _interrupt_at_safe_points() as ev:
+            seen.append((signal.getsignal(signal.SIGINT) is before, ev.is_set()))
+    t = threading.Thread(target=other)
+    t.start()
+    t.join()
+    assert seen == [(True, False)]
+
+
 def test_workers_get_one_blas_thread_unless_the_user_chose(monkeypatch):
     """Spawned campaign workers inherit OPENBLAS/OMP/MKL_NUM_THREADS = 1 (the workers fill the
     cores); a value the user set is kept, and the parent's environment is restored after."""

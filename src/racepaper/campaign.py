@@ -42,7 +42,8 @@ import json
 import math
 import os
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor
+from concurrent.futures import wait as wait_futures
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
@@ -478,9 +479,15 @@ def run_campaign(cases, data_dir, cache_dir=None, workers: int | None = None,
                     max_workers=min(workers, len(todo)), mp_context=mp.get_context("spawn"),
                     initializer=_die_with_parent, initargs=(os.getpid(),))
             try:
-                futs = [ex.submit(run_case, c, data_dir, cdir, fp[c.track]) for c in todo]
-                for f in as_completed(futs):
-                    done(f.result())
+                pending = {ex.submit(run_case, c, data_dir, cdir, fp[c.track]) for c in todo}
+                with _interrupt_at_safe_points() as interrupted:
+                    while pending:
+                        finished, pending = wait_futures(pending, timeout=0.2,
+                                                         return_when=FIRST_COMPLETED)
+                        for f in finished:
+                            done(f.result())
+                        if interrupted.is_set():
+                            raise KeyboardInterrupt
             except BaseException:
                 _stop_pool(ex)                  # Ctrl-C, a failed case: nothing races on
                 raise
@@ -523,6 +530,28 @@ def _tables(rows):
     table = _deterministic(pd.DataFrame([{k: v for k, v in r.items() if k != "steps"}
                                          for r in rows]))
     return table, steps
+
+
+@contextlib.contextmanager
+def _interrupt_at_safe_points():
+    """While the local pool runs, a Ctrl-C (SIGINT: a terminal's, or a Jupyter kernel's
+    interrupt) only sets the event yielded, and the loop raises ``KeyboardInterrupt`` itself
+    between two waits.  Raised wherever the signal lands, it could land inside
+    ``concurrent.futures``' waiting code between taking a lock and the ``try`` that releases
+    it; the pool's manager thread then waited on that lock for ever, and the process never
+    exited (seen once in CI: the campaign's process outlived SIGINT).  Outside the main
+    thread (where Python delivers signals) nothing changes."""
+    import signal
+    import threading
+    event = threading.Event()
+    if threading.current_thread() is not threading.main_thread():
+        yield event
+        return
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: event.set())
+    try:
+        yield event
+    finally:
+        signal.signal(signal.SIGINT, signal.SIG_DFL if previous is None else previous)
 
 
 def _stop_pool(ex: ProcessPoolExecutor) -> None:
