@@ -189,15 +189,15 @@ campaigns: $(CAMPAIGN_FILES) ## race the Monte Carlo campaigns (PROFILE=full: 10
 # copy: -j2 safe.  $* is "<track>/<campaign>".
 run_track = $(patsubst %/,%,$(dir $(1)))
 run_name = $(notdir $(1))
+# The notebook's parameters of every campaign run on track $(1): where it reads and writes.
+campaign_io = -p track_name $(1) -p profile $(PROFILE) -p data_dir ../$(DATA_DIR) \
+	-p out_dir ../$(CAMPAIGN_DIR)/$(1) -p cache_dir ../$(CACHE_DIR)/$(1) -p scheduler "$(SCHEDULER)"
 $(CAMPAIGN_DIR)/%.csv: notebooks/04_campaign.ipynb $(CAMPAIGN_DEPS) $(RACING_SOURCES) $(DATA_FILES) | $(KERNEL)
 	@mkdir -p $(NB_DIR) $(CAMPAIGN_DIR)/$(call run_track,$*)
 	@echo "campaign  $*: $(PER_CELL_$(call run_name,$*)_$(PROFILE)) per cell -> $@"
 	@$(PAPERMILL) --execution-timeout 7200 \
-		-p campaign $(call run_name,$*) -p track_name $(call run_track,$*) \
-		-p per_cell $(PER_CELL_$(call run_name,$*)_$(PROFILE)) \
-		-p seed $(SEED_$(call run_name,$*)) -p profile $(PROFILE) \
-		-p data_dir ../$(DATA_DIR) -p out_dir ../$(CAMPAIGN_DIR)/$(call run_track,$*) \
-		-p cache_dir ../$(CACHE_DIR)/$(call run_track,$*) -p scheduler "$(SCHEDULER)" \
+		-p campaign $(call run_name,$*) -p per_cell $(PER_CELL_$(call run_name,$*)_$(PROFILE)) \
+		-p seed $(SEED_$(call run_name,$*)) $(call campaign_io,$(call run_track,$*)) \
 		$< $(NB_DIR)/04_campaign_$(subst /,_,$*).ipynb
 
 # The registry's groups (CAMPAIGN_GROUPS, <track>/<group>; GROUP_<group> its campaigns): one
@@ -213,10 +213,7 @@ $(patsubst %,$(CAMPAIGN_DIR)/$(call run_track,$(1))/%.csv,$(GROUP_$(call run_nam
 	@echo "campaigns $(1): $(words $(GROUP_$(call run_name,$(1)))) campaigns in one run -> $(CAMPAIGN_DIR)/$(call run_track,$(1))/"
 	@$(PAPERMILL) --execution-timeout 7200 \
 		-p campaign $(call run_name,$(1)) -y "campaigns: $(call yaml_list,$(GROUP_$(call run_name,$(1))))" \
-		-p track_name $(call run_track,$(1)) -p profile $(PROFILE) \
-		-p data_dir ../$(DATA_DIR) -p out_dir ../$(CAMPAIGN_DIR)/$(call run_track,$(1)) \
-		-p cache_dir ../$(CACHE_DIR)/$(call run_track,$(1)) -p scheduler "$(SCHEDULER)" \
-		$$< $(NB_DIR)/04_campaign_$(subst /,_,$(1)).ipynb
+		$(call campaign_io,$(call run_track,$(1))) $$< $(NB_DIR)/04_campaign_$(subst /,_,$(1)).ipynb
 endef
 $(foreach g,$(CAMPAIGN_GROUPS),$(eval $(call CAMPAIGN_GROUP_RULE,$(g))))
 

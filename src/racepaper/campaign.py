@@ -42,6 +42,7 @@ import json
 import math
 import os
 import time
+from collections import Counter
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor
 from concurrent.futures import wait as wait_futures
 from dataclasses import asdict, dataclass, field, replace
@@ -513,13 +514,12 @@ def run_campaign(cases, data_dir, cache_dir=None, workers: int | None = None,
         by_run.setdefault((r["track"], r["campaign"]), []).append(r)
     table, steps = _tables(ordered)
     parts = {k: (table, steps) if len(by_run) == 1 else _tables(v) for k, v in by_run.items()}
+    raced = Counter((c.track, c.campaign) for c in todo)
     return CampaignResult(table, n_cached, len(todo), time.perf_counter() - t0, engine,
                           sorted(c.index for c in todo), steps,
                           {k: t for k, (t, _) in parts.items()},
                           {k: st for k, (_, st) in parts.items()},
-                          {k: (sum((c.track, c.campaign) == k for c in todo),
-                               len(v) - sum((c.track, c.campaign) == k for c in todo))
-                           for k, v in by_run.items()})
+                          {k: (raced[k], len(v) - raced[k]) for k, v in by_run.items()})
 
 
 def _tables(rows):

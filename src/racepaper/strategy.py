@@ -465,23 +465,18 @@ class RacingStrategy:
         u_prev = self._u_last.copy()
         if not self.use_planner:
             return self._control_without_planner(state, x, guarded, ids, u_prev, predicted)
-        # the planner keeps the ego on its side of the guarded cars out of range too
-        others = opps[~in_range & (close <= self.barrier_radius)] if self.plan_around_others \
-            else opps[:0]
-        # and judges its corridors by the cars ahead beyond the range too
-        beyond = opps[~in_range & (close > self.barrier_radius) & (ds_all > 0.0)] \
-            if self.plan_around_others else opps[:0]
+        # the planner keeps the ego on its side of the guarded cars out of range too, and
+        # judges its corridors by the cars ahead beyond the range too
+        is_other = ~in_range & (close <= self.barrier_radius) & bool(self.plan_around_others)
+        is_beyond = ~in_range & (close > self.barrier_radius) & (ds_all > 0.0) \
+            & bool(self.plan_around_others)
+        others, beyond = opps[is_other], opps[is_beyond]
         # a car the ego can no longer stop behind: every corridor is a candidate (see
         # _must_commit), closed ones too
         emergency = self.commit_slack is not None and self._cannot_stop(x, near)
         rates = state.lateral_rates()
-        ey_rate = None
-        if np.any(rates):
-            near_others = ~in_range & (close <= self.barrier_radius)
-            ey_rate = (rates[in_range],
-                       rates[near_others] if self.plan_around_others else rates[:0],
-                       rates[~in_range & (close > self.barrier_radius) & (ds_all > 0.0)]
-                       if self.plan_around_others else rates[:0])
+        ey_rate = (rates[in_range], rates[is_other], rates[is_beyond]) if np.any(rates) \
+            else None
         pr = self.planner.plan(x, near, ids=ids, u_prev=u_prev, others=others, beyond=beyond,
                                solve_closed=emergency, ey_rate=ey_rate)
         mode = "overtake"
