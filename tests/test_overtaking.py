@@ -656,6 +656,36 @@ def test_corridors_are_judged_by_the_cars_in_the_order_the_ego_meets_them(track,
                           replace(PlannerParams(), corridor_rule="wide"))
 
 
+def test_a_car_in_range_reached_late_may_be_passed_on_either_side(track, planner):
+    """Development seed 8's case 210 on m_shape_icra2022, on l_shape's straight: at 4.95 m/s
+    at e_y = -0.56 the ego passes car A (1.8 m ahead, e_y = -0.08) on its right; car B
+    (7.6 m ahead, e_y = 0.17) is in range too, car C beyond it (9.1 m, e_y = -0.51) is not.
+    The region right of A lies right of B in e_y order, and right of B then past C is
+    closed; but the ego meets B 1.9 s from now, after the planner's 1.2 s horizon, and can
+    pass it on its left (``PlannerParams.corridor_side_horizon``, default): the region stays
+    open.  With every car in range on the region's side (``inf``, variant ``fixed_sides``)
+    it was closed, the ego followed beside A and braked into a track departure."""
+    x = planner.time_optimal.state_at(12.0)
+    x[0], x[3], x[5] = 4.95, 0.0, -0.56
+    opps = np.array([[x[4] + 1.76, -0.08, 1.08], [x[4] + 7.61, 0.17, 1.16]])
+    beyond = np.array([[x[4] + 9.14, -0.51, 1.04]])
+    fixed = TrajectoryPlanner(track, planner.model, planner.time_optimal,
+                              replace(PlannerParams(), corridor_side_horizon=float("inf")))
+    now = {c.key: c.open for c in planner.plan(x, opps, beyond=beyond).candidates}
+    old = {c.key: c.open for c in fixed.plan(x, opps, beyond=beyond).candidates}
+    right_of_a = (0, None)
+    assert now[right_of_a] and not old[right_of_a]
+    # a region's own bounding cars keep their sides: between B and A (left of A, right of B)
+    # and left of both are judged alike by both rules
+    for key in ((1, 0), (None, 1)):
+        assert now[key] == old[key]
+    # met within the side horizon (2 s > 1.9 s), B binds the ego to the region's side again
+    late = TrajectoryPlanner(track, planner.model, planner.time_optimal,
+                             replace(PlannerParams(), corridor_side_horizon=2.0))
+    assert {c.key: c.open for c in late.plan(x, opps, beyond=beyond).candidates}[right_of_a] \
+        == old[right_of_a]
+
+
 def test_separation_grows_with_the_racing_lines_heading(track, planner):
     """Eq. (7)'s lateral separation: d + epsilon = 0.35 m where the time-optimal lap runs
     along the track, the turned footprint where it does not (at 0.8 rad: 0.1 + 0.2 sin 0.8

@@ -348,6 +348,15 @@ class PlannerParams:
     on both of its sides.  The paper's opponents have no lateral rate (their tables are
     unchanged).  0: every car at its current offset.
     Tuning history: ``docs/tuning.md``, PlannerParams.corridor_lateral_rate_horizon."""
+    corridor_side_horizon: float | None = None
+    """[s] In the corridor check (``corridor_rule="sequence"``), an opponent in range that
+    does not bound the region keeps the ego on the region's side of it only if the ego's
+    overlap with it begins within this time; one reached later may be passed on either
+    side, as a car beyond the range (the region's QP sees no car beyond its horizon, and
+    staggered cars can be passed one after the other on different sides).  None: the
+    planner's horizon ``n_steps * dt``; ``inf``: every car in range on the region's side
+    (the rule before, variant ``fixed_sides``).
+    Tuning history: ``docs/tuning.md``, PlannerParams.corridor_side_horizon."""
     corridor_lateral_accel: float = 6.0
     """[m/s^2] Lateral acceleration of a lane change between two cars of the sequence: in a
     free time ``T`` the ego's centre moves across by at most ``a T^2 / 4``; 0.5-0.7 of the

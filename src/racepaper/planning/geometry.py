@@ -35,6 +35,7 @@ __all__ = [
     "Region",
     "RegionReference",
     "in_overtaking_range",
+    "overlap_windows",
     "homotopy_regions",
     "bezier_control_points",
     "bezier_point",
@@ -473,28 +474,39 @@ def corridor_traversable(ey0: float, vx: float, cars, sides, *, sep: float, lon:
                           rate_horizon=rate_horizon)
 
 
-def corridor_segments(vx: float, cars, *, lon: float, horizon: float) -> list:
-    """The time line of :func:`corridor_traversable`, shared by every region of a step:
-    ``[(duration, active), ...]`` from ``t = 0``, ``active`` the tuple of the cars (row
-    indices) whose overlap window covers that stretch."""
+def overlap_windows(vx: float, cars, *, lon: float, horizon: float) -> list:
+    """When the ego, at constant speed ``vx`` along ``s``, overlaps each car longitudinally
+    (``|ds| < lon``) under the constant-speed guess: ``[(t_in, t_out), ...]`` per row of
+    ``cars`` (``ds, e_y, v_x``), ``t_out`` at most ``horizon``; ``(inf, inf)`` for a car
+    behind and apart or ahead and not being caught up."""
     c = np.asarray(cars, dtype=float).reshape(-1, 3)
-    windows = []
-    for i, (ds, v) in enumerate(zip(c[:, 0].tolist(), c[:, 2].tolist())):
+    inf = float("inf")
+    out = []
+    for ds, v in zip(c[:, 0].tolist(), c[:, 2].tolist()):
         v_rel = vx - v
         if abs(ds) < lon:
             t_in = 0.0
         elif ds > 0 and v_rel > 1e-6:
             t_in = (ds - lon) / v_rel
         else:
-            continue              # behind and apart, or ahead and not being caught up
+            out.append((inf, inf))
+            continue
         if v_rel > 1e-6:
             t_out = (ds + lon) / v_rel
         elif v_rel < -1e-6:
             t_out = (ds - lon) / v_rel
         else:
             t_out = horizon
-        if t_in < horizon:
-            windows.append((t_in, min(t_out, horizon), i))
+        out.append((t_in, min(t_out, horizon)))
+    return out
+
+
+def corridor_segments(vx: float, cars, *, lon: float, horizon: float) -> list:
+    """The time line of :func:`corridor_traversable`, shared by every region of a step:
+    ``[(duration, active), ...]`` from ``t = 0``, ``active`` the tuple of the cars (row
+    indices) whose overlap window covers that stretch."""
+    windows = [(t_in, t_out, i) for i, (t_in, t_out) in
+               enumerate(overlap_windows(vx, cars, lon=lon, horizon=horizon)) if t_in < horizon]
     if not windows:
         return []
     times = sorted({0.0, *[w[0] for w in windows], *[w[1] for w in windows]})

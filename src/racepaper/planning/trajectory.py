@@ -64,7 +64,8 @@ from ..controllers.base import footprint_reach
 from ..params import NU, NX, Limits, PlannerParams, VehicleParams
 from ..qp import DenseQP, SparseQP
 from ..sysid import CurvatureLTI
-from .geometry import corridor_segments, in_overtaking_range, region_references, sweep_corridor
+from .geometry import (corridor_segments, in_overtaking_range, overlap_windows,
+                       region_references, sweep_corridor)
 from .banks import _Region, _RegionBank
 from .reference import TimeOptimalTrajectory, planner_model_from_laps
 from .results import Candidate, PlannerResult
@@ -438,6 +439,12 @@ class TrajectoryPlanner:
             base_sides = [1] * n + [1 if a else -1 for a in above_other.tolist()] \
                 + [0] * len(far)
             rank = {int(i): r for r, i in enumerate(order.tolist())}
+            # the cars in range reached late: either side unless they bound the region
+            t_side = p.n_steps * p.dt if p.corridor_side_horizon is None \
+                else float(p.corridor_side_horizon)
+            late = [t_in > t_side for t_in, _ in overlap_windows(
+                float(x[0]), seq[:n], lon=veh.length + p.separation_margin,
+                horizon=p.corridor_lookahead)]
         for ref in refs:   # the corridor the ego's centre may use (eq. (7)'s separation)
             lo_c = -p.ey_limit if ref.below is None else o[ref.below, 1] + sep
             hi_c = p.ey_limit if ref.above is None else o[ref.above, 1] - sep
@@ -448,7 +455,8 @@ class TrajectoryPlanner:
             # the region lies below the opponents sorted before it, above the others; the
             # cars near but out of range keep their side, those beyond the range take any
             j = int(ref.region)
-            sides = [(-1 if rank[i] < j else 1) for i in range(n)] + base_sides[n:]
+            sides = [0 if late[i] and i != ref.above and i != ref.below
+                     else (-1 if rank[i] < j else 1) for i in range(n)] + base_sides[n:]
             ref.open = sweep_corridor(
                 float(x[5]), segments, seq_ey, sides, sep=sep, ey_limit=p.ey_limit,
                 min_width=p.corridor_min_width, lateral_accel=p.corridor_lateral_accel,
