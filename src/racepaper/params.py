@@ -514,8 +514,14 @@ class MPCCBFParams:
     mostly at 4-5 m/s with three opponents; DAQP solves those QPs in 0.2-0.35 ms."""
     qpsol: str = "osqp"
     """QP sub-solver of ``sqpmethod``: ``"osqp"`` or ``"qrqp"``."""
-    max_iter: int = 5
-    """Iteration cap of the SQP (``sqp``, ``sqpmethod``; 100x for ``ipopt``)."""
+    max_iter: int = 20
+    """Iteration cap of the SQP (``sqp``, ``sqpmethod``; 100x for ``ipopt``).  Stopped at
+    its cap, the SQP returns its last QP's inputs, linearized elsewhere: at 5 (the cap
+    before, variant ``sqp_max_iter_5``) 24 % of the solves guarding three cars stopped there
+    (measured on development races), some with bang-bang inputs that the next step's
+    linearization then took up (a track departure on the first arc).  At 20, 0.3 % do,
+    for 13 % more QPs with three cars.
+    Tuning history: ``docs/tuning.md``, MPCCBFParams.max_iter."""
     tol: float = 1e-3
     """Step tolerance of the SQP (``sqp``; the NLP tolerance otherwise)."""
     inactive_tol: float = 1e-6

@@ -523,6 +523,9 @@ class RacingStrategy:
 #: between its two bounding cars (``PlannerParams.corridor_rule="width"``).
 #: ``no_separation_heading``: eq. (7)'s separation without the racing line's heading.
 #: ``frenet_ds``: the barrier's ``ds`` in plain Frenet ``s`` (``MPCCBFParams.metric_ds``).
+#: ``fixed_sides``: the corridor check keeps the ego on the region's side of every car in
+#: range, however late it reaches it (``PlannerParams.corridor_side_horizon = inf``).
+#: ``sqp_max_iter_5``: the MPC-DCBF's SQP stopped after 5 iterations (the cap before).
 VARIANTS = {
     "full": (True, {}, {}, {}),
     "mpc_cbf_only": (False, {}, {}, {}),
@@ -538,6 +541,8 @@ VARIANTS = {
     "width_corridor": (True, {"corridor_rule": "width"}, {}, {}),
     "no_separation_heading": (True, {"separation_heading": False}, {}, {}),
     "frenet_ds": (True, {}, {}, {"metric_ds": False}),
+    "fixed_sides": (True, {"corridor_side_horizon": float("inf")}, {}, {}),
+    "sqp_max_iter_5": (True, {}, {}, {"max_iter": 5}),
     "paper": (True, {"separation_margin": 0.3, "corridor_rule": "width",
                      "separation_heading": False},
               {"engage_at_stopping_distance": False, "plan_around_others": False,
