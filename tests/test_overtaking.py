@@ -878,3 +878,33 @@ def test_race_metrics_flatten_into_the_case_row_in_a_fixed_order():
     assert row["overtake_time_0"] == 1.5 and np.isnan(row["overtake_time_1"])
     assert row["pass_times"][0] == 2.5 and np.isnan(row["pass_times"][1])
     assert row["cbf_failures"] == 2
+
+
+def test_a_pass_is_kept_while_its_corridor_stays_open_and_nearly_feasible(track, data):
+    """``StrategyParams.keep_pass``: the candidate tracked at the last step is tracked again
+    while it is the same corridor around the same cars, open, with at most ``commit_slack``
+    of slack; a closed corridor, more slack, another corridor, no candidate tracked before
+    or the rule off (variant ``no_keep_pass``) do not keep it."""
+    from racepaper.planning.results import Candidate, PlannerResult
+    racer = make_racer(track, data)
+    racer.reset()
+
+    def result(key=(0, None), open_=True, slack=0.05):
+        c = Candidate(region=1, lo=-0.8, hi=-0.6, above=0, below=None, feasible_width=True,
+                      control_points=np.zeros((4, 2)), s_end=0.0, ey_mid=-0.7,
+                      k=np.zeros(0), t=np.zeros(0), s=np.zeros(0), key=key, success=True,
+                      max_slack=slack)
+        c.open = open_
+        return PlannerResult(success=True, status="no feasible region", candidates=[c],
+                             selected=0, region=1)
+
+    assert not racer._keeps_pass(result())              # nothing tracked before
+    racer._pass_key = (0, None)
+    assert racer._keeps_pass(result())
+    assert racer._keeps_pass(result(slack=racer.commit_slack))
+    assert not racer._keeps_pass(result(slack=racer.commit_slack + 0.01))
+    assert not racer._keeps_pass(result(open_=False))
+    assert not racer._keeps_pass(result(key=(None, 0)))
+    off = make_racer(track, data, variant="no_keep_pass")
+    off._pass_key = (0, None)
+    assert not off.keep_pass and not off._keeps_pass(result())

@@ -619,6 +619,14 @@ class StrategyParams:
     braking distance ``v^2 / (2 |a_min|)`` exceeds the gap), the selected candidate is tracked
     instead of following, if its corridor is open and its separation slack is at most this (a
     pass that is nearly feasible).  None: always follow (the paper's)."""
+    keep_pass: bool = True
+    """Keep tracking the candidate tracked at the last step (the same corridor around the
+    same cars) while its corridor stays open and its separation slack at most
+    :attr:`commit_slack`, instead of following whenever it is not exactly feasible.  Without
+    it a pass alongside a slow car flickered step by step between tracking (slack 0) and
+    following (slack 0.05): the ego braked and accelerated beside the car for 20 s
+    (l_shape, Table II, case 54).  False: the rule before (variant ``no_keep_pass``).
+    Tuning history: ``docs/tuning.md``, StrategyParams.keep_pass."""
     follow_margin: float = 0.3
     """[m] Following keeps the car ahead this much farther than the planner's overlap
     distance ``l + separation_margin`` (at that distance the ego counts as alongside already,

@@ -253,6 +253,7 @@ class RacingStrategy:
         self.mode = "lmpc"
         self._u_last = np.zeros(NU)
         self._plan = None            # last selected (x, u), cumulative s
+        self._pass_key = None        # key of the candidate tracked at the last step
         self.n_planner_failures = 0
         self.n_mode_switches = 0
         self.n_follow = 0
@@ -324,6 +325,16 @@ class RacingStrategy:
         if not self._lane_ahead(x, near, ds).any():
             return bool(pr.open)
         return self._cannot_stop(x, near)
+
+    def _keeps_pass(self, pr) -> bool:
+        """Keep tracking the candidate tracked at the last step (:attr:`keep_pass`): the same
+        corridor around the same cars (its key), still open, with at most
+        :attr:`commit_slack` of separation slack."""
+        if not self.keep_pass or self.commit_slack is None or self._pass_key is None \
+                or pr.selected < 0:
+            return False
+        c = pr.chosen
+        return bool(c.key == self._pass_key and c.open and c.max_slack <= self.commit_slack)
 
     def _in_lane(self, x, opps) -> np.ndarray:
         """Opponents in the ego's lane: closer laterally than an open corridor beside them
@@ -455,6 +466,7 @@ class RacingStrategy:
             self.mode = "overtake"
             self.controller.reset_warm_start()
             self._plan = None
+            self._pass_key = None
         self._rejoin_steps = self._rejoin_steps + 1 if rejoining else 0
         ids = np.flatnonzero(in_range)
         near = opps[in_range]
@@ -480,17 +492,20 @@ class RacingStrategy:
         pr = self.planner.plan(x, near, ids=ids, u_prev=u_prev, others=others, beyond=beyond,
                                solve_closed=emergency, ey_rate=ey_rate)
         mode = "overtake"
-        if pr.success and (pr.usable or self._must_commit(x, near, pr)):
+        if pr.success and (pr.usable or self._keeps_pass(pr) or self._must_commit(x, near, pr)):
             self._plan = (pr.x, pr.u)
             xr, ur = pr.x, pr.u
+            self._pass_key = pr.chosen.key if pr.selected >= 0 else None
         elif pr.success:
             # no open, feasible corridor: follow the opponents ahead until one opens
             mode = "follow"
+            self._pass_key = None
             self.n_follow += 1
             xr, ur = self._follow_reference(x, near)
             self._plan = (xr, ur)
         else:
             self.n_planner_failures += 1
+            self._pass_key = None
             xr, ur = self._fallback_reference(x)
         res = self.controller.solve(x, xr, ur, guarded, u_prev=u_prev, predicted=predicted)
         u, kind = self.controller.action(res, float(x[0]))
@@ -526,6 +541,8 @@ class RacingStrategy:
 #: ``fixed_sides``: the corridor check keeps the ego on the region's side of every car in
 #: range, however late it reaches it (``PlannerParams.corridor_side_horizon = inf``).
 #: ``sqp_max_iter_5``: the MPC-DCBF's SQP stopped after 5 iterations (the cap before).
+#: ``no_keep_pass``: a pass that is not exactly feasible is left for following at once
+#: (``StrategyParams.keep_pass``).
 VARIANTS = {
     "full": (True, {}, {}, {}),
     "mpc_cbf_only": (False, {}, {}, {}),
@@ -543,6 +560,7 @@ VARIANTS = {
     "frenet_ds": (True, {}, {}, {"metric_ds": False}),
     "fixed_sides": (True, {"corridor_side_horizon": float("inf")}, {}, {}),
     "sqp_max_iter_5": (True, {}, {}, {"max_iter": 5}),
+    "no_keep_pass": (True, {}, {"keep_pass": False}, {}),
     "paper": (True, {"separation_margin": 0.3, "corridor_rule": "width",
                      "separation_heading": False},
               {"engage_at_stopping_distance": False, "plan_around_others": False,
