@@ -492,20 +492,20 @@ class RacingStrategy:
         pr = self.planner.plan(x, near, ids=ids, u_prev=u_prev, others=others, beyond=beyond,
                                solve_closed=emergency, ey_rate=ey_rate)
         mode = "overtake"
-        if pr.success and (pr.usable or self._keeps_pass(pr) or self._must_commit(x, near, pr)):
+        tracked = pr.success and (pr.usable or self._keeps_pass(pr)
+                                  or self._must_commit(x, near, pr))
+        self._pass_key = pr.chosen.key if tracked and pr.selected >= 0 else None
+        if tracked:
             self._plan = (pr.x, pr.u)
             xr, ur = pr.x, pr.u
-            self._pass_key = pr.chosen.key if pr.selected >= 0 else None
         elif pr.success:
             # no open, feasible corridor: follow the opponents ahead until one opens
             mode = "follow"
-            self._pass_key = None
             self.n_follow += 1
             xr, ur = self._follow_reference(x, near)
             self._plan = (xr, ur)
         else:
             self.n_planner_failures += 1
-            self._pass_key = None
             xr, ur = self._fallback_reference(x)
         res = self.controller.solve(x, xr, ur, guarded, u_prev=u_prev, predicted=predicted)
         u, kind = self.controller.action(res, float(x[0]))
