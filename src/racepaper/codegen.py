@@ -42,7 +42,7 @@ CODEGEN_ENV = "RACEPAPER_CODEGEN"
 #: Folder of the compiled libraries (default: ``build/codegen`` of the repository, else
 #: ``~/.cache/racepaper/codegen``).
 CACHE_ENV = "RACEPAPER_CODEGEN_DIR"
-#: Compiler flags.  The functions keep their 100 sub-steps as a loop (``mapaccum``), so the
+#: Compiler flags.  The functions keep their 100 sub-steps as a loop (``fold``), so the
 #: code is small: -O3 compiles the track linearization in 0.3 s and runs 12 points in
 #: 0.44 ms (the same function unrolled, 79,000 instructions, took 8 s at -Og for 0.69 ms and
 #: 28 s at -O1).  No -ffast-math, no FMA contraction: results stay bit-identical to the VM's.

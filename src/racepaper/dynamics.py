@@ -317,9 +317,13 @@ class VehicleModel:
         :meth:`sim_step_function`, bit for bit, tested).  With a ``width``, ``J`` is carried
         along a second trajectory whose curvature has its jumps ramped
         (:func:`_smooth_curvature_expr`), as :meth:`linearize_on_track` documents.  The
-        sub-steps stay a loop (``mapaccum``, not expanded): compiled, the code is ~1,000
+        sub-steps stay a loop (``fold``, not expanded): compiled, the code is ~1,000
         instructions run 100 times instead of 79,000 in a row, 0.44 ms for 12 points instead
-        of 0.69 and a 0.3 s compilation instead of 8 s (measured, m_shape_icra2022)."""
+        of 0.69 and a 0.3 s compilation instead of 8 s (measured, m_shape_icra2022).
+        ``fold`` keeps only the last sub-step's result where ``mapaccum`` kept all 100 and
+        copied each: 7.5 % fewer instructions per linearization (callgrind, 3,000 points
+        of 10-point linearizations: 653 -> 604 million in the function and libm), the same
+        operations on the same values otherwise (bit for bit, tested)."""
         x = ca.SX.sym("x", NX)
         u = ca.SX.sym("u", NU)
         Jx = ca.SX.sym("Jx", NX, NX)
@@ -341,7 +345,7 @@ class VehicleModel:
         xs = ca.MX.sym("x", NX)
         us = ca.MX.sym("u", NU)
         z0 = ca.vertcat(*([xs] * len(states)), ca.vec(ca.MX.eye(NX)), ca.MX.zeros(NX * NU))
-        zN = one.mapaccum("sens", n_sub)(z0, ca.repmat(us, 1, n_sub))[:, -1]
+        zN = one.fold(n_sub)(z0, ca.repmat(us, 1, n_sub))
         off = NX * len(states)
         A = ca.reshape(zN[off:off + NX * NX], NX, NX)
         B = ca.reshape(zN[off + NX * NX:], NX, NU)
@@ -349,7 +353,7 @@ class VehicleModel:
                            ["x_next", "A", "B"])
 
     def _sim_step_sx(self, track) -> ca.Function:
-        """The function behind :meth:`sim_step_function` (the sub-steps a ``mapaccum`` loop)."""
+        """The function behind :meth:`sim_step_function` (the sub-steps a ``fold`` loop)."""
         key = ("sx", id(track))
         cached = self._sim_steps.get(key)
         if cached is not None and cached[1] is track:
@@ -365,10 +369,10 @@ class VehicleModel:
         xdot = ca.vertcat(frenet_rhs(xg[:NX], u, kappa(xg[4]), self.vehicle),
                           global_rhs(xg[:NX], xg[8]))
         one = ca.Function("euler1", [xg, u], [xg + self.h * xdot])
-        acc = one.mapaccum("euler", int(self.sim.substeps))
+        acc = one.fold(int(self.sim.substeps))
         xs = ca.MX.sym("xg", NXG)
         us = ca.MX.sym("u", NU)
         out = acc(xs, ca.repmat(us, 1, int(self.sim.substeps)))
         # not expanded: the sub-steps stay a loop (compiled: small code, fast to build; the
         # same operations in the same order as the expanded form, bit for bit, tested)
-        return ca.Function("sim_step", [xs, us], [out[:, -1]], ["xg", "u"], ["xg_next"])
+        return ca.Function("sim_step", [xs, us], [out], ["xg", "u"], ["xg_next"])
