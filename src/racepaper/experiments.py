@@ -319,9 +319,11 @@ def race_metrics(res, scenario: Scenario, track, length: float | None = None, ra
     # centre distance to every opponent over the race
     log = res.log
     exy = ego_all[["X", "Y"]].to_numpy()
+    vehicle = log["vehicle"].to_numpy()
+    log_xy = log[["X", "Y"]].to_numpy() if len(opp) else None
     dmin = np.inf
     for i in range(len(opp)):
-        oxy = log.loc[log["vehicle"] == f"opp{i}", ["X", "Y"]].to_numpy()[:len(exy)]
+        oxy = log_xy[vehicle == f"opp{i}"][:len(exy)]
         if len(oxy):
             dmin = min(dmin, float(np.min(np.hypot(*(exy[:len(oxy)] - oxy).T))))
     # per-step solve times of the overtaking steps, with the opponents in range at each
