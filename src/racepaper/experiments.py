@@ -320,7 +320,7 @@ def race_metrics(res, scenario: Scenario, track, length: float | None = None, ra
     log = res.log
     exy = ego_all[["X", "Y"]].to_numpy()
     vehicle = log["vehicle"].to_numpy()
-    log_xy = log[["X", "Y"]].to_numpy() if len(opp) else None
+    log_xy = log[["X", "Y"]].to_numpy()
     dmin = np.inf
     for i in range(len(opp)):
         oxy = log_xy[vehicle == f"opp{i}"][:len(exy)]
