@@ -47,7 +47,7 @@ from .planning.trajectory import PlannerResult, TrajectoryPlanner
 from .results import SolveResult
 from .sim import ControlAction, RaceState
 
-__all__ = ["RacingStrategy", "StepRecord", "make_racer", "VARIANTS"]
+__all__ = ["RacingStrategy", "StepRecord", "make_racer", "VARIANTS", "WITNESSES"]
 
 
 @dataclass(eq=False)
@@ -260,6 +260,9 @@ class RacingStrategy:
         self._rejoin_steps = 0
         self._engaged = None         # opponents engaged by the stopping distance
         self.records = []
+        # the strategy's witnesses (divergences): steps another value of the field would
+        # have changed
+        self._divergences = {"follow_margin=0": 0, "keep_pass=False": 0}
 
     def stats(self) -> dict[str, int]:
         """Every counter of the stack since the last :meth:`reset`, one flat dict: the
@@ -272,6 +275,39 @@ class RacingStrategy:
         out["planner_fallback_steps"] = int(self.n_planner_failures)
         out.update({f"cbf_{k}": v for k, v in self.controller.stats().items()})
         return out
+
+    def divergences(self) -> dict[str, int]:
+        """For each variant of :data:`WITNESSES`, how often since the last :meth:`reset` it
+        would have acted otherwise than this racer: the steps at which its decision would
+        have differed (``sqp_max_iter_5``: the MPC-DCBF solves that took more than its cap).
+
+        Each variant is this racer with one field changed (:data:`VARIANTS`), and each
+        field's effect is judged where it is used, at every step: the width rule and fixed
+        sides on every corridor's open flag, the selection without the switch penalty, the
+        follow speed without the margin, whether a kept pass would also have been committed
+        to, the iterations of every SQP.  A 0 means the variant's race would have been this
+        race, step for step and bit for bit (the same inputs from the same states): a
+        campaign then takes the full strategy's row for the variant's
+        (:func:`racepaper.campaign.run_campaign`, ``reference``) instead of racing it."""
+        planners = [self.planner, *self._cruise_planners.values()]
+        out = {}
+        for variant, (part, change) in WITNESSES.items():
+            if part == "planner":
+                out[variant] = int(sum(pl.divergences[change] for pl in planners))
+            elif part == "strategy":
+                out[variant] = int(self._divergences[change])
+            else:                                   # the MPC-DCBF's SQP iteration cap
+                cap = int(VARIANTS[variant][3]["max_iter"])
+                p = self.controller.params
+                out[variant] = int(sum(n for it, n in self.controller.sqp_iterations.items()
+                                       if it > cap)) \
+                    if p.solver == "sqp" and p.max_iter >= cap else 1   # not judged: differs
+        return out
+
+    def identical_variants(self) -> tuple[str, ...]:
+        """The variants of :data:`WITNESSES` whose race since the last :meth:`reset` would
+        have been this one bit for bit (:meth:`divergences` 0), in :data:`WITNESSES`' order."""
+        return tuple(v for v, n in self.divergences().items() if n == 0)
 
     def _fallback_reference(self, x):
         """Reference when the planner has nothing: the last plan shifted, else straight on."""
@@ -403,13 +439,20 @@ class RacingStrategy:
         v_ff = float(self.planner.time_optimal.vx_at(x[4])) / float(body_speed(x[4]))
         if ahead.any():
             j = int(np.argmin(np.where(ahead, ds, np.inf)))
-            gap = self._metric_gap(x, near[j], ds[j]) - veh.length \
-                - self.planner.params.separation_margin - self.follow_margin
-            # close the gap gently (0.8 1/s), never faster than the ego can still brake to
-            # the opponent's speed within it (a far gap at 5 m/s asks for 4 m/s^2 otherwise)
-            closing = 0.8 * gap if gap <= 0 else min(
-                0.8 * gap, float(np.sqrt(2.0 * abs(self.planner.limits.a_min) * gap)))
-            v = float(np.clip(near[j, 2] + closing, 0.0, v_ff))
+            metric = self._metric_gap(x, near[j], ds[j])
+
+            def speed(margin):
+                gap = metric - veh.length - self.planner.params.separation_margin - margin
+                # close the gap gently (0.8 1/s), never faster than the ego can still brake
+                # to the opponent's speed within it (a far gap at 5 m/s asks for 4 m/s^2
+                # otherwise)
+                closing = 0.8 * gap if gap <= 0 else min(
+                    0.8 * gap, float(np.sqrt(2.0 * abs(self.planner.limits.a_min) * gap)))
+                return float(np.clip(near[j, 2] + closing, 0.0, v_ff))
+
+            v = speed(self.follow_margin)
+            if self.follow_margin != 0.0 and speed(0.0) != v:     # the witness (divergences)
+                self._divergences["follow_margin=0"] += 1
         else:
             v = v_ff
         return self._lane_reference(x, v, x[5])
@@ -492,8 +535,10 @@ class RacingStrategy:
         pr = self.planner.plan(x, near, ids=ids, u_prev=u_prev, others=others, beyond=beyond,
                                solve_closed=emergency, ey_rate=ey_rate)
         mode = "overtake"
-        tracked = pr.success and (pr.usable or self._keeps_pass(pr)
-                                  or self._must_commit(x, near, pr))
+        kept = pr.success and not pr.usable and self._keeps_pass(pr)
+        tracked = pr.success and (pr.usable or kept or self._must_commit(x, near, pr))
+        if kept and not self._must_commit(x, near, pr):    # the witness (divergences)
+            self._divergences["keep_pass=False"] += 1
         self._pass_key = pr.chosen.key if tracked and pr.selected >= 0 else None
         if tracked:
             self._plan = (pr.x, pr.u)
@@ -567,6 +612,20 @@ VARIANTS = {
                "commit_slack": None},
               {"barrier": "circle", "margin": 0.0, "metric_ds": False, "linearize_on": "plan",
                "footprint_bound": False}),
+}
+
+
+#: The ablation variants whose races a race of this racer witnesses
+#: (:meth:`RacingStrategy.divergences`): variant -> (where its one change acts, the change).
+#: Each is :data:`VARIANTS`' full strategy with that one field changed (a test holds the two
+#: together).
+WITNESSES: dict[str, tuple[str, str]] = {
+    "no_switch_penalty": ("planner", "switch_penalty=0"),
+    "no_follow_margin": ("strategy", "follow_margin=0"),
+    "width_corridor": ("planner", "corridor_rule=width"),
+    "fixed_sides": ("planner", "corridor_side_horizon=inf"),
+    "sqp_max_iter_5": ("controller", "max_iter=5"),
+    "no_keep_pass": ("strategy", "keep_pass=False"),
 }
 
 

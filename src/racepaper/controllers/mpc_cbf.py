@@ -39,6 +39,8 @@ applies the previous solution shifted, then braking, and is counted.
 
 from __future__ import annotations
 
+from collections import Counter
+
 import numpy as np
 
 from ..dynamics import LinearModel, VehicleModel
@@ -181,6 +183,9 @@ class MPCCBF:
         self.n_failures = 0
         self.n_solves = 0
         self.n_relaxed = 0
+        # solves by their number of SQP iterations: a cap of m iterations would have changed
+        # none of them if none took more than m (RacingStrategy.divergences)
+        self.sqp_iterations: Counter = Counter()
         self._last = None
 
     def stats(self) -> dict[str, int]:
@@ -297,6 +302,7 @@ class MPCCBF:
         ok = info["success"]
         status, dt, nit, cost = info["status"], info["solve_time"], info["nit"], info["cost"]
         self.n_solves += 1
+        self.sqp_iterations[int(nit)] += 1
         res = SolveResult(success=bool(ok), status=status, solve_time=dt, nit=nit,
                           cost=cost if ok else np.nan, fallback="")
         self._last = None

@@ -71,7 +71,17 @@ from .reference import TimeOptimalTrajectory, planner_model_from_laps
 from .results import Candidate, PlannerResult
 
 __all__ = ["Candidate", "TimeOptimalTrajectory", "TrajectoryPlanner", "PlannerResult",
-           "planner_model_from_laps"]
+           "planner_model_from_laps", "WITNESSED_CHANGES"]
+
+#: The changes of :class:`racepaper.params.PlannerParams` whose effect a plan witnesses: at
+#: every :meth:`TrajectoryPlanner.plan` the planner also judges whether its result would have
+#: been another with that one field changed, and counts the steps where it would in
+#: :attr:`TrajectoryPlanner.divergences` (0 since the last reset: a planner so changed would
+#: have returned every plan of it bit for bit).  ``corridor_rule=width``: some corridor's
+#: open flag differs under the width rule; ``corridor_side_horizon=inf``: under fixed sides;
+#: ``switch_penalty=0``: the selection without the switch penalty picks another candidate.
+WITNESSED_CHANGES: tuple[str, ...] = ("corridor_rule=width", "corridor_side_horizon=inf",
+                                      "switch_penalty=0")
 
 
 class TrajectoryPlanner:
@@ -248,6 +258,7 @@ class TrajectoryPlanner:
         self.n_steps = 0
         self.n_failed_solves = 0
         self.n_no_candidate = 0
+        self.divergences = dict.fromkeys(WITNESSED_CHANGES, 0)
 
     def stats(self) -> dict[str, int]:
         """Region QPs that failed and steps without any candidate since the last
@@ -445,22 +456,36 @@ class TrajectoryPlanner:
             late = [t_in > t_side for t_in, _ in overlap_windows(
                 float(x[0]), seq[:n], lon=veh.length + p.separation_margin,
                 horizon=p.corridor_lookahead)]
+        width_differs = sides_differ = False
         for ref in refs:   # the corridor the ego's centre may use (eq. (7)'s separation)
             lo_c = -p.ey_limit if ref.below is None else o[ref.below, 1] + sep
             hi_c = p.ey_limit if ref.above is None else o[ref.above, 1] - sep
             ref.corridor = (float(lo_c), float(hi_c))
+            by_width = bool(hi_c - lo_c >= p.corridor_min_width)
             if p.corridor_rule == "width":
-                ref.open = bool(hi_c - lo_c >= p.corridor_min_width)
+                ref.open = by_width
                 continue
             # the region lies below the opponents sorted before it, above the others; the
             # cars near but out of range keep their side, those beyond the range take any
             j = int(ref.region)
+            fixed = [-1 if rank[i] < j else 1 for i in range(n)]
             sides = [0 if late[i] and i != ref.above and i != ref.below
-                     else (-1 if rank[i] < j else 1) for i in range(n)] + base_sides[n:]
-            ref.open = sweep_corridor(
-                float(x[5]), segments, seq_ey, sides, sep=sep, ey_limit=p.ey_limit,
-                min_width=p.corridor_min_width, lateral_accel=p.corridor_lateral_accel,
-                ey_rate=seq_rate, rate_horizon=p.corridor_lateral_rate_horizon)
+                     else fixed[i] for i in range(n)] + base_sides[n:]
+
+            def sweep(sides_):
+                return sweep_corridor(
+                    float(x[5]), segments, seq_ey, sides_, sep=sep, ey_limit=p.ey_limit,
+                    min_width=p.corridor_min_width, lateral_accel=p.corridor_lateral_accel,
+                    ey_rate=seq_rate, rate_horizon=p.corridor_lateral_rate_horizon)
+
+            ref.open = sweep(sides)
+            # the witnesses (divergences): would the width rule, or fixed sides, judge this
+            # corridor otherwise?
+            width_differs |= by_width != ref.open
+            if not sides_differ and sides[:n] != fixed:
+                sides_differ = sweep(fixed + base_sides[n:]) != ref.open
+        self.divergences["corridor_rule=width"] += int(width_differs)
+        self.divergences["corridor_side_horizon=inf"] += int(sides_differ)
         ey0 = float(x[5])
         excursion = max(abs(ey0) - p.ey_limit, 0.0)
         if p.single_region and len(refs) > 1:
@@ -509,6 +534,7 @@ class TrajectoryPlanner:
         sols = [(None, dict(skipped_info)) if sol is None else sol for sol in sols]
         n_skipped = sum(sol[1]["status"] == skipped_info["status"] for sol in sols)
         cands = []
+        J_unpenalized = {}                 # candidate -> J_s with switch_penalty = 0
         rho2, r2 = self.barrier
         for ref, (z, info) in zip(refs, sols):
             key = (None if ref.above is None else int(ids[ref.above]),
@@ -526,10 +552,11 @@ class TrajectoryPlanner:
                 ds = s_opp - X[1:, 4:5]
                 dey = o_all[None, :, 1] - X[1:, 5:6]
                 n_inside = int(np.sum(rho2 * ds ** 2 + dey ** 2 - r2 < 0.0))
-                J = (-p.K_s * (X[-1, 4] - s0) + p.K_h * n_inside
-                     + (p.switch_penalty if (self.last_key is not None and key != self.last_key)
-                        else 0.0))
+                J_free = -p.K_s * (X[-1, 4] - s0) + p.K_h * n_inside    # J without the switch
+                J = J_free + (p.switch_penalty if (self.last_key is not None
+                                                   and key != self.last_key) else 0.0)
                 cand.x, cand.u, cand.max_slack = X, U, slack
+                J_unpenalized[len(cands)] = float(J_free + 0.0)
                 cand.feasible, cand.n_inside, cand.J_s = slack <= p.infeasible_tol, n_inside, float(J)
             cands.append(cand)
         ok = [i for i, c_ in enumerate(cands) if c_.success]
@@ -543,11 +570,11 @@ class TrajectoryPlanner:
         self.n_steps += 1
         qp_ms = float(sum(c_.qp_ms for c_ in cands))
         if pool_:
-            best = min(pool_, key=lambda i: cands[i].J_s)
-            # ties (within tie_tol): the corridor nearest the ego's e_y, so the ego does not
-            # cross in front of an opponent for nothing
-            ties = [i for i in pool_ if cands[i].J_s <= cands[best].J_s + p.tie_tol]
-            best = min(ties, key=lambda i: (_corridor_distance(cands[i], ey0), cands[i].J_s))
+            best = _select(pool_, [c_.J_s for c_ in cands], cands, ey0, p.tie_tol)
+            if self.last_key is not None and p.switch_penalty != 0.0 and best != _select(
+                    pool_, [J_unpenalized.get(i, c_.J_s) for i, c_ in enumerate(cands)],
+                    cands, ey0, p.tie_tol):
+                self.divergences["switch_penalty=0"] += 1
             chosen = cands[best]
             self.last_key = chosen.key
             res = PlannerResult(success=True, status="solved" if feas else "no feasible region",
@@ -575,6 +602,15 @@ class TrajectoryPlanner:
         """Eq. (5) for the ego state ``x`` and opponents' rows ``(s, e_y, v_x)``."""
         o = np.asarray(opps, dtype=float).reshape(-1, 3)
         return in_overtaking_range(x[4], x[0], o[:, 0], o[:, 2], self.track, self.params)
+
+
+def _select(pool, J, cands, ey0: float, tie_tol: float) -> int:
+    """The candidate of ``pool`` (indices) of least selection cost ``J[i]``; ties (within
+    ``tie_tol``): the corridor nearest the ego's ``e_y``, so the ego does not cross in front of
+    an opponent for nothing."""
+    best = min(pool, key=lambda i: J[i])
+    ties = [i for i in pool if J[i] <= J[best] + tie_tol]
+    return min(ties, key=lambda i: (_corridor_distance(cands[i], ey0), J[i]))
 
 
 def _corridor_distance(ref: Candidate, ey: float) -> float:
