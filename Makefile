@@ -217,6 +217,12 @@ $(patsubst %,$(CAMPAIGN_DIR)/$(call run_track,$(1))/%.csv,$(GROUP_$(call run_nam
 endef
 $(foreach g,$(CAMPAIGN_GROUPS),$(eval $(call CAMPAIGN_GROUP_RULE,$(g))))
 
+# A campaign with a reference (CAMPAIGN_REFERENCES, <track>/<campaign>,<track>/<reference>:
+# the ablations and Table III) runs after it: a case its reference's race shows it would
+# race the same, bit for bit, takes that row (from the reference's cache) instead of racing.
+$(foreach r,$(CAMPAIGN_REFERENCES),$(eval $(CAMPAIGN_DIR)/$(word 1,$(subst $(comma), ,$(r))).csv: \
+	$(CAMPAIGN_DIR)/$(word 2,$(subst $(comma), ,$(r))).csv))
+
 tables: $(TABLE_STAMP) ## write Tables I-III, solve times, ablation (csv, md, tex) from the campaigns
 
 $(TABLE_STAMP): notebooks/05_tables.ipynb $(STAMP) $(PACKAGE_SOURCES) $(CAMPAIGN_FILES) | $(KERNEL)

@@ -32,3 +32,17 @@ def test_summary_marks_stages_and_counts_grouped_campaigns_as_one_run(tmp_path):
     assert lines[2].endswith("ran") and "300.0 s" in lines[2]
     assert lines[3] == ("campaigns: 3 in 2 runs, 1800 cases: 590 raced, 1210 read from the "
                         "cache (at each campaign's last run)")
+
+
+def test_summary_counts_rows_taken_from_identical_races(tmp_path):
+    camp = tmp_path / "campaigns" / "l_shape"
+    camp.mkdir(parents=True)
+    for name, raced, reused, cached in [("table3", 1200, 0, 0), ("ablation_a", 100, 200, 0),
+                                        ("ablation_b", 0, 0, 300)]:
+        (camp / f"{name}.run.json").write_text(json.dumps(
+            {"campaign": name, "track": "l_shape", "raced": raced, "reused": reused,
+             "cached": cached}))
+    text = summary(0.0, [], tmp_path / "campaigns", [], now=10.0)
+    assert text.splitlines()[1] == (
+        "campaigns: 3 in 3 runs, 1800 cases: 1300 raced, 200 taken from identical "
+        "full-strategy races, 300 read from the cache (at each campaign's last run)")

@@ -342,6 +342,11 @@ def run_case(case: Case, data_dir: str, cache_dir: str | None = None,
            **faults, **{f"bound_{k}": v for k, v in bound.items()},
            "wall_s": time.perf_counter() - t0}
     row["seed"] = case.seed
+    # the variants whose races would have been this one (a full-strategy case only): an
+    # ablation takes this row for theirs (run_campaign's reference)
+    row["identical_variants"] = ";".join(racer.identical_variants()) \
+        if case.variant == "full" else ""
+    row["reused_from"] = ""
     if cache_dir is not None:
         _write_cache(Path(cache_dir), case.key(fingerprint), row)
     return row
@@ -401,6 +406,11 @@ class CampaignResult:
     run_counts: dict = field(default_factory=dict)
     """``(track, campaign) -> (raced, cached)``: that campaign's cases raced in this call and
     read from the cache."""
+    n_reused: int = 0
+    """Cases whose row was taken from the full strategy's identical race
+    (:func:`run_campaign`'s ``reference``; neither raced nor cached)."""
+    reused_counts: dict = field(default_factory=dict)
+    """``(track, campaign) ->`` that campaign's cases taken so."""
 
 
 def _deterministic(df: pd.DataFrame) -> pd.DataFrame:
@@ -408,7 +418,8 @@ def _deterministic(df: pd.DataFrame) -> pd.DataFrame:
 
 
 def run_campaign(cases, data_dir, cache_dir=None, workers: int | None = None,
-                 scheduler: str | None = None, progress: bool = True) -> CampaignResult:
+                 scheduler: str | None = None, progress: bool = True,
+                 reference=None) -> CampaignResult:
     """Run every case (or read it from the cache) and return the per-case table.
 
     Parameters
@@ -427,6 +438,17 @@ def run_campaign(cases, data_dir, cache_dir=None, workers: int | None = None,
     progress : bool
         Show a progress bar (cases done, rate, time left) in the terminal, also when called
         from a notebook run by papermill (:mod:`racepaper.progress`).
+    reference : (list of Case, path), optional
+        Races of the full strategy already run, and the cache folder their run wrote (the
+        ablations take Table III's).  A case of a variant of
+        :data:`racepaper.strategy.WITNESSES` whose scenario is among them is not raced if
+        the full strategy's row there (cached by the same code and data) lists the variant
+        among its ``identical_variants``: the full race witnessed that the variant would
+        have made every decision of it the same
+        (:meth:`racepaper.strategy.RacingStrategy.divergences`), so its row is that row,
+        with the case's own campaign, index and variant and ``reused_from`` naming the
+        race (``<campaign>:<index>``; no per-step times).  A reference not in its cache is
+        no shortcut: the case is raced.
     """
     from .offline import load_offline
     cases = list(cases)
@@ -451,6 +473,10 @@ def run_campaign(cases, data_dir, cache_dir=None, workers: int | None = None,
         else:
             todo.append(c)
     n_cached = len(rows)
+    if reference is not None:
+        todo, reused = _reuse(todo, reference, fp)
+        rows.update(reused)
+    n_reused = len(rows) - n_cached
     scheduler = scheduler if scheduler is not None else os.environ.get(SCHEDULER_ENV) or None
     workers = os.cpu_count() or 1 if workers is None else int(workers)
     if workers < 1:
@@ -460,7 +486,7 @@ def run_campaign(cases, data_dir, cache_dir=None, workers: int | None = None,
         from .progress import bar as progress_bar
         names = sorted({f"{c.track}/{c.campaign}" for c in cases})
         bar = progress_bar(len(cases), names[0] if len(names) == 1 else f"{len(names)} campaigns",
-                           "case", initial=n_cached)
+                           "case", initial=n_cached + n_reused)
     engine = "dask" if scheduler else ("serial" if workers == 1 or len(todo) <= 1 else "local")
     cdir = None if cache is None else str(cache)
 
@@ -515,11 +541,51 @@ def run_campaign(cases, data_dir, cache_dir=None, workers: int | None = None,
     table, steps = _tables(ordered)
     parts = {k: (table, steps) if len(by_run) == 1 else _tables(v) for k, v in by_run.items()}
     raced = Counter((c.track, c.campaign) for c in todo)
+    taken = Counter((r["track"], r["campaign"]) for r in ordered if r.get("reused_from"))
     return CampaignResult(table, n_cached, len(todo), time.perf_counter() - t0, engine,
                           sorted(c.index for c in todo), steps,
                           {k: t for k, (t, _) in parts.items()},
                           {k: st for k, (_, st) in parts.items()},
-                          {k: (raced[k], len(v) - raced[k]) for k, v in by_run.items()})
+                          {k: (raced[k], len(v) - raced[k] - taken[k])
+                           for k, v in by_run.items()},
+                          n_reused, {k: taken[k] for k in by_run})
+
+
+def _scenario_key(c: Case) -> Case:
+    """What makes two cases the same race but for the strategy: all but the campaign, the
+    index and the variant."""
+    return replace(c, campaign="", index=-1, variant="full")
+
+
+def _reuse(todo, reference, fp):
+    """Split ``todo`` into the cases still to race and the rows taken from the full
+    strategy's races of ``reference`` (:func:`run_campaign`)."""
+    from .strategy import WITNESSES
+    try:
+        ref_cases, folder = reference
+        ref_cases = list(ref_cases)
+    except (TypeError, ValueError):
+        raise ValueError("reference: expected (list of Case, cache folder), got "
+                         f"{type(reference).__name__}") from None
+    bad = [c for c in ref_cases if not isinstance(c, Case) or c.variant != "full"]
+    if bad:
+        raise ValueError(f"reference: {len(bad)} of its cases are not full-strategy Cases "
+                         f"(first: {bad[0]!r:.120})")
+    folder = Path(folder)
+    by_scenario = {_scenario_key(c): c for c in ref_cases}
+    left, rows = [], {}
+    for c in todo:
+        ref = by_scenario.get(_scenario_key(c)) if c.variant in WITNESSES else None
+        row = _read_cache(folder, ref.key(fp[c.track])) \
+            if ref is not None and c.track in fp else None
+        if row is None or c.variant not in str(row.get("identical_variants", "")).split(";"):
+            left.append(c)
+            continue
+        row = {**row, "campaign": c.campaign, "case": c.index, "variant": c.variant,
+               "identical_variants": "", "reused_from": f"{ref.campaign}:{ref.index}",
+               "steps": []}
+        rows[(c.track, c.campaign, c.index)] = row
+    return left, rows
 
 
 def _tables(rows):
@@ -618,9 +684,12 @@ def _single_threaded_blas():
 
 
 def deterministic_columns(df: pd.DataFrame) -> list[str]:
-    """The columns of a per-case table that the seed alone decides (all but wall times)."""
+    """The columns of a per-case table that the seed alone decides: all but the wall times
+    and ``reused_from`` (whether a row was raced or taken from an identical race depends on
+    which caches exist, not on the seed; the row is the same either way)."""
     return [c for c in df.columns if not (c.endswith("_ms_mean") or c.endswith("_ms_median")
-                                          or c.endswith("_ms_max") or c == "wall_s")]
+                                          or c.endswith("_ms_max")
+                                          or c in ("wall_s", "reused_from"))]
 
 
 def wilson_interval(k, n, confidence_level: float = 0.95):

@@ -77,6 +77,12 @@ class CampaignSpec:
     own CSV (the same bytes as raced alone).  The ablations form one: fifteen small campaigns,
     each of which alone paid 7-8 s for starting papermill, its kernel and its workers.
     None: a run of its own."""
+    reference: str | None = None
+    """A full-strategy campaign on the same tracks (the ablations: ``table3``) that races
+    this one's scenarios too and runs first: a case whose race there witnessed that this
+    campaign's variant would have raced it the same, bit for bit, takes that row instead of
+    racing (:func:`racepaper.campaign.run_campaign`'s ``reference``).  None: every case
+    raced."""
 
     def cases_per_cell(self, profile: str) -> int:
         """Cases per cell in ``profile``."""
@@ -89,7 +95,8 @@ class CampaignSpec:
 
 def _ablation(variant: str) -> CampaignSpec:
     return CampaignSpec(f"ablation_{variant}", "table3", variant,
-                        (("full", 25), ("smoke", 1)), 2023, (PAPER_TRACK,), group="ablations")
+                        (("full", 25), ("smoke", 1)), 2023, (PAPER_TRACK,), group="ablations",
+                        reference="table3")
 
 
 #: Every campaign, in the order of the tables (Table II, Table III, the ablations, Table IV).
@@ -141,7 +148,9 @@ def make_vars(campaigns=None) -> list[str]:
     """The ``Makefile``'s variables as one-word ``make`` assignments (``NAME:=value``,
     ``NAME+=value``), read there by ``$(foreach v,...,$(eval $(v)))``: ``CAMPAIGN_RUNS`` (every
     ``<track>/<campaign>``), ``CAMPAIGN_GROUPS`` (every ``<track>/<group>``) with
-    ``GROUP_<group>`` (its campaigns), ``SEED_<campaign>``, ``PER_CELL_<campaign>_<profile>``."""
+    ``GROUP_<group>`` (its campaigns), ``CAMPAIGN_REFERENCES`` (every
+    ``<track>/<campaign>,<track>/<reference>``, :attr:`CampaignSpec.reference`),
+    ``SEED_<campaign>``, ``PER_CELL_<campaign>_<profile>``."""
     campaigns = CAMPAIGNS if campaigns is None else campaigns
     groups = campaign_groups(campaigns)
     out = ["PROFILES:=", *(f"PROFILES+={p}" for p in PROFILES),
@@ -158,6 +167,15 @@ def make_vars(campaigns=None) -> list[str]:
         for tr in campaign(names[0], campaigns).tracks:
             out.append(f"CAMPAIGN_GROUPS+={tr}/{g}")
         out += [f"GROUP_{g}:=", *(f"GROUP_{g}+={n}" for n in names)]
+    out.append("CAMPAIGN_REFERENCES:=")
+    for spec in campaigns:
+        if spec.reference is not None:
+            ref = campaign(spec.reference, campaigns)
+            if ref.variant != "full" or not set(spec.tracks) <= set(ref.tracks):
+                raise ValueError(f"campaign {spec.name!r}: its reference {ref.name!r} must be a "
+                                 "full-strategy campaign on its tracks")
+            out += [f"CAMPAIGN_REFERENCES+={tr}/{spec.name},{tr}/{ref.name}"
+                    for tr in spec.tracks]
     for spec in campaigns:
         out.append(f"SEED_{spec.name}:={spec.seed}")
         for profile in PROFILES:

@@ -1,5 +1,5 @@
-"""The closing summary of ``make figures``: each stage's wall time, the campaigns' cases raced
-and read from the cache, and where the outputs were written.
+"""The closing summary of ``make figures``: each stage's wall time, the campaigns' cases raced,
+taken from identical races and read from the cache, and where the outputs were written.
 
 Read from what the stages leave behind, nothing else: papermill's record in every executed
 notebook (``metadata.papermill``: start, end, duration) and the ``<campaign>.run.json`` that
@@ -82,9 +82,12 @@ def summary(since: float, notebooks, campaigns, written, now: float | None = Non
     if runs:
         raced = sum(int(r.get("raced", 0)) for r in runs)
         cached = sum(int(r.get("cached", 0)) for r in runs)
+        reused = sum(int(r.get("reused", 0)) for r in runs)
         n_runs = len({(r.get("track"), r.get("group") or r.get("campaign")) for r in runs})
-        lines.append(f"campaigns: {len(runs)} in {n_runs} runs, {raced + cached} cases: "
-                     f"{raced} raced, {cached} read from the cache (at each campaign's last run)")
+        taken = f"{reused} taken from identical full-strategy races, " if reused else ""
+        lines.append(f"campaigns: {len(runs)} in {n_runs} runs, {raced + cached + reused} "
+                     f"cases: {raced} raced, {taken}{cached} read from the cache (at each "
+                     "campaign's last run)")
     lines.append("written: " + "; ".join(f"{Path(w)}/ {_count(Path(w))}" for w in written))
     return "\n".join(lines) + "\n"
 
