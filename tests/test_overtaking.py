@@ -265,7 +265,7 @@ def _grown_barrier(params, vehicle, X, opp, tk):
     ``X``, normalized so that its boundary is 0 (``(ds / a_s)^2 + (de / a_e)^2 - 1``; on the
     straight, where ``c = 1``)."""
     g_s, g_e = params.prediction_growth
-    rho2, r2 = params.barrier_constants(vehicle)
+    rho2, r2 = params.barrier_constants(vehicle, margin=params.margin_at(X[0, 0]))
     tg = np.minimum(tk, params.prediction_growth_until)
     a_e, a_s = np.sqrt(r2) + g_e * tg, np.sqrt(r2 / rho2) + g_s * tg
     ds = X[:, 4] - (opp[0] + opp[2] * tk)
@@ -275,7 +275,8 @@ def _grown_barrier(params, vehicle, X, opp, tk):
 def test_a_predicted_opponents_barrier_grows_along_the_horizon(track, cbf):
     """An opponent whose future the ego only predicts (a reacting car) is kept outside the
     barrier grown by ``prediction_growth * min(t_k, prediction_growth_until)`` (0.4 and
-    0.2 m/s up to 0.3 s: semi-axes 0.76 m and 0.41 m instead of 0.64 and 0.35 from 0.3 s on):
+    0.2 m/s up to 0.3 s: at 2 m/s, with ``margin_slow``, semi-axes 0.72 m and 0.38 m instead
+    of 0.60 and 0.32 from 0.3 s on):
     on the straight, a slower car 1.3 m ahead and 0.2 m to the side, the prediction stays
     outside the grown barrier (within 2 % of its normalized value), which the paper's car's
     solution enters by more than 10 %.  ``predicted=False`` is the paper's problem, bit for
@@ -575,7 +576,7 @@ def test_a_corridor_must_be_wide_enough_to_be_open(track, planner):
     (default 0.1: closed)."""
     x = planner.time_optimal.state_at(13.0)
     x[0], x[5] = 2.0, 0.0
-    e = planner.vehicle.width + planner.params.separation_margin + 0.025
+    e = planner.vehicle.width + planner.params.separation_margin_at(x[0]) + 0.025
     opps = np.array([[x[4] + 1.5, e, 0.5], [x[4] + 1.5, -e, 0.5]])
     mid = [c for c in planner.plan(x, opps).candidates if c.region == 1][0]
     assert mid.corridor[1] - mid.corridor[0] == pytest.approx(0.05)
@@ -684,6 +685,59 @@ def test_a_car_in_range_reached_late_may_be_passed_on_either_side(track, planner
                              replace(PlannerParams(), corridor_side_horizon=2.0))
     assert {c.key: c.open for c in late.plan(x, opps, beyond=beyond).candidates}[right_of_a] \
         == old[right_of_a]
+
+
+def test_margins_shrink_with_the_egos_speed():
+    """The planner's epsilon and the barrier's clearance: the slow values at or below 2 m/s,
+    the full ones at or above 3 m/s, linear between; None keeps the full value everywhere;
+    a bad schedule is refused."""
+    pp, cp = PlannerParams(), MPCCBFParams()
+    for v, eps, m in ((0.0, 0.10, 0.025), (2.0, 0.10, 0.025), (2.5, 0.125, 0.0375),
+                      (3.0, 0.15, 0.05), (5.5, 0.15, 0.05)):
+        assert pp.separation_margin_at(v) == pytest.approx(eps, abs=1e-12)
+        assert cp.margin_at(v) == pytest.approx(m, abs=1e-12)
+    const_p = replace(pp, separation_margin_slow=None)
+    const_c = replace(cp, margin_slow=None)
+    assert const_p.separation_margin_at(0.5) == pp.separation_margin
+    assert const_c.margin_at(0.5) == cp.margin
+    for bad in (dict(separation_margin_slow=-0.1), dict(slow_margin_speeds=(3.0, 2.0)),
+                dict(separation_margin_slow=float("nan"))):
+        with pytest.raises(ValueError, match="separation_margin_slow"):
+            replace(pp, **bad).separation_margin_at(1.0)
+    with pytest.raises(ValueError, match="margin_slow"):
+        replace(cp, slow_margin_speeds=(2.0, 2.0)).margin_at(1.0)
+
+
+def test_a_corridor_beside_a_slow_car_opens_at_a_slow_pace(track, planner, cbf):
+    """A car at e_y = 0.38, 1.5 m ahead at 0.5 m/s, the ego at e_y = 0.7: left of it the
+    ego's centre has 0.8 - (0.38 + 0.2 + epsilon): 0.07 m at racing speed (closed, below
+    ``corridor_min_width``), 0.12 m with the ego at 1 m/s (open).  With the margins constant
+    (variant ``constant_margins``) it is closed at both speeds.  The MPC-DCBF's barrier takes
+    its clearance from the same speed."""
+    x = planner.time_optimal.state_at(12.0)
+    x[1], x[2], x[3], x[5] = 0.0, 0.0, 0.0, 0.7
+    opp = np.array([[x[4] + 1.5, 0.38, 0.5]])
+    const = TrajectoryPlanner(track, planner.model, planner.time_optimal,
+                              replace(PlannerParams(), separation_margin_slow=None))
+
+    def left(pl, vx):
+        xx = x.copy()
+        xx[0] = vx
+        pl.reset()
+        return [c for c in pl.plan(xx, opp).candidates if c.below == 0][0]
+
+    fast, slow = left(planner, 3.5), left(planner, 1.0)
+    assert fast.corridor[1] - fast.corridor[0] == pytest.approx(0.07, abs=1e-9)
+    assert slow.corridor[1] - slow.corridor[0] == pytest.approx(0.12, abs=1e-9)
+    assert not fast.open and slow.open
+    assert not left(const, 3.5).open and not left(const, 1.0).open
+    p = cbf.params
+    for vx, m in ((1.0, p.margin_slow), (3.5, p.margin)):
+        xx = x.copy()
+        xx[0] = vx
+        cbf.reset()
+        cbf.solve(xx, np.repeat(xx[None], cbf.N + 1, axis=0), None, opp)
+        assert cbf._shape_const == pytest.approx(p.barrier_constants(cbf.vehicle, margin=m))
 
 
 def test_separation_grows_with_the_racing_lines_heading(track, planner):

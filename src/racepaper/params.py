@@ -237,6 +237,20 @@ class LMPCParams:
     """OSQP iteration cap (``qp_solver="osqp"``)."""
 
 
+def _slow_margin(vx: float, fast: float, slow: float | None, speeds, what: str) -> float:
+    """``slow`` at ``vx <= speeds[0]``, ``fast`` at ``vx >= speeds[1]``, linear between;
+    ``fast`` when ``slow`` is None."""
+    if slow is None:
+        return fast
+    v0, v1 = float(speeds[0]), float(speeds[1])
+    if not (np.isfinite(slow) and slow >= 0.0 and np.isfinite(v0) and v0 < v1
+            and np.isfinite(v1)):
+        raise ValueError(f"{what}: expected None or a finite margin >= 0 [m] and speeds "
+                         f"v0 < v1 [m/s], got {slow!r} and {tuple(speeds)!r}")
+    f = min(max((float(vx) - v0) / (v1 - v0), 0.0), 1.0)
+    return slow + (fast - slow) * f
+
+
 @dataclass(frozen=True)
 class PlannerParams:
     """Tuning of the overtaking planner's geometry (the values of the authors' public code)."""
@@ -294,8 +308,24 @@ class PlannerParams:
     separation_margin: float = 0.15
     """epsilon of eq. (7) [m]: lateral separation ``|e_y,i - e_y| >= d + epsilon`` whenever the
     constant-speed guess overlaps opponent i longitudinally, ``|ds| < l + epsilon`` (the
-    authors' value; 0.3 with the paper's circular barrier, variant ``paper_barrier``).
+    authors' value; 0.3 with the paper's circular barrier, variant ``paper_barrier``), with
+    the ego at or above the second of :attr:`slow_margin_speeds`.
     Tuning history: ``docs/tuning.md``, PlannerParams.separation_margin."""
+    separation_margin_slow: float | None = 0.10
+    """epsilon [m] with the ego at or below the first of :attr:`slow_margin_speeds`, linear in
+    its ``v_x`` between the two (:meth:`separation_margin_at`): among slow cars three abreast
+    leave no corridor of ``d + 0.15`` on either side of each car, and the ego, slowed to their
+    speed, waited behind them for 10 s and more.  None: :attr:`separation_margin` at every
+    speed (the rule before, variant ``constant_margins``).
+    Tuning history: ``docs/tuning.md``, PlannerParams.separation_margin_slow."""
+    slow_margin_speeds: tuple[float, float] = (2.0, 3.0)
+    """[m/s] The ego's speeds between which epsilon goes from :attr:`separation_margin_slow`
+    to :attr:`separation_margin` (the approach to a pass at racing speed keeps the margin)."""
+    def separation_margin_at(self, vx: float) -> float:
+        """epsilon [m] at the ego's speed ``vx`` (:attr:`separation_margin_slow`)."""
+        return _slow_margin(vx, self.separation_margin, self.separation_margin_slow,
+                            self.slow_margin_speeds, "PlannerParams.separation_margin_slow")
+
     footprint_limit: bool = False
     """Lower the soft lateral bound ``ey_limit`` at each step so that the footprint, turned by
     the time-optimal lap's heading error there, stays within ``ey_limit + d/2``
@@ -429,7 +459,21 @@ class MPCCBFParams:
     the ego touch an opponent in 1 of 30 safety scenarios."""
     margin: float = 0.05
     """Extra clearance [m] on each half-extent of the barrier's shape (:attr:`barrier`; the
-    paper's circle has none: variant ``paper_barrier``)."""
+    paper's circle has none: variant ``paper_barrier``), with the ego at or above the second
+    of :attr:`slow_margin_speeds`."""
+    margin_slow: float | None = 0.025
+    """The clearance [m] with the ego at or below the first of :attr:`slow_margin_speeds`,
+    linear in its ``v_x`` between the two (:meth:`margin_at`), as the planner's
+    (:attr:`PlannerParams.separation_margin_slow`): the ellipse's lateral semi-axis alongside
+    a car is 0.318 m instead of 0.354.  None: :attr:`margin` at every speed (variant
+    ``constant_margins``)."""
+    slow_margin_speeds: tuple[float, float] = (2.0, 3.0)
+    """[m/s] See :attr:`margin_slow`."""
+
+    def margin_at(self, vx: float) -> float:
+        """The barrier's clearance [m] at the ego's speed ``vx`` (:attr:`margin_slow`)."""
+        return _slow_margin(vx, self.margin, self.margin_slow, self.slow_margin_speeds,
+                            "MPCCBFParams.margin_slow")
     barrier: str = "ellipse"
     """Shape of the barrier's safe set around an opponent, in (ds, de_y), written
     ``h = rho^2 ds^2 + de_y^2 - r^2`` (so h keeps the paper's units and scale):
@@ -443,19 +487,21 @@ class MPCCBFParams:
       at each step of the prediction (taken at the SQP iterate).
     Tuning history: ``docs/tuning.md``, MPCCBFParams.barrier."""
 
-    def barrier_constants(self, vehicle: VehicleParams, epsi=0.0):
+    def barrier_constants(self, vehicle: VehicleParams, epsi=0.0, margin: float | None = None):
         """``(rho^2, r^2)`` of the barrier ``h = rho^2 ds^2 + de_y^2 - r^2`` (:attr:`barrier`)
-        at the ego's heading error ``epsi`` (the opponents drive along the track)."""
+        at the ego's heading error ``epsi`` (the opponents drive along the track), with the
+        clearance ``margin`` (default :attr:`margin`)."""
         l, d = vehicle.length, vehicle.width
+        m = self.margin if margin is None else float(margin)
         if self.barrier == "circle":
-            return 1.0, (l + self.margin) ** 2 + (d + self.margin) ** 2
+            return 1.0, (l + m) ** 2 + (d + m) ** 2
         if self.barrier == "ellipse":
-            dm, lm = d + self.margin, l + self.margin
+            dm, lm = d + m, l + m
             return (dm / lm) ** 2, 2.0 * dm ** 2
         if self.barrier == "footprint":
             c, s = np.cos(epsi), np.abs(np.sin(epsi))
-            d_eff = 0.5 * d * (1.0 + c) + 0.5 * l * s + self.margin   # lateral half-extents
-            l_eff = 0.5 * l * (1.0 + c) + 0.5 * d * s + self.margin   # longitudinal
+            d_eff = 0.5 * d * (1.0 + c) + 0.5 * l * s + m   # lateral half-extents
+            l_eff = 0.5 * l * (1.0 + c) + 0.5 * d * s + m   # longitudinal
             return (d_eff / l_eff) ** 2, 2.0 * d_eff ** 2
         raise ValueError(f"MPCCBFParams.barrier must be 'circle', 'ellipse' or 'footprint', "
                          f"got {self.barrier!r}")

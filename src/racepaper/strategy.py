@@ -377,7 +377,8 @@ class RacingStrategy:
         allows, ``|de_y| < d + separation_margin + corridor_min_width`` (the ego cannot pass
         them without the planner finding such a corridor)."""
         p = self.planner.params
-        lane = self.controller.vehicle.width + p.separation_margin + p.corridor_min_width
+        lane = self.controller.vehicle.width + p.separation_margin_at(float(x[0])) \
+            + p.corridor_min_width
         return np.abs(opps[:, 1] - x[5]) < lane
 
     def _lane_ahead(self, x, opps, ds) -> np.ndarray:
@@ -402,7 +403,8 @@ class RacingStrategy:
         ds = np.asarray(self.track.signed_ds(opps[:, 0], x[4]), dtype=float)
         v_rel = np.maximum(float(x[0]) - opps[:, 2], 0.0)
         need = (v_rel ** 2 / (2.0 * abs(self.planner.limits.a_min)) + v_rel * self.controller.dt
-                + self.controller.vehicle.length + self.planner.params.separation_margin)
+                + self.controller.vehicle.length
+                + self.planner.params.separation_margin_at(float(x[0])))
         was = self._engaged if self._engaged is not None and len(self._engaged) == len(ds) \
             else np.zeros(len(ds), dtype=bool)
         engaged = (ds > 0.0) & ((ds <= need) | (was & (ds <= need + self.stopping_hysteresis)))
@@ -437,12 +439,13 @@ class RacingStrategy:
             return 1.0 - np.asarray(self.track.curvature(s), dtype=float) * x[5]
 
         v_ff = float(self.planner.time_optimal.vx_at(x[4])) / float(body_speed(x[4]))
+        eps = self.planner.params.separation_margin_at(float(x[0]))
         if ahead.any():
             j = int(np.argmin(np.where(ahead, ds, np.inf)))
             metric = self._metric_gap(x, near[j], ds[j])
 
             def speed(margin):
-                gap = metric - veh.length - self.planner.params.separation_margin - margin
+                gap = metric - veh.length - eps - margin
                 # close the gap gently (0.8 1/s), never faster than the ego can still brake
                 # to the opponent's speed within it (a far gap at 5 m/s asks for 4 m/s^2
                 # otherwise)
@@ -587,7 +590,9 @@ class RacingStrategy:
 #: range, however late it reaches it (``PlannerParams.corridor_side_horizon = inf``).
 #: ``sqp_max_iter_5``: the MPC-DCBF's SQP stopped after 5 iterations (the cap before).
 #: ``no_keep_pass``: a pass that is not exactly feasible is left for following at once
-#: (``StrategyParams.keep_pass``).
+#: (``StrategyParams.keep_pass``).  ``constant_margins``: the planner's separation margin and
+#: the barrier's clearance the same at every speed (``PlannerParams.separation_margin_slow``,
+#: ``MPCCBFParams.margin_slow``; ``paper`` and ``paper_barrier`` keep them constant too).
 VARIANTS = {
     "full": (True, {}, {}, {}),
     "mpc_cbf_only": (False, {}, {}, {}),
@@ -595,8 +600,8 @@ VARIANTS = {
     "no_switch_penalty": (True, {"switch_penalty": 0.0}, {}, {}),
     "paper_range": (True, {}, {"engage_at_stopping_distance": False,
                                "plan_around_others": False}, {}),
-    "paper_barrier": (True, {"separation_margin": 0.3}, {}, {"barrier": "circle",
-                                                             "margin": 0.0}),
+    "paper_barrier": (True, {"separation_margin": 0.3, "separation_margin_slow": None}, {},
+                      {"barrier": "circle", "margin": 0.0, "margin_slow": None}),
     "plan_linearization": (True, {}, {}, {"linearize_on": "plan"}),
     "centre_bound": (True, {}, {}, {"footprint_bound": False}),
     "no_follow_margin": (True, {}, {"follow_margin": 0.0}, {}),
@@ -606,12 +611,13 @@ VARIANTS = {
     "fixed_sides": (True, {"corridor_side_horizon": float("inf")}, {}, {}),
     "sqp_max_iter_5": (True, {}, {}, {"max_iter": 5}),
     "no_keep_pass": (True, {}, {"keep_pass": False}, {}),
+    "constant_margins": (True, {"separation_margin_slow": None}, {}, {"margin_slow": None}),
     "paper": (True, {"separation_margin": 0.3, "corridor_rule": "width",
-                     "separation_heading": False},
+                     "separation_heading": False, "separation_margin_slow": None},
               {"engage_at_stopping_distance": False, "plan_around_others": False,
                "commit_slack": None},
               {"barrier": "circle", "margin": 0.0, "metric_ds": False, "linearize_on": "plan",
-               "footprint_bound": False}),
+               "footprint_bound": False, "margin_slow": None}),
 }
 
 

@@ -38,7 +38,7 @@ def plan_rebuilt_ipopt(planner: TrajectoryPlanner, x, opps, ids=None, u_prev=Non
     s0 = float(x[4])
     refs = region_references(s0, float(x[5]), float(x[0]), o, planner.time_optimal.ey_at,
                              planner.track, p, width=veh.width)
-    hz = planner._horizon(x, o)
+    hz = planner._horizon(x, o, p.separation_margin_at(float(x[0])))
     ey_T, overlap, sep, c, cap = (hz[key] for key in ("ey_T", "overlap", "sep_k", "c", "vx_cap"))
     A, B = planner.model.A, planner.model.B
     up = np.zeros(NU) if u_prev is None else np.asarray(u_prev, dtype=float)

@@ -96,8 +96,10 @@ class MPCCBF:
         self.N = int(p.N)
         self.max_opponents = int(p.max_opponents)
         self.dt = self.model.dt
-        rho2, r2 = p.barrier_constants(self.vehicle)   # an unknown barrier shape fails here
-        self._shape_const = None if p.barrier == "footprint" else (float(rho2), float(r2))
+        p.barrier_constants(self.vehicle)              # an unknown barrier shape fails here
+        p.margin_at(0.0)                               # a bad margin_slow fails here
+        self._margin_now = None
+        self._set_margin(p.margin)
         if p.solver != "sqp":
             backend = NLPBackend
         else:
@@ -112,6 +114,16 @@ class MPCCBF:
         self.fallback = Fallback(self.limits, self.dt)
         self.reset()
 
+    def _set_margin(self, margin: float) -> None:
+        """The barrier's clearance from now on (:meth:`MPCCBFParams.margin_at` at the ego's
+        speed, set at each :meth:`solve`) and its constant shape (None: heading-dependent)."""
+        if margin == self._margin_now:
+            return
+        self._margin_now = margin
+        rho2, r2 = self.params.barrier_constants(self.vehicle, margin=margin)
+        self._shape_const = None if self.params.barrier == "footprint" \
+            else (float(rho2), float(r2))
+
     def _shape(self, epsi, grow=None):
         """``(rho^2, r^2)`` of the barrier at the ego's heading errors ``epsi`` (N+1,)
         (:meth:`racepaper.params.MPCCBFParams.barrier_constants`): floats for a shape without
@@ -122,7 +134,7 @@ class MPCCBF:
         if self._shape_const is not None:
             rho2, r2 = self._shape_const
         else:
-            rho2, r2 = self.params.barrier_constants(self.vehicle, epsi)
+            rho2, r2 = self.params.barrier_constants(self.vehicle, epsi, self._margin_now)
             rho2 = np.broadcast_to(rho2, np.shape(epsi))
             r2 = np.broadcast_to(r2, np.shape(epsi))
             if grow is None:
@@ -238,6 +250,7 @@ class MPCCBF:
         x = np.asarray(x, dtype=float)
         up = np.zeros(NU) if u_prev is None else np.asarray(u_prev, dtype=float).reshape(NU)
         s0 = float(x[4])
+        self._set_margin(p.margin_at(float(x[0])))    # the barrier's clearance at this speed
         xr = np.asarray(x_ref, dtype=float)[:N + 1].copy()
         if xr.shape[0] < N + 1:
             xr = np.vstack([xr, np.repeat(xr[-1:], N + 1 - xr.shape[0], axis=0)])

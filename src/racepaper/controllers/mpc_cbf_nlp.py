@@ -24,9 +24,10 @@ class NLPBackend(Backend):
     def build(self, M: int) -> "NLPProblem":
         """The CasADi ``nlpsol`` (``sqpmethod`` or ``ipopt``) for ``M`` opponents."""
         p, N = self.params, self.N
-        veh = self.vehicle
-        rho2, r2 = p.barrier_constants(veh)
-        # parameters
+        # parameters; the barrier's (rho^2, r^2) too (its clearance follows the ego's speed,
+        # MPCCBFParams.margin_at)
+        shape = ca.SX.sym("shape", 2)
+        rho2, r2 = shape[0], shape[1]
         x0 = ca.SX.sym("x0", NX)
         Ap = ca.SX.sym("A", NX * NX, N)
         Bp = ca.SX.sym("B", NX * NU, N)
@@ -79,7 +80,7 @@ class NLPBackend(Backend):
             xk = X[k]
         wv = ca.vertcat(*w)
         P = ca.vertcat(x0, ca.vec(Ap), ca.vec(Bp), ca.vec(Cp), ca.vec(xref), ca.vec(ods),
-                       ca.vec(oey), ca.vec(oc), act, uprev)
+                       ca.vec(oey), ca.vec(oc), act, uprev, shape)
         nlp = {"x": wv, "p": P, "f": J, "g": ca.vertcat(*g)}
         opts = {"print_time": False}
         if p.solver == "sqpmethod":
@@ -130,7 +131,9 @@ class NLPBackend(Backend):
                             lin.B.transpose(0, 2, 1).reshape(N, -1).T.ravel(order="F"),
                             lin.C.T.ravel(order="F"), ref.T.ravel(order="F"),
                             ods.ravel(order="F"), oey.ravel(order="F"),
-                            oc.ravel(order="F"), actv, up])
+                            oc.ravel(order="F"), actv, up,
+                            self.params.barrier_constants(self.vehicle,
+                                                          margin=self.ctrl._margin_now)])
         args = dict(x0=self._warm(b, ref, ur), p=P, lbx=b.lbw, ubx=b.ubw, lbg=b.lbg, ubg=b.ubg)
         if b.lam_g is not None:
             args["lam_g0"] = b.lam_g

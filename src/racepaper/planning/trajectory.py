@@ -126,6 +126,7 @@ class TrajectoryPlanner:
         if p.corridor_rule not in ("sequence", "width"):
             raise ValueError(f"PlannerParams.corridor_rule must be 'sequence' or 'width', "
                              f"got {p.corridor_rule!r}")
+        p.separation_margin_at(0.0)         # a bad separation_margin_slow fails here
         if p.parallel not in ("sequential", "threads"):
             raise ValueError(f"PlannerParams.parallel must be 'sequential' or 'threads', "
                              f"got {p.parallel!r}")
@@ -284,17 +285,19 @@ class TrajectoryPlanner:
         o[:, 0] = x[4] + self.track.signed_ds(o[:, 0], x[4])
         return o, ids
 
-    def _separation(self, s_guess) -> np.ndarray:
+    def _separation(self, s_guess, eps: float | None = None) -> np.ndarray:
         """Lateral separation of eq. (7) at each step [m]: ``d + epsilon``, or with
         :attr:`PlannerParams.separation_heading` the ego's footprint turned by the
         time-optimal lap's heading error there, ``d/2 + l/2 |sin e_psi| + d/2 cos e_psi +
-        epsilon`` (the opponents drive along the track)."""
+        epsilon`` (the opponents drive along the track); ``eps`` is epsilon (default
+        :attr:`PlannerParams.separation_margin`)."""
         p, veh = self.params, self.vehicle
+        eps = p.separation_margin if eps is None else eps
         if not p.separation_heading:
-            return np.full(len(s_guess), veh.width + p.separation_margin)
+            return np.full(len(s_guess), veh.width + eps)
         epsi = self.time_optimal.epsi_at(s_guess)
         return (0.5 * veh.width + 0.5 * veh.length * np.abs(np.sin(epsi))
-                + 0.5 * veh.width * np.cos(epsi) + p.separation_margin)
+                + 0.5 * veh.width * np.cos(epsi) + eps)
 
     def _lateral_limit(self, s_guess) -> np.ndarray:
         """The soft lateral bound on the ego's centre at each step [m]: ``ey_limit``, or with
@@ -307,10 +310,11 @@ class TrajectoryPlanner:
         epsi = self.time_optimal.epsi_at(s_guess)
         return p.ey_limit + 0.5 * veh.width - footprint_reach(veh, epsi)
 
-    def _horizon(self, x, o) -> dict:
+    def _horizon(self, x, o, eps: float) -> dict:
         """What one step's problems share: the constant-speed guess ``s_ck``, the time-optimal
         ``e_y`` there, the opponents' predictions and the guess's longitudinal overlaps with
-        them, the curvature feed-forward of the model and the speed cap along the horizon."""
+        them, the curvature feed-forward of the model and the speed cap along the horizon;
+        ``eps`` is epsilon at the ego's speed (:meth:`PlannerParams.separation_margin_at`)."""
         p, N, veh = self.params, self.N, self.vehicle
         k = np.arange(1, N + 1)
         s_guess = float(x[4]) + float(x[0]) * k * self.dt          # s_ck, cumulative
@@ -320,9 +324,9 @@ class TrajectoryPlanner:
         reach = float(x[0]) + self.limits.a_min * k * self.dt + 1e-3   # slowest reachable
         return {"k": k, "s_guess": s_guess, "ey_T": self.time_optimal.ey_at(s_guess),
                 "s_opp": s_opp,
-                "overlap": np.abs(s_guess[:, None] - s_opp) < veh.length + p.separation_margin,
-                "sep": veh.width + p.separation_margin,
-                "sep_k": self._separation(s_guess),
+                "overlap": np.abs(s_guess[:, None] - s_opp) < veh.length + eps,
+                "sep": veh.width + eps,
+                "sep_k": self._separation(s_guess, eps),
                 "ey_lim": self._lateral_limit(s_guess),
                 "c": self.model.C[None, :] + kap[:, None] * self.model.E[None, :],   # (N, 6)
                 # never below the slowest speed the car can reach: a measured speed above
@@ -395,7 +399,8 @@ class TrajectoryPlanner:
         o_all = np.vstack([o, oth])
         # the side of each other car the ego is on now (True: above it)
         above_other = x[5] >= oth[:, 1]
-        hz = self._horizon(x, o_all)
+        eps = p.separation_margin_at(float(x[0]))     # epsilon at the ego's speed
+        hz = self._horizon(x, o_all, eps)
         ey_T, s_opp, overlap, sep, sep_k, c = (hz[key] for key in ("ey_T", "s_opp", "overlap",
                                                                    "sep", "sep_k", "c"))
         # separation rows exist only for the opponents the ego overlaps at some step of the
@@ -434,7 +439,7 @@ class TrajectoryPlanner:
         seq = np.vstack([o_all, far])
         seq[:, 0] -= float(x[4])                           # ds ahead of the ego
         if p.corridor_rule == "sequence":
-            segments = corridor_segments(float(x[0]), seq, lon=veh.length + p.separation_margin,
+            segments = corridor_segments(float(x[0]), seq, lon=veh.length + eps,
                                          horizon=p.corridor_lookahead)
             seq_ey = seq[:, 1].tolist()
             seq_rate = None
@@ -454,7 +459,7 @@ class TrajectoryPlanner:
             t_side = p.n_steps * p.dt if p.corridor_side_horizon is None \
                 else float(p.corridor_side_horizon)
             late = [t_in > t_side for t_in, _ in overlap_windows(
-                float(x[0]), seq[:n], lon=veh.length + p.separation_margin,
+                float(x[0]), seq[:n], lon=veh.length + eps,
                 horizon=p.corridor_lookahead)]
         width_differs = sides_differ = False
         for ref in refs:   # the corridor the ego's centre may use (eq. (7)'s separation)
