@@ -79,7 +79,7 @@ def sample_scenario(rng: np.random.Generator, n_opponents: int, track, horizon: 
       at the start or at any ``dt`` step up to ``horizon``, driving as drawn (constant speed
       and offset).  The horizon is the time in which the ego races them, 1.5 x the track's
       minimum lap time for
-      the campaigns (:func:`racepaper.campaign.table3_cases`); later the opponents may drive
+      the campaigns (:func:`racepaper.cases.table3_cases`); later the opponents may drive
       into each other (they do not react);
     * an opponent starts, after wrapping around the lap, less than ``clear_ahead`` ahead of the
       ego's start or less than ``clear_behind`` behind it: Table II's 10-30 m on the 19.23 m

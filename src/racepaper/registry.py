@@ -1,7 +1,7 @@
 """What the pipeline makes, declared once: tracks, profiles and campaigns.
 
 The ``Makefile`` (through :func:`make_vars`, printed by ``python3 src/racepaper/registry.py
-make``), :func:`racepaper.campaign.campaign_cases`, :mod:`racepaper.tables` and the notebooks
+make``), :func:`racepaper.cases.campaign_cases`, :mod:`racepaper.tables` and the notebooks
 read this module; nothing else lists them.  Adding a campaign is one :class:`CampaignSpec` in
 :data:`CAMPAIGNS`; adding a track is one layout in :mod:`racepaper.track_layouts` (its name,
 its segments), which every stage then picks up (its LMPC data, and the tables if it is listed in
@@ -9,7 +9,7 @@ its segments), which every stage then picks up (its LMPC data, and the tables if
 
 Only the standard library is used (the ``Makefile`` reads it before ``.venv`` exists), and the
 module is not racing code: a case carries its own seed, index, variant and track into its
-cache key (:meth:`racepaper.campaign.Case.key`), so editing a count here keeps every cached
+cache key (:meth:`racepaper.cases.Case.key`), so editing a count here keeps every cached
 case (:data:`racepaper.sources.NOT_RACING`).
 """
 
@@ -70,7 +70,7 @@ class CampaignSpec:
     tracks: tuple[str, ...]
     """Tracks it runs on."""
     bins: tuple[tuple[float, float], ...] | None = None
-    """Its speed bins [m/s] (None: the paper's four, :data:`racepaper.campaign.SPEED_BINS`)."""
+    """Its speed bins [m/s] (None: the paper's four, :data:`racepaper.cases.SPEED_BINS`)."""
     group: str | None = None
     """Campaigns of one group race together on each of their tracks: one papermill run of
     ``04_campaign.ipynb`` and one pool of workers for all of them, each still written to its
