@@ -561,7 +561,7 @@ class TrajectoryPlanner:
                 J = J_free + (p.switch_penalty if (self.last_key is not None
                                                    and key != self.last_key) else 0.0)
                 cand.x, cand.u, cand.max_slack = X, U, slack
-                J_unpenalized[len(cands)] = float(J_free + 0.0)
+                J_unpenalized[len(cands)] = float(J_free)
                 cand.feasible, cand.n_inside, cand.J_s = slack <= p.infeasible_tol, n_inside, float(J)
             cands.append(cand)
         ok = [i for i, c_ in enumerate(cands) if c_.success]
