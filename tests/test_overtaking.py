@@ -159,12 +159,22 @@ def test_closed_corridors_are_skipped_without_changing_the_selection(track, plan
     assert c.n_skipped == 4 and c.selected == -1 and c.solve_time == 0.0
 
 
+@pytest.fixture(scope="module")
+def planner_all_edge(track, planner):
+    """``planner_all`` with the paper's top and bottom references at +-0.8 m
+    (``edge_clearance=None``), mirror images about the car's lane."""
+    return TrajectoryPlanner(track, planner.model, planner.time_optimal,
+                             replace(PlannerParams(), skip_closed=False, edge_clearance=None))
+
+
 @pytest.mark.parametrize("s0, ey0, region", [(3.0, 0.6, 0), (3.0, -0.7, 1), (12.0, 0.6, 0),
                                               (12.0, -0.65, 1)])
-def test_tied_candidates_keep_the_ego_on_its_side(planner_all, s0, ey0, region):
+def test_tied_candidates_keep_the_ego_on_its_side(planner_all_edge, s0, ey0, region):
     """Before any overlap both sides promise the same progress: the tie goes to the corridor
     the ego is in, not to whichever side round-off favours (in these four cases round-off
-    favours the other side: J_s differs by ~1e-13)."""
+    favours the other side: J_s differs by ~1e-13).  With the paper's references at the
+    edge (with ``edge_clearance`` the two sides differ by design)."""
+    planner_all = planner_all_edge
     x = planner_all.time_optimal.state_at(s0)
     x[5], x[3] = ey0, 0.0
     opps = np.array([[s0 + 3.5, 0.0 if s0 == 3.0 else 0.1, 0.1]])
@@ -655,6 +665,10 @@ def test_corridors_are_judged_by_the_cars_in_the_order_the_ego_meets_them(track,
     with pytest.raises(ValueError, match="corridor_rule"):
         TrajectoryPlanner(track, planner.model, planner.time_optimal,
                           replace(PlannerParams(), corridor_rule="wide"))
+    for bad in (-0.1, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="edge_clearance must be None or a finite"):
+            TrajectoryPlanner(track, planner.model, planner.time_optimal,
+                              replace(PlannerParams(), edge_clearance=bad))
 
 
 def test_a_car_in_range_reached_late_may_be_passed_on_either_side(track, planner):

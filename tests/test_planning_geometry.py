@@ -1,5 +1,6 @@
 """Geometry of the overtaking planner: range (eq. (5)), homotopy regions, Bezier references."""
 
+from dataclasses import replace
 from types import SimpleNamespace
 
 import numpy as np
@@ -145,6 +146,45 @@ def test_region_references_control_points_and_samples(track):
         assert r.lo <= c[1, 1] <= r.hi
 
 
+def test_outer_references_near_the_racing_line_cleared_of_the_bounding_car(track):
+    """``PlannerParams.edge_clearance`` (0.5 m): the top and bottom regions' inner control
+    points take the time-optimal e_y halfway along the curve, moved to 0.5 m beside the
+    bounding car when nearer, never beyond +-boundary_fraction * half_width (0.8 m); None
+    (variant ``boundary_reference``) keeps the paper's +-0.8 m."""
+    s_ego, ey_ego, vx_ego = 10.0, 0.0, 2.5
+    s_end = s_ego + P.bezier_dv_gain * 1.0 + P.bezier_base
+    s_half = 0.5 * (s_ego + s_end)
+    seen = []
+
+    def line(ey_half, ey_end=0.3):
+        def f(s):
+            seen.append(float(s))
+            return ey_half if abs(s - s_half) < 1e-9 else ey_end
+        return f
+
+    opp = np.array([[11.0, 0.0, 1.5]])
+    mids = lambda refs: [r.ey_mid for r in refs]   # noqa: E731
+    # the racing line halfway at 0.1: the top reference 0.5 left of the car, the bottom 0.5 right
+    got = region_references(s_ego, ey_ego, vx_ego, opp, line(0.1), track, P, width=W_CAR)
+    np.testing.assert_allclose(mids(got), [0.5, -0.5], atol=1e-12)
+    assert any(abs(s - s_half) < 1e-9 for s in seen)
+    # the racing line 0.65 left: the top reference follows it, the bottom stays 0.5 right
+    got = region_references(s_ego, ey_ego, vx_ego, opp, line(0.65), track, P, width=W_CAR)
+    np.testing.assert_allclose(mids(got), [0.65, -0.5], atol=1e-12)
+    # a car at 0.45 leaves 0.35 on its left: the top reference is capped at 0.8
+    got = region_references(s_ego, ey_ego, vx_ego, opp + [0, 0.45, 0], line(0.1), track, P,
+                            width=W_CAR)
+    np.testing.assert_allclose(mids(got), [0.8, -0.05], atol=1e-12)
+    # the middle region of two cars is unchanged: the midpoint of their e_y
+    two = np.array([[11.0, 0.5, 1.0], [11.5, -0.3, 1.5]])
+    got = region_references(s_ego, ey_ego, vx_ego, two, line(0.1), track, P, width=W_CAR)
+    assert got[1].ey_mid == pytest.approx(0.1, abs=1e-12)
+    # the paper's references at the edge
+    paper = replace(P, edge_clearance=None)
+    got = region_references(s_ego, ey_ego, vx_ego, opp, line(0.1), track, paper, width=W_CAR)
+    np.testing.assert_allclose(mids(got), [0.8, -0.8], atol=1e-12)
+
+
 def test_region_references_end_point_wraps(track):
     L = track.lap_length
     seen = []
@@ -161,10 +201,13 @@ def test_region_references_end_point_wraps(track):
 
 # ------------------------------------------------------------------ corner case (paper Fig. 6)
 def test_corner_case_control_points_clear_but_curve_conflicts(track):
+    """The paper's Fig. 6, with its top reference at the edge (``edge_clearance=None``)."""
     s_ego, ey_ego, vx_ego = 5.0, -0.7, 3.0
     opp = np.array([[5.6, 0.1, 1.0]])  # just ahead, slower, to the ego's left
     assert in_overtaking_range(s_ego, vx_ego, opp[:, 0], opp[:, 2], track, P).all()
-    refs = region_references(s_ego, ey_ego, vx_ego, opp, lambda s: 0.5, track, P, width=W_CAR)
+    paper = replace(P, edge_clearance=None)
+    refs = region_references(s_ego, ey_ego, vx_ego, opp, lambda s: 0.5, track, paper,
+                             width=W_CAR)
     top = refs[0]
     assert top.region == 0 and top.below == 0
     clearance = W_CAR + P.safety_margin

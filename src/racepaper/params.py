@@ -270,6 +270,14 @@ class PlannerParams:
     boundary_fraction: float = 0.8
     """The top and bottom regions put the inner control points at ``+-boundary_fraction *
     half_width`` (clipped to ``ey_limit``)."""
+    edge_clearance: float | None = 0.5
+    """The top and bottom regions' inner control points [m]: at the time-optimal ``e_y``
+    halfway along the curve, moved only as far as needed to lie ``edge_clearance`` beside the
+    car that bounds the region (never beyond ``+-boundary_fraction * half_width``), so a pass
+    with room to spare stays near the racing line instead of bulging to the edge.  0.5 is the
+    planner's separation ``d + epsilon`` (0.35) plus 0.15.  None: the paper's references at
+    ``+-boundary_fraction * half_width`` (variant ``boundary_reference``).
+    Tuning history: ``docs/tuning.md``, PlannerParams.edge_clearance."""
     ey_limit: float = 0.8
     """Lateral bound [m] of the planner on the ego's centre, ``|e_y| <= ey_limit``.  The
     authors use 0.9, which leaves the footprint 0 to 0.06 m from the edge at the heading

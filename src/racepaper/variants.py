@@ -37,6 +37,8 @@ __all__ = ["VARIANTS", "WITNESSES", "make_racer"]
 #: (``StrategyParams.keep_pass``).  ``constant_margins``: the planner's separation margin and
 #: the barrier's clearance the same at every speed (``PlannerParams.separation_margin_slow``,
 #: ``MPCCBFParams.margin_slow``; ``paper`` and ``paper_barrier`` keep them constant too).
+#: ``boundary_reference``: the top and bottom regions' Bezier references bulge to
+#: ``+-boundary_fraction * half_width`` as the paper's (``PlannerParams.edge_clearance``).
 VARIANTS = {
     "full": (True, {}, {}, {}),
     "mpc_cbf_only": (False, {}, {}, {}),
@@ -56,8 +58,10 @@ VARIANTS = {
     "sqp_max_iter_5": (True, {}, {}, {"max_iter": 5}),
     "no_keep_pass": (True, {}, {"keep_pass": False}, {}),
     "constant_margins": (True, {"separation_margin_slow": None}, {}, {"margin_slow": None}),
+    "boundary_reference": (True, {"edge_clearance": None}, {}, {}),
     "paper": (True, {"separation_margin": 0.3, "corridor_rule": "width",
-                     "separation_heading": False, "separation_margin_slow": None},
+                     "separation_heading": False, "separation_margin_slow": None,
+                     "edge_clearance": None},
               {"engage_at_stopping_distance": False, "plan_around_others": False,
                "commit_slack": None},
               {"barrier": "circle", "margin": 0.0, "metric_ds": False, "linearize_on": "plan",

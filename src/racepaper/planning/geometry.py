@@ -319,7 +319,10 @@ def region_references(s_ego: float, ey_ego: float, vx_ego: float, opps, time_opt
     control points: ``+boundary_fraction * half_width`` for the top region,
     ``-boundary_fraction * half_width`` for the bottom one (clipped to ``ey_limit``), the
     midpoint of the two bounding opponents' ``e_y`` in between; with no opponent the single
-    region's inner points take ``ey_end``.
+    region's inner points take ``ey_end``.  With ``edge_clearance`` (the default) the top and
+    bottom regions' inner points are the time-optimal ``e_y`` at ``(s_ego + s_end) / 2``,
+    pushed to ``edge_clearance`` beside the bounding opponent when nearer than that, and
+    never beyond ``+-boundary_fraction * half_width``.
     """
     p = params or PlannerParams()
     width = VehicleParams().width if width is None else float(width)
@@ -334,13 +337,17 @@ def region_references(s_ego: float, ey_ego: float, vx_ego: float, opps, time_opt
     t = k * p.dt
     s_k = s_ego + float(vx_ego) * t
     out = []
+    if p.edge_clearance is not None and n:   # the racing line halfway, cleared of the bounding car
+        ey_half = float(time_optimal_ey_at(track.wrap(0.5 * (s_ego + s_end))))
     for reg in homotopy_regions(o[:, 1], track.half_width, p.ey_limit, width):
         if reg.above is None and reg.below is None:
             ey_mid = ey_end
         elif reg.above is None:
-            ey_mid = ey_bnd
+            ey_mid = ey_bnd if p.edge_clearance is None else \
+                min(max(ey_half, o[reg.below, 1] + p.edge_clearance), ey_bnd)
         elif reg.below is None:
-            ey_mid = -ey_bnd
+            ey_mid = -ey_bnd if p.edge_clearance is None else \
+                max(min(ey_half, o[reg.above, 1] - p.edge_clearance), -ey_bnd)
         else:
             ey_mid = 0.5 * (o[reg.above, 1] + o[reg.below, 1])
         ctrl = bezier_control_points(s_ego, float(ey_ego), s_end, ey_end, float(ey_mid))

@@ -127,6 +127,10 @@ class TrajectoryPlanner:
             raise ValueError(f"PlannerParams.corridor_rule must be 'sequence' or 'width', "
                              f"got {p.corridor_rule!r}")
         p.separation_margin_at(0.0)         # a bad separation_margin_slow fails here
+        if p.edge_clearance is not None and not (np.isfinite(p.edge_clearance)
+                                                 and p.edge_clearance >= 0.0):
+            raise ValueError(f"PlannerParams.edge_clearance must be None or a finite "
+                             f"clearance >= 0 [m], got {p.edge_clearance!r}")
         if p.parallel not in ("sequential", "threads"):
             raise ValueError(f"PlannerParams.parallel must be 'sequential' or 'threads', "
                              f"got {p.parallel!r}")
