@@ -270,6 +270,32 @@ def test_mpc_cbf_agrees_with_ipopt_and_keeps_the_barrier(track, cbf, s0, oey, ov
     assert cbf_rows.min() >= -5e-3
 
 
+def test_the_steering_rate_weight_damps_a_lateral_move(track, cbf):
+    """``MPCCBFParams.R_rate``: at 4 m/s on the straight, asked to move 0.4 m across from
+    straight-ahead steering, the default weight 20 on the steering rate opens with 0.26 rad
+    against 0.43 rad at the weight before (5, variant ``steering_rate_5``), the steering's total
+    variation over the horizon 1.13 rad against 1.79, and still makes the move (``e_y`` within
+    0.01 m of the weight 5's best)."""
+    s0 = 12.3
+    x = np.array([4.0, 0.0, 0.0, 0.0, s0, 0.0])
+    xr = np.zeros((13, 6))
+    xr[:, 0], xr[:, 4], xr[:, 5] = 4.0, s0 + 0.4 * np.arange(13), 0.4
+    assert cbf.params.R_rate == (0.1, 20.0)
+    now = cbf.solve(x, xr, None, None, u_prev=np.zeros(2))
+    before = MPCCBF(track, replace(cbf.params, R_rate=(0.1, 5.0))).solve(
+        x, xr, None, None, u_prev=np.zeros(2))
+    assert now.success and before.success
+
+    def steps(r):
+        return np.abs(np.diff(np.concatenate([[0.0], r.u[:, 1]])))
+
+    assert now.u[0, 1] == pytest.approx(0.256, abs=0.02)
+    assert before.u[0, 1] == pytest.approx(0.426, abs=0.02)
+    assert steps(now).sum() == pytest.approx(1.13, abs=0.1)
+    assert steps(before).sum() == pytest.approx(1.79, abs=0.1)
+    assert now.x[:, 5].max() > before.x[:, 5].max() - 0.01
+
+
 def _grown_barrier(params, vehicle, X, opp, tk):
     """The barrier grown by ``prediction_growth * min(t_k, prediction_growth_until)`` along
     ``X``, normalized so that its boundary is 0 (``(ds / a_s)^2 + (de / a_e)^2 - 1``; on the

@@ -452,10 +452,14 @@ class MPCCBFParams:
     """Q~1: weights on the deviation from the planned trajectory (authors' code)."""
     R: tuple[float, float] = (0.1, 0.1)
     """Q~2: input weights."""
-    R_rate: tuple[float, float] = (0.1, 5.0)
+    R_rate: tuple[float, float] = (0.1, 20.0)
     """Input-rate weights on (a, delta), the first against the last applied input (not in the
     paper's eq. (8); with 0 the steering chatters between +-0.5 during passes, the car
-    yaws by up to 0.9 rad and leaves the track in 2 of 30 safety scenarios)."""
+    yaws by up to 0.9 rad and leaves the track in 2 of 30 safety scenarios).  20 on the
+    steering rate, not 5 (variant ``steering_rate_5``): at 5 the steering still swung by
+    0.13 rad a step in overtaking mode (0.06 in the LMPC's), the car yawed at +-2-3 rad/s at
+    5 m/s and slid out of the first arc of the paper's track.
+    Tuning history: ``docs/tuning.md``, MPCCBFParams.R_rate."""
     gamma: float = 0.6
     """CBF rate, ``h(x_{k+1}) >= gamma omega_k h(x_k)``, ``0 <= gamma < 1``."""
     p_omega: float = 100.0

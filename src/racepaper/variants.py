@@ -39,6 +39,8 @@ __all__ = ["VARIANTS", "WITNESSES", "make_racer"]
 #: ``MPCCBFParams.margin_slow``; ``paper`` and ``paper_barrier`` keep them constant too).
 #: ``boundary_reference``: the top and bottom regions' Bezier references bulge to
 #: ``+-boundary_fraction * half_width`` as the paper's (``PlannerParams.edge_clearance``).
+#: ``steering_rate_5``: the MPC-DCBF's steering-rate weight 5 instead of 20
+#: (``MPCCBFParams.R_rate``; neither is the paper's, whose eq. (8) has no rate term).
 VARIANTS = {
     "full": (True, {}, {}, {}),
     "mpc_cbf_only": (False, {}, {}, {}),
@@ -59,6 +61,7 @@ VARIANTS = {
     "no_keep_pass": (True, {}, {"keep_pass": False}, {}),
     "constant_margins": (True, {"separation_margin_slow": None}, {}, {"margin_slow": None}),
     "boundary_reference": (True, {"edge_clearance": None}, {}, {}),
+    "steering_rate_5": (True, {}, {}, {"R_rate": (0.1, 5.0)}),
     "paper": (True, {"separation_margin": 0.3, "corridor_rule": "width",
                      "separation_heading": False, "separation_margin_slow": None,
                      "edge_clearance": None},
