@@ -145,6 +145,40 @@ def test_threaded_linearization_is_bit_identical(tracks):
         VehicleModel(threads=0)
 
 
+@pytest.mark.parametrize("width", [None, 0.005])
+def test_structured_sensitivities_are_the_dense_ones_bit_for_bit(tracks, width):
+    """The linearization carries only the entries of J_x, J_u that can be nonzero: the same
+    x+, A and B as the dense sensitivity matrices, every bit, over random states on both
+    sides of segment boundaries; the pattern is the fixed point of the products."""
+    from racepaper.codegen import BufferedFunction, compiled
+    track = tracks["m_shape_icra2022"]
+    model = VehicleModel()
+    n = 12
+    dense = BufferedFunction(compiled(model._sensitivity_step(track, width,
+                                                              structured=False)).map(n))
+    fast = BufferedFunction(compiled(model._sensitivity_step(track, width)).map(n))
+    rng = np.random.default_rng(14)
+    for _ in range(40):
+        x = np.column_stack([rng.uniform(0.0, 5.5, n), rng.uniform(-0.5, 0.5, n),
+                             rng.uniform(-2, 2, n), rng.uniform(-0.6, 0.6, n),
+                             rng.uniform(-5, 60, n), rng.uniform(-0.9, 0.9, n)])
+        u = np.column_stack([rng.uniform(-1, 1, n), rng.uniform(-0.5, 0.5, n)])
+        for a, b in zip(dense(x.T, u.T), fast(x.T, u.T)):
+            assert a.tobytes() == b.tobytes()
+    # the pattern: dense f_x fills J_x; f_x with the speeds' rows blind to e_psi, s, e_y
+    # (the bicycle's) leaves that 3 x 3 block of J_x zero
+    import casadi as ca
+
+    from racepaper.dynamics import _sensitivity_pattern
+    sx, _ = _sensitivity_pattern(ca.Sparsity.dense(6, 6), ca.Sparsity.dense(6, 2))
+    assert sx.nnz() == 36
+    block = ca.DM.zeros(6, 6)
+    block[:3, :3] = 1
+    block[3:, :] = 1
+    sx, su = _sensitivity_pattern(ca.sparsify(block).sparsity(), ca.Sparsity.dense(6, 2))
+    assert sx.nnz() == 27 and su.nnz() == 12
+
+
 @pytest.mark.parametrize("name", ["l_shape", "m_shape", "goggle", "ellipse"])
 def test_frenet_and_global_pose_stay_consistent_over_a_lap(tracks, model, name):
     from racepaper.controllers.tracking import TrackingMPC

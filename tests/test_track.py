@@ -387,3 +387,23 @@ def test_pose_to_frenet(tracks: dict[str, Track], name: str) -> None:
     np.testing.assert_allclose(epsi_pi, -math.pi + 1e-6, atol=1e-9)  # wrapped into [-pi, pi)
     sc, eyc, epc = track.pose_to_frenet(float(X[0]), float(Y[0]), float(psi_c[0]) - 0.2)
     assert isinstance(epc, float) and epc == pytest.approx(-0.2, abs=1e-9)
+
+
+@pytest.mark.parametrize("name", ["l_shape", "m_shape_icra2022"])
+def test_float_queries_are_the_array_queries_bit_for_bit(tracks: dict[str, Track], name: str) -> None:
+    """wrap_float, signed_ds_float and curvature_float (the racing loop's one-value paths)
+    give the array methods' numbers exactly, at random points and on segment boundaries, the
+    finish line and the values np.mod rounds up to the lap length."""
+    track = tracks[name]
+    L = track.lap_length
+    rng = np.random.default_rng(8)
+    edges = np.r_[track.s_start, track.s_start + L, -track.s_start, 0.0, L, -L, 2 * L,
+                  -1e-17, L - 1e-15, np.nextafter(L, 0.0)]
+    a = np.r_[rng.uniform(-3 * L, 3 * L, 5000), edges]
+    b = np.r_[rng.uniform(-3 * L, 3 * L, 5000), edges[::-1]]
+    cases = [(track.wrap(a), [track.wrap_float(v) for v in a]),
+             (track.signed_ds(a, b), [track.signed_ds_float(x, y) for x, y in zip(a, b)]),
+             (track.curvature(a), [track.curvature_float(v) for v in a])]
+    for arr, one in cases:
+        assert all(isinstance(v, float) for v in one)
+        assert np.asarray(arr, dtype=float).tobytes() == np.array(one, dtype=float).tobytes()

@@ -171,10 +171,13 @@ class BufferedFunction:
                              f"got {len(args)}")
         for (buf, shape), a in zip(self._in, args):
             a = np.asarray(a, dtype=float)
-            if a.shape != shape and not (a.ndim == 1 and a.size == buf.size and 1 in shape):
+            if a.shape == shape:
+                buf[:] = a.ravel(order="F")
+            elif a.ndim == 1 and a.size == buf.size and 1 in shape:
+                buf[:] = a                      # a vector for a row or column input
+            else:
                 raise ValueError(f"{self.function.name()}: input of shape {a.shape}, "
                                  f"expected {shape}")
-            buf[:] = a.reshape(shape).ravel(order="F")
         self._eval()
         if self._buf.ret() != 0:
             raise RuntimeError(f"{self.function.name()} failed (return code {self._buf.ret()})")

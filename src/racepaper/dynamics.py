@@ -132,6 +132,22 @@ def _smooth_curvature_expr(s, track, width: float):
     return _curvature_expr(s, track) + d_k * ramp
 
 
+def _sensitivity_pattern(fx: ca.Sparsity, fu: ca.Sparsity) -> tuple[ca.Sparsity, ca.Sparsity]:
+    """The entries of ``J_x = prod (I + h f_x)`` and ``J_u`` that can be nonzero, given the
+    patterns of ``f_x`` and ``f_u``: the fixed point of ``J_x <- J_x + f_x J_x`` from ``I``
+    and ``J_u <- J_u + f_x J_u + f_u`` from 0 (reached within ``n`` products)."""
+    n = fx.size1()
+    F, G = ca.DM(fx, 1.0), ca.DM(fu, 1.0)
+    Jx, Ju = ca.DM(ca.Sparsity.diag(n), 1.0), ca.DM(n, fu.size2())
+    for _ in range(n + 1):
+        Jx_new = ca.DM(ca.sparsify(Jx + ca.mtimes(F, Jx)).sparsity(), 1.0)
+        Ju_new = ca.DM(ca.sparsify(Ju + ca.mtimes(F, Ju) + G).sparsity(), 1.0)
+        if Jx_new.sparsity() == Jx.sparsity() and Ju_new.sparsity() == Ju.sparsity():
+            break
+        Jx, Ju = Jx_new, Ju_new
+    return Jx.sparsity(), Ju.sparsity()
+
+
 @dataclass(frozen=True)
 class LinearModel:
     """Affine discrete-time model ``x+ = A x + B u + C``."""
@@ -307,7 +323,8 @@ class VehicleModel:
         self._sim_steps[key] = (fn, track)  # holding the track keeps its id() unique
         return fn
 
-    def _sensitivity_step(self, track, width: float | None) -> ca.Function:
+    def _sensitivity_step(self, track, width: float | None,
+                          structured: bool = True) -> ca.Function:
         """``(x, u) -> (x+, A, B)`` over one control period: the simulator's sub-steps with the
         sensitivities carried along (forward-mode differentiation written out).
 
@@ -323,11 +340,16 @@ class VehicleModel:
         ``fold`` keeps only the last sub-step's result where ``mapaccum`` kept all 100 and
         copied each: 7.5 % fewer instructions per linearization (callgrind, 3,000 points
         of 10-point linearizations: 653 -> 604 million in the function and libm), the same
-        operations on the same values otherwise (bit for bit, tested)."""
+        operations on the same values otherwise (bit for bit, tested).
+
+        ``structured``: ``J_x`` and ``J_u`` carry only the entries that can be nonzero
+        (:func:`_sensitivity_pattern`: the speeds do not depend on ``e_psi, s, e_y``, so a
+        quarter of ``J_x`` stays 0), and the products skip the rest: the same sums without
+        their exact-zero terms, so the same numbers, bit for bit (tested against
+        ``structured=False``, the dense matrices), 10 % faster (12 points on
+        m_shape_icra2022: 0.32 -> 0.28 ms, with the boundary ramp 0.50 -> 0.46)."""
         x = ca.SX.sym("x", NX)
         u = ca.SX.sym("u", NU)
-        Jx = ca.SX.sym("Jx", NX, NX)
-        Ju = ca.SX.sym("Ju", NX, NU)
         f = frenet_rhs(x, u, _curvature_expr(x[4], track), self.vehicle)
         x_next = x + self.h * f
         if width:
@@ -337,18 +359,27 @@ class VehicleModel:
         else:
             fr, states, nexts, src = f, [x], [x_next], x
         fx, fu = ca.jacobian(fr, src), ca.jacobian(fr, u)
-        z = ca.vertcat(*states, ca.vec(Jx), ca.vec(Ju))
-        z_next = ca.vertcat(*nexts, ca.vec(Jx + self.h * ca.mtimes(fx, Jx)),
-                            ca.vec(Ju + self.h * (ca.mtimes(fx, Ju) + fu)))
+        if structured:
+            sp_x, sp_u = _sensitivity_pattern(fx.sparsity(), fu.sparsity())
+        else:
+            sp_x, sp_u = ca.Sparsity.dense(NX, NX), ca.Sparsity.dense(NX, NU)
+        Jx = ca.SX.sym("Jx", sp_x)
+        Ju = ca.SX.sym("Ju", sp_u)
+        Jx_next = ca.project(Jx + self.h * ca.mtimes(fx, Jx), sp_x)
+        Ju_next = ca.project(Ju + self.h * (ca.mtimes(fx, Ju) + fu), sp_u)
+        z = ca.vertcat(*states, Jx.nz[:], Ju.nz[:])
+        z_next = ca.vertcat(*nexts, Jx_next.nz[:], Ju_next.nz[:])
         one = ca.Function("sens1", [z, u], [z_next])
         n_sub = int(self.sim.substeps)
         xs = ca.MX.sym("x", NX)
         us = ca.MX.sym("u", NU)
-        z0 = ca.vertcat(*([xs] * len(states)), ca.vec(ca.MX.eye(NX)), ca.MX.zeros(NX * NU))
+        eye = ca.DM(ca.Sparsity.diag(NX), 1.0)
+        z0 = ca.vertcat(*([xs] * len(states)), ca.DM(ca.project(eye, sp_x).nz[:]),
+                        ca.MX.zeros(sp_u.nnz()))
         zN = one.fold(n_sub)(z0, ca.repmat(us, 1, n_sub))
         off = NX * len(states)
-        A = ca.reshape(zN[off:off + NX * NX], NX, NX)
-        B = ca.reshape(zN[off + NX * NX:], NX, NU)
+        A = ca.densify(ca.MX(sp_x, zN[off:off + sp_x.nnz()]))
+        B = ca.densify(ca.MX(sp_u, zN[off + sp_x.nnz():]))
         return ca.Function("lin_track", [xs, us], [zN[:NX], A, B], ["x", "u"],
                            ["x_next", "A", "B"])
 

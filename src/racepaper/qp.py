@@ -44,8 +44,8 @@ def _updates(t0: float, **vectors):
     """The given vectors as float arrays, and the failed-solve info when one is not usable
     (``q`` or ``Ax`` not finite, a bound NaN; infinite bounds are allowed), else None."""
     upd = {k: np.asarray(v, float) for k, v in vectors.items() if v is not None}
-    bad = [k for k, v in upd.items() if k in ("q", "Ax") and not np.all(np.isfinite(v))]
-    if bad or any(np.any(np.isnan(v)) for v in upd.values()):
+    bad = [k for k, v in upd.items() if k in ("q", "Ax") and not np.isfinite(v).all()]
+    if bad or any(np.isnan(v).any() for v in upd.values()):
         return upd, {"success": False, "status": f"non-finite {', '.join(bad) or 'bounds'}",
                      "solve_time": time.perf_counter() - t0, "nit": 0, "cost": np.nan}
     return upd, None
@@ -248,7 +248,7 @@ class InteriorPointQP:
         flag = self._solver.solve()
         dt = time.perf_counter() - t0
         res = self._solver.result
-        ok = flag == piqp.PIQP_SOLVED and np.all(np.isfinite(res.x))
+        ok = flag == piqp.PIQP_SOLVED and bool(np.isfinite(res.x).all())
         status = _PIQP_STATUS.get(flag, str(flag))
         if not ok:
             self.reset()
@@ -353,8 +353,8 @@ class DenseQP:
         t0 = time.perf_counter()
         vecs = {k: np.asarray(v, float) for k, v in (("q", q), ("l", l), ("u", u))
                 if v is not None}
-        if "q" in vecs and not np.all(np.isfinite(vecs["q"])) or any(
-                np.any(np.isnan(v)) for v in vecs.values()):
+        if "q" in vecs and not np.isfinite(vecs["q"]).all() or any(
+                np.isnan(v).any() for v in vecs.values()):
             return None, {"success": False, "status": "non-finite data",
                           "solve_time": time.perf_counter() - t0, "nit": 0, "cost": np.nan}
         if "q" in vecs:
@@ -370,7 +370,7 @@ class DenseQP:
             self._model.update(f=self._f, bupper=self._bu, blower=self._bl)
         x, fval, flag, info = self._model.solve()
         dt = time.perf_counter() - t0
-        ok = flag == 1 and x is not None and np.all(np.isfinite(x))
+        ok = flag == 1 and x is not None and bool(np.isfinite(x).all())
         status = _DAQP_STATUS.get(int(flag), f"exitflag {int(flag)}")
         if not ok:
             self.reset()     # never carry a failed working set into the next solve

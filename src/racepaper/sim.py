@@ -363,7 +363,7 @@ class Simulator:
         """Return ``u`` as an array, or raise :class:`SimulationError` if it is not admissible."""
         u = np.asarray(u, dtype=float).reshape(-1)
         lim = self.config.limits
-        if u.shape != (2,) or not np.all(np.isfinite(u)):
+        if u.shape != (2,) or not np.isfinite(u).all():
             raise SimulationError(f"input must be two finite numbers [a, delta], got {u!r}")
         tol = 1e-6
         if not (lim.a_min - tol <= u[0] <= lim.a_max + tol):
@@ -388,9 +388,12 @@ class Simulator:
         -------
         numpy.ndarray, shape (9,)
         """
-        u = self.check_input(u)
+        return self._advance(xg, self.check_input(u), noise)
+
+    def _advance(self, xg, u: np.ndarray, noise: bool | None = None) -> np.ndarray:
+        """:meth:`step` for an input already checked by :meth:`check_input`."""
         xg = np.asarray(xg, dtype=float)
-        if xg.shape != (NXG,) or not np.all(np.isfinite(xg)):
+        if xg.shape != (NXG,) or not np.isfinite(xg).all():
             raise SimulationError(f"state must be 9 finite numbers, got {xg!r}")
         out = self._step(xg, u)[0].ravel()
         use_noise = self.config.noise.enabled if noise is None else noise
@@ -399,7 +402,7 @@ class Simulator:
                 raise ValueError("noise requested but the simulator has no rng")
             draw = self.rng.normal(0.0, self._noise_std)
             out[:3] += self.config.noise.gain * np.clip(draw, -self._noise_clip, self._noise_clip)
-        if not np.all(np.isfinite(out)):
+        if not np.isfinite(out).all():
             raise SimulationError(f"non-finite state after the step: {out!r}")
         return out
 
@@ -517,18 +520,23 @@ def run_closed_loop(sim: Simulator, controller: Controller, x0, opponents: Seque
         bar = progress_bar(n_laps, f"{sim.track.name} laps", "lap")
     wall0 = time.perf_counter()
     n_steps = int(math.ceil(t_max / dt - 1e-9))
+    # the opponents' poses at every step, computed at once (the same elementwise operations
+    # as one step at a time, so the same numbers), and the squared distance within which two
+    # rectangles may touch (rectangles_overlap's own pre-test: the SAT runs only there)
+    poses = opponent_poses(opp, track, np.arange(n_steps + 1) * dt) if opp else None
+    touch2 = (vehicle.length ** 2 + vehicle.width ** 2) * (1.0 + 1e-9)
     t = 0.0
     for k in range(n_steps + 1):
         t = k * dt
         # --- checks on the current state
         if opp:
-            o = np.array([[o_.s_at(t), o_.ey] for o_ in opp])
-            Xo, Yo, psio = track.to_global(o[:, 0], o[:, 1])
-            hit = rectangles_overlap(xg[[6, 7, 8]], np.stack([Xo, Yo, psio], 1),
-                                     vehicle.length, vehicle.width)
-            for j in np.flatnonzero(hit):
-                collisions.append((t, int(j), collision_cause(
-                    xg[[6, 7, 8]], (Xo[j], Yo[j], psio[j]), vehicle.length, vehicle.width)))
+            pk = poses[k]
+            d2 = (xg[6] - pk[:, 0]) ** 2 + (xg[7] - pk[:, 1]) ** 2
+            if (d2 <= touch2).any():
+                hit = rectangles_overlap(xg[[6, 7, 8]], pk, vehicle.length, vehicle.width)
+                for j in np.flatnonzero(hit):
+                    collisions.append((t, int(j), collision_cause(
+                        xg[[6, 7, 8]], tuple(pk[j]), vehicle.length, vehicle.width)))
         if sim.departed(xg[4], xg[5], xg[3]):
             departures.append((t, xg[4], xg[5]))
         # --- lap bookkeeping
@@ -569,7 +577,7 @@ def run_closed_loop(sim: Simulator, controller: Controller, x0, opponents: Seque
         rows_meta.append((act.mode, act.region, act.solve_ms, act.planner_ms, ctrl_ms,
                           act.success))
         try:
-            xg = sim.step(xg, u)
+            xg = sim._advance(xg, u)          # u checked above
         except SimulationError as err:
             status, message = "error", f"step {k} (t = {t:.1f} s): {err}"
             break

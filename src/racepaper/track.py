@@ -18,6 +18,8 @@ the data and which one the paper raced on: :mod:`racepaper.track_layouts`).
 
 from __future__ import annotations
 
+import bisect
+
 import math
 from collections.abc import Sequence
 from typing import Any
@@ -323,6 +325,30 @@ class Track:
         d = np.mod(np.asarray(s_other, dtype=float) - np.asarray(s, dtype=float) + 0.5 * L, L)
         d = np.where(d >= L, 0.0, d) - 0.5 * L
         return _out(d, scalar)
+
+    # one arc length at a time: the same arithmetic as the array methods (Python's float ``%``
+    # is numpy's ``mod``, ``bisect_right`` its ``searchsorted(side="right")``), the same
+    # numbers, without numpy's per-call overhead (the racing loop asks for a few values at a
+    # time, thousands of times per race)
+    def wrap_float(self, s: float) -> float:
+        """:meth:`wrap` of one arc length, as a float."""
+        L = self.lap_length
+        w = float(s) % L
+        return 0.0 if w >= L else w
+
+    def signed_ds_float(self, s_other: float, s: float) -> float:
+        """:meth:`signed_ds` of one pair, as a float."""
+        L = self.lap_length
+        d = (float(s_other) - float(s) + 0.5 * L) % L
+        return (0.0 if d >= L else d) - 0.5 * L
+
+    def curvature_float(self, s: float) -> float:
+        """:meth:`curvature` at one arc length, as a float."""
+        fast = self.__dict__.get("_fast_lookup")
+        if fast is None:
+            fast = self.__dict__["_fast_lookup"] = (self.s_start[1:].tolist(),
+                                                    self.curvatures.tolist())
+        return fast[1][bisect.bisect_right(fast[0], self.wrap_float(s))]
 
     def _index(self, sw: np.ndarray) -> np.ndarray:
         """Segment index of already wrapped arc lengths."""

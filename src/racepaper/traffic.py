@@ -491,10 +491,10 @@ def run_traffic(sim: Simulator, controller, x0, opponents, t_max: float = 60.0, 
         prev_s = float(xg[4])
         try:
             who = "ego"
-            xg = sim.step(xg, u)
+            xg = sim._advance(xg, u)                 # inputs checked above
             for i in react:
                 who = names[i + 1]
-                states[i] = sim.step(states[i], u_opp[i])
+                states[i] = sim._advance(states[i], u_opp[i])
         except SimulationError as err:
             status, message = "error", f"step {k} (t = {t:.1f} s), {who}: {err}"
             break

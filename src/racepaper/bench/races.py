@@ -119,7 +119,7 @@ class _Breakdown:
     simulator's period, the LMPC, the planner and the MPC-CBF (each whole call, timed by
     wrapping the class's method), the rest being strategy logic, logging and metrics."""
 
-    PARTS = {"sim": ("racepaper.sim", "Simulator", "step"),
+    PARTS = {"sim": ("racepaper.sim", "Simulator", "_advance"),
              "lmpc": ("racepaper.controllers.lmpc", "LMPC", "solve"),
              "planner": ("racepaper.planning.trajectory", "TrajectoryPlanner", "plan"),
              "mpc_cbf": ("racepaper.controllers.mpc_cbf", "MPCCBF", "solve")}

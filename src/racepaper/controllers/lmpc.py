@@ -361,6 +361,7 @@ class LMPC:
         self._x_plan = None      # previous plan, lap-relative s, shape (N+1, 6)
         self._u_plan = None
         self._plan_lap = None
+        self._ss_stack = None     # the safe set's laps stacked (_ss_points)
         self._u_last = np.zeros(NU)
         self.n_failures = 0
         self.n_data_fallback = 0
@@ -377,17 +378,34 @@ class LMPC:
         self.fallback.store(np.zeros((0, NU)))
 
     def _ss_points(self, s_term: float):
-        """Selected safe-set points (M, 6), their cost-to-go (M,), and (lap, index) pairs."""
-        k, npts = int(self.params.n_laps), int(self.params.n_points)
-        xs, qs, which = [], [], []
-        for lap in self.laps[-k:]:
-            i0 = int(np.argmin(np.abs(lap.x[:, 4] - s_term)))
-            lo = int(np.clip(i0 - int(self.params.ss_offset), 0, max(len(lap.x) - npts, 0)))
-            sel = np.arange(lo, lo + npts).clip(max=len(lap.x) - 1)
-            xs.append(lap.x[sel])
-            qs.append(lap.q[sel])
-            which.append((lap.lap, sel))
-        return np.vstack(xs), np.concatenate(qs), which
+        """Selected safe-set points (M, 6), their cost-to-go (M,), and (lap, index) pairs.
+
+        From each of the last ``n_laps`` laps, the ``n_points`` consecutive points starting
+        ``ss_offset`` before the point nearest ``s_term`` (kept inside the lap's points).  The
+        laps are stacked once per list of laps (:meth:`_refresh_laps` makes a new one;
+        padded with ``inf``, never nearest), so one step selects from all of them in a few
+        array operations."""
+        npts = int(self.params.n_points)
+        laps = self.laps[-int(self.params.n_laps):]
+        if self._ss_stack is None or self._ss_stack[0] is not self.laps:
+            n_max = max(len(lap.x) for lap in laps)
+            S = np.full((len(laps), n_max), np.inf)
+            X = np.zeros((len(laps), n_max, NX))
+            Qs = np.zeros((len(laps), n_max))
+            for i, lap in enumerate(laps):
+                S[i, :len(lap.x)] = lap.x[:, 4]
+                X[i, :len(lap.x)] = lap.x
+                Qs[i, :len(lap.x)] = lap.q
+            n = np.array([len(lap.x) for lap in laps])
+            self._ss_stack = (self.laps, S, X, Qs, n, np.maximum(n - npts, 0),
+                              [lap.lap for lap in laps], np.arange(len(laps))[:, None],
+                              np.arange(npts)[None, :])
+        _, S, X, Qs, n, lo_max, lap_ids, rows, cols = self._ss_stack
+        i0 = np.abs(S - s_term).argmin(axis=1)
+        lo = np.minimum(np.maximum(i0 - int(self.params.ss_offset), 0), lo_max)
+        sel = np.minimum(lo[:, None] + cols, n[:, None] - 1)
+        which = list(zip(lap_ids, sel))
+        return X[rows, sel].reshape(-1, NX), Qs[rows, sel].reshape(-1), which
 
     def _ltv(self, xbar, ubar):
         """Local LTV model at each (xbar_k, ubar_k), k = 0..N-1 (lap-relative s)."""
