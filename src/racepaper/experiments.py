@@ -274,20 +274,24 @@ def race_metrics(res, scenario: Scenario, track, length: float | None = None, ra
     from .planning.geometry import in_overtaking_range
 
     length = VehicleParams().length if length is None else float(length)
-    ego_all = res.ego
-    ego = ego_all[~ego_all["mode"].isin(["done", "timeout"])] if len(ego_all) > 1 else ego_all
-    t_all = ego_all["t"].to_numpy()
-    s_all = ego_all["s"].to_numpy()
-    t = ego["t"].to_numpy()
-    s = ego["s"].to_numpy()
-    vx = ego["vx"].to_numpy()
+    # the ego's columns as arrays (the driven steps: without the final "done"/"timeout" row)
+    log = res.log
+    ego_rows = res._ego_rows()
+    mode_all = log["mode"].to_numpy()[ego_rows]
+    keep = ~np.isin(mode_all, ["done", "timeout"]) if len(ego_rows) > 1 \
+        else np.ones(len(ego_rows), dtype=bool)
+    t_all = log["t"].to_numpy()[ego_rows]
+    s_all = log["s"].to_numpy()[ego_rows]
+    vx_all = log["vx"].to_numpy()[ego_rows]
+    t, s, vx, mode = t_all[keep], s_all[keep], vx_all[keep], mode_all[keep]
+    ego = {c: log[c].to_numpy(float)[ego_rows][keep] for c in ("planner_ms", "controller_ms")}
 
     def stat(col, mask, fn):
-        v = ego.loc[mask, col].to_numpy(float)
+        v = ego[col][mask]
         v = v[np.isfinite(v)]
         return float(fn(v)) if v.size else np.nan
 
-    ot = ego["mode"].isin(["overtake", "follow"]).to_numpy()
+    ot = np.isin(mode, ["overtake", "follow"])
     times = {}
     for name, fn in (("mean", np.mean), ("median", np.median), ("max", np.max)):
         times[f"planner_ms_{name}"] = stat("planner_ms", ot, fn)
@@ -306,7 +310,7 @@ def race_metrics(res, scenario: Scenario, track, length: float | None = None, ra
         s_opp = np.stack([o.s_at(t_all) for o in opp], axis=1) if opp \
             else np.zeros((len(t_all), 0))
         v_opp = [o.vx for o in opp]
-    res_o = overtakes(t_all, s_all, ego_all["vx"].to_numpy(), s_opp, v_opp,
+    res_o = overtakes(t_all, s_all, vx_all, s_opp, v_opp,
                       track, length, planner_params, finish=finish)
     if stop == "lap" and res.status != "ok":
         res_o = [r.__class__(r.start, r.end, False, r.behind_s) for r in res_o]
@@ -317,18 +321,17 @@ def race_metrics(res, scenario: Scenario, track, length: float | None = None, ra
                                                      planner_params), dtype=int)
     durations = [r.time for r in res_o]
     # centre distance to every opponent over the race
-    log = res.log
-    exy = ego_all[["X", "Y"]].to_numpy()
-    vehicle = log["vehicle"].to_numpy()
     log_xy = log[["X", "Y"]].to_numpy()
+    exy = log_xy[ego_rows]
+    vehicle = log["vehicle"].to_numpy()
     dmin = np.inf
     for i in range(len(opp)):
         oxy = log_xy[vehicle == f"opp{i}"][:len(exy)]
         if len(oxy):
             dmin = min(dmin, float(np.min(np.hypot(*(exy[:len(oxy)] - oxy).T))))
     # per-step solve times of the overtaking steps, with the opponents in range at each
-    pm = ego["planner_ms"].to_numpy(float)
-    cm = ego["controller_ms"].to_numpy(float)
+    pm = ego["planner_ms"]
+    cm = ego["controller_ms"]
     complete = res.status == "ok"
     collisions = res.n_collisions
     all_overtaken = bool(all(r.passed for r in res_o))
@@ -339,9 +342,9 @@ def race_metrics(res, scenario: Scenario, track, length: float | None = None, ra
         collision_cause=str(res.collisions["cause"].iloc[0]) if len(res.collisions) else "",
         departures=res.n_departures, failures=res.n_failures,
         lap_time=float(res.laps["lap_time"].iloc[0]) if len(res.laps) else np.nan,
-        overtake_steps=int((ego["mode"] == "overtake").sum()),
-        follow_steps=int((ego["mode"] == "follow").sum()), **times,
-        lmpc_ms_median=stat("controller_ms", (ego["mode"] == "lmpc").to_numpy(), np.median),
+        overtake_steps=int((mode == "overtake").sum()),
+        follow_steps=int((mode == "follow").sum()), **times,
+        lmpc_ms_median=stat("controller_ms", mode == "lmpc", np.median),
         overtakes=list(res_o),
         steps=[[int(n_in_range[k]), float(pm[k]), float(cm[k])] for k in np.flatnonzero(ot)],
         overtaken=int(sum(r.passed for r in res_o)), all_overtaken=all_overtaken,

@@ -443,16 +443,24 @@ class ClosedLoopResult:
         """Number of steps with the ego beyond the track edge."""
         return len(self.departures)
 
+    def _ego_rows(self) -> np.ndarray:
+        """Positions of the ego's rows in the log (computed once per log)."""
+        cached = self.__dict__.get("_ego_rows_cache")
+        if cached is None or cached[0] is not self.log:
+            rows = np.flatnonzero(self.log["vehicle"].to_numpy() == "ego")
+            cached = self.__dict__["_ego_rows_cache"] = (self.log, rows)
+        return cached[1]
+
     @property
     def n_failures(self) -> int:
         """Number of ego steps whose solver failed (a fallback input was applied)."""
-        ego = self.log[self.log["vehicle"] == "ego"]
-        return int((~ego["success"].astype(bool)).sum())
+        ok = self.log["success"].to_numpy()[self._ego_rows()]
+        return int((~ok.astype(bool)).sum())
 
     @property
     def ego(self) -> pd.DataFrame:
         """The ego's rows of the log."""
-        return self.log[self.log["vehicle"] == "ego"].reset_index(drop=True)
+        return self.log.iloc[self._ego_rows()].reset_index(drop=True)
 
 
 def run_closed_loop(sim: Simulator, controller: Controller, x0, opponents: Sequence[Opponent] = (),
@@ -599,26 +607,30 @@ def _build_log(case, dt, rows_x, rows_u, rows_meta, opp, track, L) -> pd.DataFra
     U = np.array(rows_u).reshape(n, 2)
     t = np.arange(n) * dt
     meta = list(zip(*rows_meta)) if n else [[], [], [], [], [], []]
-    ego = pd.DataFrame({
-        "case": case, "t": t, "vehicle": "ego",
+    # every vehicle's columns, then one frame of the columns end to end (the frame pd.concat
+    # of one frame per vehicle gives, in a tenth of the time)
+    cols: dict[str, list] = {c: [] for c in LOG_COLUMNS}
+
+    def add(**kw):
+        for c, v in kw.items():
+            cols[c].append(np.broadcast_to(v, (n,)) if np.ndim(v) == 0 else np.asarray(v))
+
+    add(case=np.int64(case), t=t, vehicle=np.array(["ego"] * n, dtype=object),
         **{name: X[:, i] for i, name in enumerate(STATE_NAMES)},
-        "X": X[:, 6], "Y": X[:, 7], "psi": X[:, 8], "a": U[:, 0], "delta": U[:, 1],
-        "lap": np.floor(X[:, 4] / L + 1e-12).astype(int),
-        "mode": list(meta[0]), "region": np.array(meta[1], dtype=int),
-        "solve_ms": np.array(meta[2], dtype=float), "planner_ms": np.array(meta[3], dtype=float),
-        "controller_ms": np.array(meta[4], dtype=float), "success": np.array(meta[5], dtype=bool),
-    })
-    frames = [ego]
+        X=X[:, 6], Y=X[:, 7], psi=X[:, 8], a=U[:, 0], delta=U[:, 1],
+        lap=np.floor(X[:, 4] / L + 1e-12).astype(int),
+        mode=np.array(list(meta[0]), dtype=object), region=np.array(meta[1], dtype=int),
+        solve_ms=np.array(meta[2], dtype=float), planner_ms=np.array(meta[3], dtype=float),
+        controller_ms=np.array(meta[4], dtype=float), success=np.array(meta[5], dtype=bool))
     for j, o in enumerate(opp):
         s = o.s_at(t)
         Xo, Yo, psio = track.to_global(s, np.full(n, o.ey))
         kap = track.curvature(s)
-        frames.append(pd.DataFrame({
-            "case": case, "t": t, "vehicle": f"opp{j}", "vx": o.vx, "vy": 0.0,
-            "wz": o.vx * kap, "epsi": 0.0, "s": s, "ey": o.ey,
-            "X": Xo, "Y": Yo, "psi": psio, "a": 0.0, "delta": 0.0,
-            "lap": np.floor(s / L + 1e-12).astype(int), "mode": "opponent",
-            "region": -1, "solve_ms": np.nan, "planner_ms": np.nan, "controller_ms": np.nan,
-            "success": True,
-        }))
-    return pd.concat(frames, ignore_index=True)[LOG_COLUMNS]
+        add(case=np.int64(case), t=t, vehicle=np.array([f"opp{j}"] * n, dtype=object),
+            vx=np.float64(o.vx), vy=np.float64(0.0), wz=o.vx * kap, epsi=np.float64(0.0), s=s,
+            ey=np.float64(o.ey), X=Xo, Y=Yo, psi=psio, a=np.float64(0.0),
+            delta=np.float64(0.0), lap=np.floor(s / L + 1e-12).astype(int),
+            mode=np.array(["opponent"] * n, dtype=object), region=np.int64(-1),
+            solve_ms=np.float64(np.nan), planner_ms=np.float64(np.nan),
+            controller_ms=np.float64(np.nan), success=np.bool_(True))
+    return pd.DataFrame({c: np.concatenate(v) for c, v in cols.items()}, columns=LOG_COLUMNS)
