@@ -51,6 +51,13 @@ def _updates(t0: float, **vectors):
     return upd, None
 
 
+def _as_slice(rows: np.ndarray):
+    """``rows`` (sorted indices) as a slice when they are consecutive, else themselves."""
+    if rows.size and rows[-1] - rows[0] + 1 == rows.size:
+        return slice(int(rows[0]), int(rows[-1]) + 1)
+    return rows
+
+
 class SparseQP:
     """OSQP problem with fixed sparsity, warm-started from its previous solution.
 
@@ -186,6 +193,11 @@ class InteriorPointQP:
         self._bnd_src = bsrc
         self._A_eq = self._sub_matrix(A, self._eq)
         self._G = self._sub_matrix(A, self._gen)
+        # contiguous row sets as slices (views instead of gathers at every solve)
+        self._eq_rows, self._gen_rows, self._bnd_rows = (
+            _as_slice(r) for r in (self._eq, self._gen, self._bnd))
+        self._zl = np.full(self.n, -np.inf)        # the variables' bounds, refilled per solve
+        self._zu = np.full(self.n, np.inf)
         self._settings = dict(eps_abs=1e-6, eps_rel=0.0, num_threads=1, verbose=False)
         self._settings.update(settings)
         self._q0, self._l0, self._u0 = np.asarray(q, float).copy(), l, u
@@ -214,19 +226,19 @@ class InteriorPointQP:
         self._is_setup = False
 
     def _split(self, l, u, Ax):
-        if not np.array_equal(l[self._eq], u[self._eq]):
+        eq, gen, bnd = self._eq_rows, self._gen_rows, self._bnd_rows
+        if not np.array_equal(l[eq], u[eq]):
             bad = self._eq[l[self._eq] != u[self._eq]]
             raise ValueError(f"InteriorPointQP: rows {bad[:5].tolist()} were equalities "
                              f"(l == u) at construction and are not any more")
-        if self._bnd_src.size and not np.all(Ax[self._bnd_src] == 1.0):
+        if self._bnd_src.size and not (Ax[self._bnd_src] == 1.0).all():
             raise ValueError("InteriorPointQP: a simple-bound row's entry changed from 1")
         self._A_eq.data = Ax[self._eq_src]
         self._G.data = Ax[self._gen_src]
-        zl = np.full(self.n, -np.inf)
-        zu = np.full(self.n, np.inf)
-        zl[self._bvar] = l[self._bnd]
-        zu[self._bvar] = u[self._bnd]
-        return (u[self._eq], l[self._gen], u[self._gen], zl, zu)
+        zl, zu = self._zl, self._zu                 # PIQP copies what it is given
+        zl[self._bvar] = l[bnd]
+        zu[self._bvar] = u[bnd]
+        return (u[eq], l[gen], u[gen], zl, zu)
 
     def solve(self, q=None, l=None, u=None, Ax=None, accept_inaccurate: bool = False):
         """Update the given vectors and solve (same return values as :meth:`SparseQP.solve`;

@@ -45,9 +45,10 @@ def footprint_rows(vehicle, epsi_bar, ey_max: float):
         The ``e_psi`` coefficients and ``H - r0``, shaped like ``epsi_bar``.
     """
     e = np.asarray(epsi_bar, float)
-    sgn = np.sign(np.sin(e))
-    c = 0.5 * vehicle.length * sgn * np.cos(e) - 0.5 * vehicle.width * np.sin(e)
-    r0 = footprint_reach(vehicle, e) - c * e
+    sin_e, cos_e = np.sin(e), np.cos(e)          # each once (footprint_reach's terms below)
+    c = 0.5 * vehicle.length * np.sign(sin_e) * cos_e - 0.5 * vehicle.width * sin_e
+    reach = 0.5 * vehicle.length * np.abs(sin_e) + 0.5 * vehicle.width * cos_e
+    r0 = reach - c * e
     return c, ey_max + 0.5 * vehicle.width - r0
 
 

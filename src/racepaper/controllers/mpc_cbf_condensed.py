@@ -66,7 +66,16 @@ class CondensedSQPBackend(Backend):
             raise ValueError("the condensed MPC-CBF needs a positive diagonal cost on omega "
                              "and the slacks, uncoupled from the inputs")
         b.d = np.sqrt(rest)
-        b.A_c = np.zeros((b.n_gen, b.n_w))             # the general rows in w
+        b.px = np.diag(Px).copy()                      # the (diagonal) state cost
+        b.H_uu = Pw[:nuv, :nuv].copy()                 # the inputs' own cost block
+        # the general rows in w; their constant entries set here once (the slacks' unit
+        # entries), the rest written at every solve
+        b.A_c = np.zeros((b.n_gen, b.n_w))
+        r_t, r_v, ie, inu = nw, nw + 2 * N, nuv + nw, nuv + nw + N
+        b.A_c[r_t:r_v:2, ie:inu] = np.eye(N)           # ... + eps >= -lat
+        b.A_c[r_t + 1:r_v:2, ie:inu] = -np.eye(N)      # ... - eps <= lat
+        b.rows = np.arange(nw)
+        b.A_c[b.rows, inu + b.rows] = 1.0              # + nu_ki
         # persistent DAQP arrays in v: simple bounds first, then the input rows, then the rest
         b.A_v = np.zeros((nuv + b.n_gen, b.n_w))
         b.bl = np.empty(b.n_w + nuv + b.n_gen)
@@ -76,6 +85,8 @@ class CondensedSQPBackend(Backend):
         b.bl[nuv:b.n_w] = np.maximum(lo[nuv:] * b.d, -INF)
         b.bu[nuv:b.n_w] = np.minimum(hi[nuv:] * b.d, INF)
         b.bl[b.n_w:b.n_w + nuv], b.bu[b.n_w:b.n_w + nuv] = lo[:nuv], hi[:nuv]
+        # the scaled rows' constant part: the track and speed rows on (omega, eps, nu)
+        b.A_v[nuv + nw:, nuv:] = b.A_c[nw:, nuv:] / b.d
         b.model = None
 
     def _condense(self, lin, x0):
@@ -118,12 +129,9 @@ class CondensedSQPBackend(Backend):
         iw, ie, inu = nuv, nuv + nw, nuv + nw + N
         X0, S = self._condense(lin, x0)
         X0f = X0.reshape(-1)
-        Px = b.P_dense[:NX * N, :NX * N]
-        Pw = b.P_dense[NX * N:, NX * N:]
         qx = -2.0 * (ref * np.asarray(p.Q)).ravel()
-        px = np.diag(Px)                                    # the state cost is diagonal
-        St_px = S.T * px
-        HU = Pw[:nuv, :nuv] + St_px @ S                    # the inputs' block of the Hessian
+        St_px = S.T * b.px                                  # the state cost is diagonal
+        HU = b.H_uu + St_px @ S                             # the inputs' block of the Hessian
         Lc, info_c = _lapack.dpotrf(HU, lower=1)            # HU = L L^T
         Linv, info_i = _lapack.dtrtri(Lc, lower=1)
         if info_c or info_i:
@@ -137,8 +145,7 @@ class CondensedSQPBackend(Backend):
         f[ie:inu] = 10.0 * p.track_slack_weight
         f[inu:] = 10.0 * p.barrier_slack_weight
         Ss, Se, Sv = S[4::NX], S[5::NX], S[0::NX]          # (N, 2N): rows of s, e_y, v_x
-        A = b.A_c
-        A[:] = 0.0
+        A = b.A_c                  # its constant entries set once (_build_condensed)
         lim = self.limits
         ey_lim = self.track.half_width - p.ey_margin
         r_t, r_v = nw, nw + 2 * N                           # track rows, speed rows
@@ -156,15 +163,12 @@ class CondensedSQPBackend(Backend):
             A[r_t:r_v:2, :nuv] = Se
             A[r_t + 1:r_v:2, :nuv] = Se
             lat, y_lo, y_hi = ey_lim, X0[:, 5], X0[:, 5]
-        A[r_t:r_v:2, ie:inu] = np.eye(N)                   # ... + eps >= -lat
-        A[r_t + 1:r_v:2, ie:inu] = -np.eye(N)              # ... - eps <= lat
         A[r_v:, :nuv] = Sv
         lo_g[r_t:r_v:2], hi_g[r_t:r_v:2] = -lat - y_lo, np.inf
         lo_g[r_t + 1:r_v:2], hi_g[r_t + 1:r_v:2] = -np.inf, lat - y_hi
         lo_g[r_v:], hi_g[r_v:] = lim.vx_min - X0[:, 0], lim.vx_max - X0[:, 0]
         hi_g[:nw] = np.inf
-        rows = np.arange(nw)
-        A[rows, inu + rows] = 1.0                           # + nu_ki
+        rows = b.rows
         INF = 1e30
         g0 = b.n_w + nuv                                    # first general row in b.bl
         # the rows that do not change between iterations: clipped and scaled once
@@ -172,8 +176,7 @@ class CondensedSQPBackend(Backend):
         b.bu[g0:] = np.clip(hi_g, -INF, INF)
         Av = b.A_v
         Av[:nuv, :nuv] = T                                  # the input bounds' rows
-        Av[nuv + nw:, :nuv] = A[nw:, :nuv] @ T
-        Av[nuv + nw:, nuv:] = A[nw:, nuv:] / d
+        Av[nuv + nw:, :nuv] = A[nw:, :nuv] @ T             # (on the rest: constant)
         fv = np.concatenate([T.T @ f[:nuv], f[nuv:] / d])
         cols_w = iw + rows
         on = actv > 0
