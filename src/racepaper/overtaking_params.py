@@ -7,6 +7,8 @@ where it is declared, why a tuned value has its value is in ``docs/tuning.md``.
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -24,8 +26,8 @@ def _slow_margin(vx: float, fast: float, slow: float | None, speeds, what: str) 
     if slow is None:
         return fast
     v0, v1 = float(speeds[0]), float(speeds[1])
-    if not (np.isfinite(slow) and slow >= 0.0 and np.isfinite(v0) and v0 < v1
-            and np.isfinite(v1)):
+    if not (math.isfinite(slow) and slow >= 0.0 and math.isfinite(v0) and v0 < v1
+            and math.isfinite(v1)):
         raise ValueError(f"{what}: expected None or a finite margin >= 0 [m] and speeds "
                          f"v0 < v1 [m/s], got {slow!r} and {tuple(speeds)!r}")
     f = min(max((float(vx) - v0) / (v1 - v0), 0.0), 1.0)

@@ -308,6 +308,8 @@ class DenseQP:
                 self._bound_row[j] = i
         self._general = np.setdiff1d(np.arange(self.m), self._bound_row[self._bound_row >= 0])
         self._has_bound = self._bound_row >= 0
+        self._bound_vars = np.flatnonzero(self._has_bound)       # variables with a bound row
+        self._bound_rows = self._bound_row[self._has_bound]      # ... and that row
         self._H = np.ascontiguousarray(0.5 * (P + P.T))
         self._A = np.ascontiguousarray(A[self._general])
         # persistent arrays: each solve writes into them and hands the same arrays to DAQP
@@ -324,9 +326,8 @@ class DenseQP:
         n = self.n
         self._bl[:n] = -self.INF
         self._bu[:n] = self.INF
-        rows = self._bound_row[self._has_bound]
-        self._bl[:n][self._has_bound] = l[rows]
-        self._bu[:n][self._has_bound] = u[rows]
+        self._bl[self._bound_vars] = l[self._bound_rows]
+        self._bu[self._bound_vars] = u[self._bound_rows]
         self._bl[n:] = l[self._general]
         self._bu[n:] = u[self._general]
         np.clip(self._bl, -self.INF, self.INF, out=self._bl)
