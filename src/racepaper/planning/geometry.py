@@ -329,16 +329,18 @@ def region_references(s_ego: float, ey_ego: float, vx_ego: float, opps, time_opt
     o = np.asarray(opps, dtype=float).reshape(-1, 3)
     n = o.shape[0]
     s_ego = float(s_ego)
-    dv = np.abs(float(vx_ego) - o[:, 2])
-    s_end = s_ego + p.bezier_dv_gain * (float(dv.max()) if n else 0.0) + p.bezier_base
-    ey_end = min(max(float(time_optimal_ey_at(track.wrap(s_end))), -p.ey_limit), p.ey_limit)
+    v_e = float(vx_ego)
+    dv = max((abs(v_e - v) for v in o[:, 2].tolist()), default=0.0)
+    s_end = s_ego + p.bezier_dv_gain * dv + p.bezier_base
+    ey_end = min(max(float(time_optimal_ey_at(track.wrap_float(s_end))), -p.ey_limit),
+                 p.ey_limit)
     ey_bnd = min(p.boundary_fraction * track.half_width, p.ey_limit)
     k = np.arange(1, p.n_steps + 1)
     t = k * p.dt
     s_k = s_ego + float(vx_ego) * t
     out = []
     if p.edge_clearance is not None and n:   # the racing line halfway, cleared of the bounding car
-        ey_half = float(time_optimal_ey_at(track.wrap(0.5 * (s_ego + s_end))))
+        ey_half = float(time_optimal_ey_at(track.wrap_float(0.5 * (s_ego + s_end))))
     for reg in homotopy_regions(o[:, 1], track.half_width, p.ey_limit, width):
         if reg.above is None and reg.below is None:
             ey_mid = ey_end

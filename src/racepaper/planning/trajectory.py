@@ -286,7 +286,8 @@ class TrajectoryPlanner:
             raise ValueError(f"{len(o)} opponents in range, but the planner is built for at most "
                              f"{self.M_max} (PlannerParams.max_opponents)")
         o = o.copy()
-        o[:, 0] = x[4] + self.track.signed_ds(o[:, 0], x[4])
+        s_e, tr = float(x[4]), self.track
+        o[:, 0] = [s_e + tr.signed_ds_float(s, s_e) for s in o[:, 0].tolist()]
         return o, ids
 
     def _separation(self, s_guess, eps: float | None = None) -> np.ndarray:
@@ -506,21 +507,29 @@ class TrajectoryPlanner:
             z0[:NX * N] = self._bank.T @ beq
             shared = (self._bank.K1 @ beq, self._bank.K2 @ beq, z0)
 
+        # each car's separation rows and their bounds on either side (the same for every
+        # region; a region picks the side)
+        sep_rows = []
+        for i in range(len(o_all)):
+            act = np.flatnonzero(overlap[:, i])
+            rows = act * M + slot[i]
+            sep_rows.append((r["sep_hi"] + rows, o_all[i, 1] - sep_k[act],
+                             r["sep_lo"] + rows, o_all[i, 1] + sep_k[act]))
+        ey_opt = p.Q_opt * ey_T
+
         def job(ref):
             j = int(ref.region)
             q = q_base.copy()
-            q[ey_idx] -= 2.0 * (p.Q_ref * ref.ey + p.Q_opt * ey_T)
+            q[ey_idx] -= 2.0 * (p.Q_ref * ref.ey + ey_opt)
             lo, hi = lo_base.copy(), hi_base.copy()
             # region j lies below the opponents sorted before it, above the others
             above_set = set(order[:j].tolist())
-            for i in range(len(o_all)):
-                act = np.flatnonzero(overlap[:, i])
-                rows = act * M + slot[i]
+            for i, (rows_hi, v_hi, rows_lo, v_lo) in enumerate(sep_rows):
                 below = i in above_set if i < n else not above_other[i - n]
                 if below:
-                    hi[r["sep_hi"] + rows] = o_all[i, 1] - sep_k[act]
+                    hi[rows_hi] = v_hi
                 else:
-                    lo[r["sep_lo"] + rows] = o_all[i, 1] + sep_k[act]
+                    lo[rows_lo] = v_lo
             return j, q, lo, hi
 
         def solve(idx):
