@@ -42,6 +42,10 @@ def test_each_witnessed_variant_is_the_full_strategy_with_its_one_change():
     for variant, (part, change) in WITNESSES.items():
         use_planner, *changes = VARIANTS[variant]
         assert use_planner is True
+        if part == "margins":        # the planner's and the barrier's slow margins together
+            assert change == "margin_slow=None"
+            assert changes == [{"separation_margin_slow": None}, {}, {"margin_slow": None}]
+            continue
         field, value = change.split("=")
         for i, ch in enumerate(changes, start=1):
             if i != parts[part]:
@@ -147,3 +151,23 @@ def test_bad_reference_stops_with_a_clear_message(tmp_path, reference, match):
     cases = table3_cases(1, seed=11, counts=(1,), track="l_shape", data_dir=DATA)[:1]
     with pytest.raises(ValueError, match=match):
         run_campaign(cases, DATA, workers=1, progress=False, reference=reference)
+
+
+@needs_data
+def test_constant_margins_witness_counts_the_steps_below_the_margins_full_speed():
+    """The slow-speed margins change nothing at a step where the ego is fast enough for
+    both margins' full value; a slower step is counted (whatever the strategy then runs)."""
+    from racepaper.campaign import _racer
+    from racepaper.experiments import flying_start
+    from racepaper.sim import RaceState
+    racer, data = _racer(PAPER_TRACK, "full", str(DATA))
+    v_full = max(racer.planner.params.slow_margin_speeds[1],
+                 racer.controller.params.slow_margin_speeds[1])
+    x = flying_start(data)
+    racer.reset()
+    for vx, counted in ((v_full + 0.5, 0), (v_full, 0), (v_full - 0.5, 1)):
+        x[0] = vx
+        racer.control(RaceState(t=0.0, x=x.copy(), track=racer.track, opponents=()))
+        assert racer.divergences()["constant_margins"] == counted, vx
+    racer.reset()
+    assert racer.divergences()["constant_margins"] == 0

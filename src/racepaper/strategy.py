@@ -268,7 +268,8 @@ class RacingStrategy:
         self.records = []
         # the strategy's witnesses (divergences): steps another value of the field would
         # have changed
-        self._divergences = {"follow_margin=0": 0, "keep_pass=False": 0}
+        self._divergences = {"follow_margin=0": 0, "keep_pass=False": 0,
+                             "margin_slow=None": 0}
 
     def stats(self) -> dict[str, int]:
         """Every counter of the stack since the last :meth:`reset`, one flat dict: the
@@ -300,7 +301,7 @@ class RacingStrategy:
         for variant, (part, change) in WITNESSES.items():
             if part == "planner":
                 out[variant] = int(sum(pl.divergences[change] for pl in planners))
-            elif part == "strategy":
+            elif part in ("strategy", "margins"):
                 out[variant] = int(self._divergences[change])
             else:                                   # the MPC-DCBF's SQP iteration cap
                 cap = int(VARIANTS[variant][3]["max_iter"])
@@ -492,6 +493,13 @@ class RacingStrategy:
     def control(self, state: RaceState) -> ControlAction:
         """One step of the strategy."""
         x = np.asarray(state.x, dtype=float)
+        # the witness of the constant margins (divergences): every margin of this step is
+        # taken at the ego's speed; the step is the same without the slow-speed margins when
+        # both are at their full value there (checked at every step, whatever runs)
+        v = float(x[0])
+        pp, cp = self.planner.params, self.controller.params
+        if pp.separation_margin_at(v) != pp.separation_margin or cp.margin_at(v) != cp.margin:
+            self._divergences["margin_slow=None"] += 1
         opps = state.opponents_at(0)
         in_range = self.planner.in_range(x, opps) if len(opps) else np.zeros(0, dtype=bool)
         if len(opps) and self.engage_at_stopping_distance:

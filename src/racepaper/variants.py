@@ -75,7 +75,9 @@ VARIANTS = {
 #: The ablation variants whose races a race of this racer witnesses
 #: (:meth:`racepaper.strategy.RacingStrategy.divergences`): variant -> (where its one change acts, the change).
 #: Each is :data:`VARIANTS`' full strategy with that one field changed (a test holds the two
-#: together).
+#: together); ``"margins"``: the slow-speed margins of the planner and the barrier together
+#: (``PlannerParams.separation_margin_slow``, ``MPCCBFParams.margin_slow``), the same at
+#: every step the ego's speed gives both their full value.
 WITNESSES: dict[str, tuple[str, str]] = {
     "no_switch_penalty": ("planner", "switch_penalty=0"),
     "no_follow_margin": ("strategy", "follow_margin=0"),
@@ -83,6 +85,7 @@ WITNESSES: dict[str, tuple[str, str]] = {
     "fixed_sides": ("planner", "corridor_side_horizon=inf"),
     "sqp_max_iter_5": ("controller", "max_iter=5"),
     "no_keep_pass": ("strategy", "keep_pass=False"),
+    "constant_margins": ("margins", "margin_slow=None"),
 }
 
 
