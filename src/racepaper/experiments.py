@@ -321,7 +321,7 @@ def race_metrics(res, scenario: Scenario, track, length: float | None = None, ra
                                                      planner_params), dtype=int)
     durations = [r.time for r in res_o]
     # centre distance to every opponent over the race
-    log_xy = log[["X", "Y"]].to_numpy()
+    log_xy = np.column_stack([log["X"].to_numpy(float), log["Y"].to_numpy(float)])
     exy = log_xy[ego_rows]
     vehicle = log["vehicle"].to_numpy()
     dmin = np.inf
