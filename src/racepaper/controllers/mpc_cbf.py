@@ -291,7 +291,7 @@ class MPCCBF:
         actv = np.zeros(M)
         tk = np.arange(N + 1) * self.dt
         if n:
-            ds0 = np.asarray(self.track.signed_ds(o[:, 0], s0), dtype=float)
+            ds0 = np.array([self.track.signed_ds_float(s, s0) for s in o[:, 0].tolist()])
             ods[:n] = ds0[:, None] + o[:, 2:3] * tk[None, :]
             oey[:n] = o[:, 1:2]
             actv[:n] = 1.0
@@ -299,7 +299,7 @@ class MPCCBF:
                 # arc length at the cars' mean offset: ds (1 - kappa e_y) on a curve
                 kap_o = np.asarray(self.track.curvature(s0 + ods[:n]), dtype=float)
                 ey_mid = 0.5 * (oey[:n] + xr[:, 5][None, :])
-                oc[:n] = np.clip(1.0 - kap_o * ey_mid, 0.2, 2.0)
+                oc[:n] = np.minimum(np.maximum(1.0 - kap_o * ey_mid, 0.2), 2.0)   # np.clip
         grow = None
         if predicted is not None and n:
             pred = np.asarray(predicted, dtype=bool).reshape(-1)

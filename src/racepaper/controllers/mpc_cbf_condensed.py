@@ -172,8 +172,9 @@ class CondensedSQPBackend(Backend):
         INF = 1e30
         g0 = b.n_w + nuv                                    # first general row in b.bl
         # the rows that do not change between iterations: clipped and scaled once
-        b.bl[g0 + nw:] = np.clip(lo_g[nw:], -INF, INF)
-        b.bu[g0:] = np.clip(hi_g, -INF, INF)
+        # np.clip's values (min(max(.)), the same numbers) without its Python wrapper
+        b.bl[g0 + nw:] = np.minimum(np.maximum(lo_g[nw:], -INF), INF)
+        b.bu[g0:] = np.minimum(np.maximum(hi_g, -INF), INF)
         Av = b.A_v
         Av[:nuv, :nuv] = T                                  # the input bounds' rows
         Av[nuv + nw:, :nuv] = A[nw:, :nuv] @ T             # (on the rest: constant)
@@ -210,7 +211,7 @@ class CondensedSQPBackend(Backend):
                   + gw * Wb - gval).ravel()
             if off_rows is not None:                        # absent opponents: free rows
                 lo[off_rows] = -INF
-            lo_g[:nw] = np.clip(lo, -INF, INF)
+            lo_g[:nw] = np.minimum(np.maximum(lo, -INF), INF)
             b.bl[g0:g0 + nw] = lo_g[:nw]
             Av[nuv:nuv + nw, :nuv] = A[:nw, :nuv] @ T
             Av[nuv:nuv + nw, nuv:] = A[:nw, nuv:] / d
