@@ -53,11 +53,16 @@ __all__ = ["BENCHMARKS", "TARGETS_MS", "DESCRIPTIONS", "PROFILES", "REPS", "reps
            "bench_campaign_case", "EXTRAS", "speed_probe", "summarize", "machine_info",
            "run", "main"]
 
-#: The benchmarks, in the order they run: name -> callable(profile) -> list of seconds.
+#: The benchmarks, in the order they run: name -> callable(profile) -> list of seconds.  The
+#: two whole-race rows run before the safety and cluster sets are recorded: a campaign worker
+#: holds no recorded races, and with them in memory (for the planner replays) the same race
+#: steps took 6 % longer (measured on 6739793: 1.88 ms fresh, 2.00 after the recordings).
 BENCHMARKS: dict[str, Callable[[str], list[float]]] = {
     "sim_period_ms": bench_sim_period,
     "mpc_tracking_ms": bench_mpc_tracking,
     "lmpc_ms": bench_lmpc,
+    "race_step_ms": bench_race_step,
+    "campaign_case_s": bench_campaign_case,
     "safety_set": bench_safety_set,
     "cluster_set": bench_cluster_set,
     "planner_ms_n1": bench_planner_n1,
@@ -71,8 +76,6 @@ BENCHMARKS: dict[str, Callable[[str], list[float]]] = {
     "planner_ms_n3_threads": bench_planner_n3_threads,
     "mpc_cbf_ms_n3": bench_mpc_cbf_n3,
     "planner_ms_n3_rebuild_ipopt": bench_planner_n3_rebuild_ipopt,
-    "race_step_ms": bench_race_step,
-    "campaign_case_s": bench_campaign_case,
 }
 
 #: Targets of the medians [ms] (reported next to the numbers, not asserted).
