@@ -330,8 +330,9 @@ class DenseQP:
         self._bu[self._bound_vars] = u[self._bound_rows]
         self._bl[n:] = l[self._general]
         self._bu[n:] = u[self._general]
-        np.clip(self._bl, -self.INF, self.INF, out=self._bl)
-        np.clip(self._bu, -self.INF, self.INF, out=self._bu)
+        # np.clip's values (min(max(.))) without its Python wrapper
+        for b in (self._bl, self._bu):
+            np.minimum(np.maximum(b, -self.INF, out=b), self.INF, out=b)
 
     def reset(self) -> None:
         """Cold start: the next solve sets a new DAQP workspace up (bit-for-bit the solves of

@@ -358,7 +358,7 @@ def region_references(s_ego: float, ey_ego: float, vx_ego: float, opps, time_opt
             feasible_width=reg.feasible_width, control_points=ctrl, s_end=s_end,
             ey_mid=float(ey_mid), k=k, t=t, s=s_k))
     # every region's curve at the same s_k (as bezier_ey_at): one Bernstein basis, one product
-    tau = np.clip((s_k - s_ego) / (s_end - s_ego), 0.0, 1.0)
+    tau = np.minimum(np.maximum((s_k - s_ego) / (s_end - s_ego), 0.0), 1.0)    # np.clip
     u = 1.0 - tau
     basis = np.stack([u**3, 3.0 * u**2 * tau, 3.0 * u * tau**2, tau**3], axis=-1)
     ey = basis @ np.stack([r.control_points[:, 1] for r in out], axis=1)
