@@ -390,10 +390,11 @@ def test_pose_to_frenet(tracks: dict[str, Track], name: str) -> None:
 
 
 @pytest.mark.parametrize("name", ["l_shape", "m_shape_icra2022"])
-def test_float_queries_are_the_array_queries_bit_for_bit(tracks: dict[str, Track], name: str) -> None:
-    """wrap_float, signed_ds_float and curvature_float (the racing loop's one-value paths)
-    give the array methods' numbers exactly, at random points and on segment boundaries, the
-    finish line and the values np.mod rounds up to the lap length."""
+def test_one_value_queries_are_the_array_queries_bit_for_bit(tracks: dict[str, Track], name: str) -> None:
+    """wrap, signed_ds and curvature of one value (and signed_ds of a few values against one:
+    the racing loop's calls, computed in floats) give the numbers of the same queries on
+    arrays exactly, at random points and on segment boundaries, the finish line and the
+    values np.mod rounds up to the lap length."""
     track = tracks[name]
     L = track.lap_length
     rng = np.random.default_rng(8)
@@ -401,9 +402,11 @@ def test_float_queries_are_the_array_queries_bit_for_bit(tracks: dict[str, Track
                   -1e-17, L - 1e-15, np.nextafter(L, 0.0)]
     a = np.r_[rng.uniform(-3 * L, 3 * L, 5000), edges]
     b = np.r_[rng.uniform(-3 * L, 3 * L, 5000), edges[::-1]]
-    cases = [(track.wrap(a), [track.wrap_float(v) for v in a]),
-             (track.signed_ds(a, b), [track.signed_ds_float(x, y) for x, y in zip(a, b)]),
-             (track.curvature(a), [track.curvature_float(v) for v in a])]
+    cases = [(track.wrap(a), [track.wrap(v) for v in a]),
+             (track.signed_ds(a, b), [track.signed_ds(x, y) for x, y in zip(a, b)]),
+             (track.curvature(a), [track.curvature(v) for v in a])]
     for arr, one in cases:
         assert all(isinstance(v, float) for v in one)
         assert np.asarray(arr, dtype=float).tobytes() == np.array(one, dtype=float).tobytes()
+    few = track.signed_ds(a[:3], float(b[0]))        # a few cars against one ego
+    assert few.shape == (3,) and few.tobytes() == track.signed_ds(a[:3], b[:1]).tobytes()

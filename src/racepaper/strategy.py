@@ -186,18 +186,12 @@ class RacingStrategy:
             self._cruise_planners[key] = p
         return self._cruise_planners[key]
 
-    def _ds_ahead(self, opps, x) -> np.ndarray:
-        """Each car's signed ``ds`` ahead of the ego (``Track.signed_ds``, one car at a time:
-        the same numbers without numpy's per-call cost)."""
-        s_e, tr = float(x[4]), self.track
-        return np.array([tr.signed_ds_float(s, s_e) for s in opps[:, 0].tolist()], dtype=float)
-
     def _guard(self, x, opps, in_range):
         """Which cars the barriers guard: those in range and any other within
         :attr:`barrier_radius` (a car just behind, out of the planner's range, can still touch
         a yawing ego); a capped racer (:meth:`set_cruise`) not the cars behind it.  Also
         returns every car's signed ``ds`` ahead of the ego."""
-        ds_all = self._ds_ahead(opps, x)
+        ds_all = np.asarray(self.track.signed_ds(opps[:, 0], x[4]), dtype=float)
         guard = in_range | (np.abs(ds_all) <= self.barrier_radius)
         if self._cruise is not None:
             guard &= ds_all > -self.controller.vehicle.length
@@ -211,7 +205,7 @@ class RacingStrategy:
         capped car at 0.907 m/s drifted 0.4 m across the track to pass a car 0.64 m beside
         its lane at 0.903 m/s and closed the corridor the ego was passing it in (development
         seed 8, race case 275: the ego's only contact in 600 development races)."""
-        ds = self._ds_ahead(opps, x)
+        ds = np.asarray(self.track.signed_ds(opps[:, 0], x[4]), dtype=float)
         return (ds > 0.0) & self._in_lane(x, opps) & (opps[:, 2] < self._cruise[0])
 
     def _lane_reference(self, x, v: float, lane: float):
@@ -336,7 +330,7 @@ class RacingStrategy:
         (:meth:`_lane_ahead`) exceeds the gap to it: following can no longer stop behind it."""
         if not len(near):
             return False
-        ds = self._ds_ahead(near, x)
+        ds = np.asarray(self.track.signed_ds(near[:, 0], x[4]), dtype=float)
         lane = self._lane_ahead(x, near, ds)
         if not lane.any():
             return False
@@ -364,7 +358,7 @@ class RacingStrategy:
             return False
         if pr.chosen.max_slack > self.commit_slack:
             return False
-        ds = self._ds_ahead(near, x)
+        ds = np.asarray(self.track.signed_ds(near[:, 0], x[4]), dtype=float)
         if not self._lane_ahead(x, near, ds).any():
             return bool(pr.open)
         return self._cannot_stop(x, near)
@@ -416,9 +410,9 @@ class RacingStrategy:
         margin = self.planner.params.separation_margin_at(v_e)
         dt, hyst, tr = self.controller.dt, self.stopping_hysteresis, self.track
         engaged = np.zeros(n, dtype=bool)
+        ds_all = np.asarray(tr.signed_ds(opps[:, 0], s_e), dtype=float).tolist()
         # one car at a time (a few per step): the arithmetic of the array form
-        for i, (s_o, _, v_o) in enumerate(opps[:, :3].tolist()):
-            ds = tr.signed_ds_float(s_o, s_e)
+        for i, (ds, v_o) in enumerate(zip(ds_all, opps[:, 2].tolist())):
             v_rel = max(v_e - v_o, 0.0)
             need = v_rel * v_rel / brake + v_rel * dt + length + margin
             engaged[i] = ds > 0.0 and (ds <= need or (bool(was[i]) and ds <= need + hyst))
@@ -431,7 +425,7 @@ class RacingStrategy:
         of ``s`` are 0.38 m: a follow gap in ``s`` drove into the car ahead there)."""
         s_mid = float(x[4]) + 0.5 * float(ds)
         ey_mid = 0.5 * (float(x[5]) + float(opp[1]))
-        return float(ds) * (1.0 - self.track.curvature_float(s_mid) * ey_mid)
+        return float(ds) * (1.0 - float(self.track.curvature(s_mid)) * ey_mid)
 
     def _follow_reference(self, x, near):
         """Stay in the lane behind the opponent ahead in it: its speed along ``s``, the gap
@@ -444,7 +438,7 @@ class RacingStrategy:
         m_shape_icra2022, Table III cases 1089 and 507: from 4.8 to 1.2 m/s alongside a car,
         yawing into it)."""
         veh = self.controller.vehicle
-        ds = self._ds_ahead(near, x)
+        ds = np.asarray(self.track.signed_ds(near[:, 0], x[4]), dtype=float)
         ahead = self._lane_ahead(x, near, ds)
         # speeds along s (an opponent's v_x is its ds/dt) and the body speed that gives them
         # in the ego's lane: ds/dt = v_x / (1 - kappa e_y) (on the inside of a curve the same

@@ -19,7 +19,6 @@ the data and which one the paper raced on: :mod:`racepaper.track_layouts`).
 from __future__ import annotations
 
 import bisect
-
 import math
 from collections.abc import Sequence
 from typing import Any
@@ -46,6 +45,19 @@ def _wrap_angle(a: np.ndarray) -> np.ndarray:
 def _heading_remainder(theta: float) -> float:
     """Signed remainder of ``theta`` modulo 2 pi, in ``[-pi, pi)``."""
     return float(_wrap_angle(np.asarray(theta, dtype=float)))
+
+
+#: Up to this many arc lengths against one are computed one at a time (:meth:`Track.signed_ds`).
+_FEW = 16
+
+
+_SCALARS = (float, int, np.generic)
+
+
+def is_scalar(v) -> bool:
+    """Whether ``v`` is one number (a Python or numpy scalar, or a 0-d array): the test the
+    one-value paths take, the common cases first (``np.ndim`` alone costs a microsecond)."""
+    return isinstance(v, _SCALARS) or np.ndim(v) == 0
 
 
 def _out(a: np.ndarray, scalar: bool) -> Any:
@@ -302,10 +314,11 @@ class Track:
         float or numpy.ndarray
             ``s mod lap_length``.
         """
-        scalar = np.ndim(s) == 0
+        if is_scalar(s):
+            return self._wrap_float(float(s))
         w = np.mod(np.asarray(s, dtype=float), self.lap_length)
         w = np.where(w >= self.lap_length, 0.0, w)  # np.mod(-tiny, L) rounds to L
-        return _out(w, scalar)
+        return w
 
     def signed_ds(self, s_other: Any, s: Any) -> Any:
         """Shortest signed arc-length difference ``s_other - s`` on the lap circle.
@@ -320,35 +333,37 @@ class Track:
         float or numpy.ndarray
             Difference in ``[-lap_length / 2, lap_length / 2)``; positive if ``s_other`` is ahead.
         """
-        scalar = np.ndim(s_other) == 0 and np.ndim(s) == 0
+        if is_scalar(s):
+            if isinstance(s_other, np.ndarray) and s_other.ndim == 1 \
+                    and s_other.size <= _FEW:                    # a few cars, one ego
+                s, f = float(s), self._signed_ds_float
+                return np.array([f(v, s) for v in s_other.tolist()], dtype=float)
+            if is_scalar(s_other):
+                return self._signed_ds_float(float(s_other), float(s))
         L = self.lap_length
         d = np.mod(np.asarray(s_other, dtype=float) - np.asarray(s, dtype=float) + 0.5 * L, L)
-        d = np.where(d >= L, 0.0, d) - 0.5 * L
-        return _out(d, scalar)
+        return np.where(d >= L, 0.0, d) - 0.5 * L
 
-    # one arc length at a time: the same arithmetic as the array methods (Python's float ``%``
-    # is numpy's ``mod``, ``bisect_right`` its ``searchsorted(side="right")``), the same
-    # numbers, without numpy's per-call overhead (the racing loop asks for a few values at a
-    # time, thousands of times per race)
-    def wrap_float(self, s: float) -> float:
-        """:meth:`wrap` of one arc length, as a float."""
+    # one value at a time (the racing loop asks for a few values, thousands of times a race):
+    # the array arithmetic in floats, the same numbers (Python's float ``%`` is numpy's
+    # ``mod``, ``bisect_right`` its ``searchsorted(side="right")``; tested bit for bit)
+    # without numpy's per-call cost
+    def _wrap_float(self, s: float) -> float:
         L = self.lap_length
-        w = float(s) % L
+        w = s % L
         return 0.0 if w >= L else w
 
-    def signed_ds_float(self, s_other: float, s: float) -> float:
-        """:meth:`signed_ds` of one pair, as a float."""
+    def _signed_ds_float(self, s_other: float, s: float) -> float:
         L = self.lap_length
-        d = (float(s_other) - float(s) + 0.5 * L) % L
+        d = (s_other - s + 0.5 * L) % L
         return (0.0 if d >= L else d) - 0.5 * L
 
-    def curvature_float(self, s: float) -> float:
-        """:meth:`curvature` at one arc length, as a float."""
+    def _curvature_float(self, s: float) -> float:
         fast = self.__dict__.get("_fast_lookup")
         if fast is None:
             fast = self.__dict__["_fast_lookup"] = (self.s_start[1:].tolist(),
                                                     self.curvatures.tolist())
-        return fast[1][bisect.bisect_right(fast[0], self.wrap_float(s))]
+        return fast[1][bisect.bisect_right(fast[0], self._wrap_float(s))]
 
     def _index(self, sw: np.ndarray) -> np.ndarray:
         """Segment index of already wrapped arc lengths."""
@@ -384,8 +399,9 @@ class Track:
         float or numpy.ndarray
             Curvature [1/m].
         """
-        scalar = np.ndim(s) == 0
-        return _out(self.curvatures[self._index(np.asarray(self.wrap(s), dtype=float))], scalar)
+        if is_scalar(s):
+            return self._curvature_float(float(s))
+        return self.curvatures[self._index(np.asarray(self.wrap(s), dtype=float))]
 
     def _heading_w(self, sw: np.ndarray) -> np.ndarray:
         idx = self._index(sw)

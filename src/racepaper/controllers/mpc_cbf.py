@@ -291,7 +291,7 @@ class MPCCBF:
         actv = np.zeros(M)
         tk = np.arange(N + 1) * self.dt
         if n:
-            ds0 = np.array([self.track.signed_ds_float(s, s0) for s in o[:, 0].tolist()])
+            ds0 = np.asarray(self.track.signed_ds(o[:, 0], s0), dtype=float)
             ods[:n] = ds0[:, None] + o[:, 2:3] * tk[None, :]
             oey[:n] = o[:, 1:2]
             actv[:n] = 1.0

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..params import PlannerParams, VehicleParams
+from ..track import is_scalar
 
 __all__ = [
     "PlannerParams",
@@ -96,6 +97,15 @@ def in_overtaking_range(s_ego, vx_ego, s_opp, vx_opp, track, params: PlannerPara
     """
     p = params or PlannerParams()
     s_opp = np.atleast_1d(np.asarray(s_opp, dtype=float))
+    if is_scalar(s_ego) and is_scalar(vx_ego) and s_opp.ndim == 1:
+        # one ego, a few cars (every step of a race): the same arithmetic in floats
+        s_e, v_e = float(s_ego), float(vx_ego)
+        v_o = np.asarray(vx_opp, dtype=float)
+        v_o = v_o.tolist() if v_o.shape == s_opp.shape \
+            else np.broadcast_to(v_o, s_opp.shape).tolist()
+        ds = np.asarray(track.signed_ds(s_opp, s_e), dtype=float).tolist()
+        return np.array([-p.range_behind <= d <= p.range_ahead_base + p.range_gamma * abs(v_e - v)
+                         for d, v in zip(ds, v_o)], dtype=bool)
     vx_opp = np.broadcast_to(np.asarray(vx_opp, dtype=float), s_opp.shape)
     ds = np.asarray(track.signed_ds(s_opp, np.asarray(s_ego, dtype=float)), dtype=float)
     ahead = p.range_ahead_base + p.range_gamma * np.abs(np.asarray(vx_ego, dtype=float) - vx_opp)
@@ -332,7 +342,7 @@ def region_references(s_ego: float, ey_ego: float, vx_ego: float, opps, time_opt
     v_e = float(vx_ego)
     dv = max((abs(v_e - v) for v in o[:, 2].tolist()), default=0.0)
     s_end = s_ego + p.bezier_dv_gain * dv + p.bezier_base
-    ey_end = min(max(float(time_optimal_ey_at(track.wrap_float(s_end))), -p.ey_limit),
+    ey_end = min(max(float(time_optimal_ey_at(track.wrap(s_end))), -p.ey_limit),
                  p.ey_limit)
     ey_bnd = min(p.boundary_fraction * track.half_width, p.ey_limit)
     k = np.arange(1, p.n_steps + 1)
@@ -340,7 +350,7 @@ def region_references(s_ego: float, ey_ego: float, vx_ego: float, opps, time_opt
     s_k = s_ego + float(vx_ego) * t
     out = []
     if p.edge_clearance is not None and n:   # the racing line halfway, cleared of the bounding car
-        ey_half = float(time_optimal_ey_at(track.wrap_float(0.5 * (s_ego + s_end))))
+        ey_half = float(time_optimal_ey_at(track.wrap(0.5 * (s_ego + s_end))))
     for reg in homotopy_regions(o[:, 1], track.half_width, p.ey_limit, width):
         if reg.above is None and reg.below is None:
             ey_mid = ey_end

@@ -286,8 +286,7 @@ class TrajectoryPlanner:
             raise ValueError(f"{len(o)} opponents in range, but the planner is built for at most "
                              f"{self.M_max} (PlannerParams.max_opponents)")
         o = o.copy()
-        s_e, tr = float(x[4]), self.track
-        o[:, 0] = [s_e + tr.signed_ds_float(s, s_e) for s in o[:, 0].tolist()]
+        o[:, 0] = x[4] + self.track.signed_ds(o[:, 0], x[4])
         return o, ids
 
     def _separation(self, s_guess, eps: float | None = None) -> np.ndarray:
@@ -619,16 +618,7 @@ class TrajectoryPlanner:
     def in_range(self, x, opps) -> np.ndarray:
         """Eq. (5) for the ego state ``x`` and opponents' rows ``(s, e_y, v_x)``."""
         o = np.asarray(opps, dtype=float).reshape(-1, 3)
-        if len(o) > 8:
-            return in_overtaking_range(x[4], x[0], o[:, 0], o[:, 2], self.track, self.params)
-        # a few cars (every step of a race): the same test one car at a time
-        p, tr = self.params, self.track
-        s_e, v_e = float(x[4]), float(x[0])
-        out = np.zeros(len(o), dtype=bool)
-        for i, (s_o, _, v_o) in enumerate(o.tolist()):
-            ds = tr.signed_ds_float(s_o, s_e)
-            out[i] = -p.range_behind <= ds <= p.range_ahead_base + p.range_gamma * abs(v_e - v_o)
-        return out
+        return in_overtaking_range(x[4], x[0], o[:, 0], o[:, 2], self.track, self.params)
 
 
 def _select(pool, J, cands, ey0: float, tie_tol: float) -> int:
