@@ -608,8 +608,8 @@ def test_following_brakes_in_time_matches_speeds_along_s_and_picks_the_lane(trac
 
 def test_a_corridor_must_be_wide_enough_to_be_open(track, planner):
     """Two cars at e_y = +-(d + separation_margin + 0.025) leave the ego's centre a corridor
-    0.05 m wide between their separation margins: open only with corridor_min_width <= 0.05
-    (default 0.1: closed)."""
+    0.05 m wide between their separation margins: open only with a least width <= 0.05
+    (default 0.10 at the ego's 2 m/s: closed)."""
     x = planner.time_optimal.state_at(13.0)
     x[0], x[5] = 2.0, 0.0
     e = planner.vehicle.width + planner.params.separation_margin_at(x[0]) + 0.025
@@ -618,8 +618,40 @@ def test_a_corridor_must_be_wide_enough_to_be_open(track, planner):
     assert mid.corridor[1] - mid.corridor[0] == pytest.approx(0.05)
     assert not mid.open
     loose = TrajectoryPlanner(track, planner.model, planner.time_optimal,
-                              replace(PlannerParams(), corridor_min_width=0.05))
+                              replace(PlannerParams(), corridor_min_width=0.05,
+                                      corridor_min_width_slow=None))
     assert [c for c in loose.plan(x, opps).candidates if c.region == 1][0].open
+
+
+def test_a_corridor_at_the_edge_needs_more_room_at_racing_speed(track, planner):
+    """A car 1.5 m ahead whose side leaves the ego's centre 0.13 m down to ``-ey_limit`` (its
+    separation margin at the ego's speed included): at 4.5 m/s the corridor is closed
+    (``corridor_min_width`` 0.15), at 1 m/s open (``corridor_min_width_slow`` 0.10); with
+    0.10 at every speed (variant ``narrow_corridors``) open at both.  The least width is
+    linear in the ego's speed between ``slow_margin_speeds``."""
+    p = planner.params
+    assert [p.corridor_min_width_at(v) for v in (0.0, 2.0, 2.5, 3.0, 5.0)] == \
+        pytest.approx([0.10, 0.10, 0.125, 0.15, 0.15], abs=1e-12)
+    narrow = TrajectoryPlanner(track, planner.model, planner.time_optimal,
+                               replace(PlannerParams(), corridor_min_width=0.1,
+                                       corridor_min_width_slow=None))
+    x = planner.time_optimal.state_at(13.0)
+    x[1], x[2], x[3], x[5] = 0.0, 0.0, 0.0, -0.72        # in the corridor already
+
+    def below(pl, vx):
+        xx = x.copy()
+        xx[0] = vx
+        ey = -p.ey_limit + 0.13 + planner.vehicle.width + p.separation_margin_at(vx)
+        pl.reset()
+        c = [c for c in pl.plan(xx, np.array([[xx[4] + 1.5, ey, 0.5]])).candidates
+             if c.above == 0][0]
+        assert c.corridor[1] - c.corridor[0] == pytest.approx(0.13, abs=1e-9)
+        return c.open
+
+    assert not below(planner, 4.5) and below(planner, 1.0)
+    assert below(narrow, 4.5) and below(narrow, 1.0)
+    with pytest.raises(ValueError, match="corridor_min_width_slow"):
+        replace(p, corridor_min_width_slow=-0.1).corridor_min_width_at(1.0)
 
 
 @pytest.mark.parametrize("qp_solver", ["daqp", "osqp"])

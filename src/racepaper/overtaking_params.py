@@ -145,12 +145,29 @@ class PlannerParams:
     single_region: bool = False
     """Ablation: solve only one region per step, the one whose corridor is nearest the ego's
     ``e_y`` (no parallel homotopy alternatives)."""
-    corridor_min_width: float = 0.1
+    corridor_min_width: float = 0.15
     """A corridor is *open* when the lateral interval its centre may use (between the
     bounding opponents' ``e_y +- (d + separation_margin)`` and ``+-ey_limit``) is at least
-    this wide [m].  0 admits razor-thin corridors: measured on m_shape_icra2022 (Table III
-    case 1174), a pass in a corridor of width 0 at the track edge drifted 0.1-0.3 m out of it
-    and ended in a side contact."""
+    this wide [m], with the ego at or above the second of :attr:`slow_margin_speeds`.  0
+    admits razor-thin corridors: measured on m_shape_icra2022 (Table III case 1174), a pass
+    in a corridor of width 0 at the track edge drifted 0.1-0.3 m out of it and ended in a
+    side contact.  0.15, not 0.10: at 4.9 m/s a corridor of 0.13 m between a car and the
+    outer edge at the first arc's entry is all the MPC-DCBF has too (its barrier and its
+    footprint bound leave the same 0.13 m); it relaxed the barrier, the steering swung
+    between its bounds and the ego left the track (development Table IV, seed 7, case 554).
+    Tuning history: ``docs/tuning.md``, PlannerParams.corridor_min_width."""
+    corridor_min_width_slow: float | None = 0.10
+    """The corridor's least width [m] with the ego at or below the first of
+    :attr:`slow_margin_speeds`, linear in its ``v_x`` between the two
+    (:meth:`corridor_min_width_at`), as the slow margins: beside slow cars the ego passes at
+    their pace.  None: :attr:`corridor_min_width` at every speed (with
+    ``corridor_min_width=0.1`` the rule before, variant ``narrow_corridors``)."""
+
+    def corridor_min_width_at(self, vx: float) -> float:
+        """The corridor's least width [m] at the ego's speed ``vx``
+        (:attr:`corridor_min_width_slow`)."""
+        return _slow_margin(vx, self.corridor_min_width, self.corridor_min_width_slow,
+                            self.slow_margin_speeds, "PlannerParams.corridor_min_width_slow")
     corridor_rule: str = "sequence"
     """How a corridor is judged open.  ``"sequence"``: the ego can drive through the cars in
     the order it reaches them, on the region's side of each car in range and on either side

@@ -48,7 +48,8 @@ ABLATION_VARIANTS: tuple[str, ...] = (
     "mpc_cbf_only", "single_region", "no_switch_penalty", "paper_range", "paper_barrier",
     "plan_linearization", "centre_bound", "no_follow_margin", "width_corridor",
     "no_separation_heading", "frenet_ds", "fixed_sides", "sqp_max_iter_5",
-    "no_keep_pass", "constant_margins", "boundary_reference", "steering_rate_5", "paper")
+    "no_keep_pass", "constant_margins", "boundary_reference", "steering_rate_5",
+    "narrow_corridors", "paper")
 
 
 @dataclass(frozen=True)
@@ -74,7 +75,7 @@ class CampaignSpec:
     group: str | None = None
     """Campaigns of one group race together on each of their tracks: one papermill run of
     ``04_campaign.ipynb`` and one pool of workers for all of them, each still written to its
-    own CSV (the same bytes as raced alone).  The ablations form one: eighteen small campaigns,
+    own CSV (the same bytes as raced alone).  The ablations form one: nineteen small campaigns,
     each of which alone paid 7-8 s for starting papermill, its kernel and its workers.
     None: a run of its own."""
     reference: str | None = None

@@ -376,10 +376,11 @@ class RacingStrategy:
     def _in_lane(self, x, opps) -> np.ndarray:
         """Opponents in the ego's lane: closer laterally than an open corridor beside them
         allows, ``|de_y| < d + separation_margin + corridor_min_width`` (the ego cannot pass
-        them without the planner finding such a corridor)."""
+        them without the planner finding such a corridor), both at the ego's speed."""
         p = self.planner.params
-        lane = self.controller.vehicle.width + p.separation_margin_at(float(x[0])) \
-            + p.corridor_min_width
+        vx = float(x[0])
+        lane = self.controller.vehicle.width + p.separation_margin_at(vx) \
+            + p.corridor_min_width_at(vx)
         return np.abs(opps[:, 1] - x[5]) < lane
 
     def _lane_ahead(self, x, opps, ds) -> np.ndarray:

@@ -24,7 +24,8 @@ __all__ = ["VARIANTS", "WITNESSES", "make_racer"]
 #: along its own last prediction.  ``paper``: the paper's strategy as published wherever ours
 #: departs from it by a switch: its engagement, barrier and separation, the corridor judged
 #: by its width, no heading in the separation, no commit rule, plain Frenet ``ds`` in the
-#: barrier, the centre's lateral bound and the plan's linearization.  ``centre_bound``: the
+#: barrier, the centre's lateral bound, the plan's linearization and corridors open from
+#: 0.10 m.  ``centre_bound``: the
 #: MPC-DCBF bounds the car's centre, not its footprint.  ``no_follow_margin``: following at
 #: the planner's overlap distance.  ``width_corridor``: a corridor judged open by the gap
 #: between its two bounding cars (``PlannerParams.corridor_rule="width"``).
@@ -41,6 +42,9 @@ __all__ = ["VARIANTS", "WITNESSES", "make_racer"]
 #: ``+-boundary_fraction * half_width`` as the paper's (``PlannerParams.edge_clearance``).
 #: ``steering_rate_5``: the MPC-DCBF's steering-rate weight 5 instead of 20
 #: (``MPCCBFParams.R_rate``; neither is the paper's, whose eq. (8) has no rate term).
+#: ``narrow_corridors``: a corridor open from 0.10 m at every speed, not 0.15 m at racing
+#: speed (``PlannerParams.corridor_min_width``, ``corridor_min_width_slow``; ``paper``
+#: keeps the 0.10 m too).
 VARIANTS = {
     "full": (True, {}, {}, {}),
     "mpc_cbf_only": (False, {}, {}, {}),
@@ -62,9 +66,12 @@ VARIANTS = {
     "constant_margins": (True, {"separation_margin_slow": None}, {}, {"margin_slow": None}),
     "boundary_reference": (True, {"edge_clearance": None}, {}, {}),
     "steering_rate_5": (True, {}, {}, {"R_rate": (0.1, 5.0)}),
+    "narrow_corridors": (True, {"corridor_min_width": 0.1, "corridor_min_width_slow": None},
+                         {}, {}),
     "paper": (True, {"separation_margin": 0.3, "corridor_rule": "width",
                      "separation_heading": False, "separation_margin_slow": None,
-                     "edge_clearance": None},
+                     "edge_clearance": None, "corridor_min_width": 0.1,
+                     "corridor_min_width_slow": None},
               {"engage_at_stopping_distance": False, "plan_around_others": False,
                "commit_slack": None},
               {"barrier": "circle", "margin": 0.0, "metric_ds": False, "linearize_on": "plan",

@@ -466,11 +466,12 @@ class TrajectoryPlanner:
                 float(x[0]), seq[:n], lon=veh.length + eps,
                 horizon=p.corridor_lookahead)]
         width_differs = sides_differ = False
+        min_width = p.corridor_min_width_at(float(x[0]))
         for ref in refs:   # the corridor the ego's centre may use (eq. (7)'s separation)
             lo_c = -p.ey_limit if ref.below is None else o[ref.below, 1] + sep
             hi_c = p.ey_limit if ref.above is None else o[ref.above, 1] - sep
             ref.corridor = (float(lo_c), float(hi_c))
-            by_width = bool(hi_c - lo_c >= p.corridor_min_width)
+            by_width = bool(hi_c - lo_c >= min_width)
             if p.corridor_rule == "width":
                 ref.open = by_width
                 continue
@@ -484,7 +485,7 @@ class TrajectoryPlanner:
             def sweep(sides_):
                 return sweep_corridor(
                     float(x[5]), segments, seq_ey, sides_, sep=sep, ey_limit=p.ey_limit,
-                    min_width=p.corridor_min_width, lateral_accel=p.corridor_lateral_accel,
+                    min_width=min_width, lateral_accel=p.corridor_lateral_accel,
                     ey_rate=seq_rate, rate_horizon=p.corridor_lateral_rate_horizon)
 
             ref.open = sweep(sides)
