@@ -236,7 +236,9 @@ ifeq ($(TABLE_DIR),tables)
 	@$(PY) -m racepaper.readme_results README.md $(TABLE_DIR) --laps $(DATA_DIR)
 endif
 
-smoke-tables: ## the smoke profile's campaigns and tables on the full data (what CI checks), into build/smoke/
+# The venv and the full data first: under make -j the recursive make must find them built, not
+# build them a second time beside this make's own jobs.
+smoke-tables: $(STAMP) $(FULL_DATA_FILES) | $(KERNEL) ## the smoke profile's campaigns and tables on the full data (what CI checks), into build/smoke/
 	$(MAKE) --no-print-directory tables PROFILE=smoke DATA_PROFILE=full
 
 figures: $(SUMMARY) ## regenerate every figure with papermill (PROFILE=full|smoke): data -> campaigns -> tables -> figures
