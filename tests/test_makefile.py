@@ -54,19 +54,15 @@ def test_help_lists_every_public_variable_with_its_default():
         assert any(l.split()[:1] == [target] for l in res.stdout.splitlines()), target
 
 
-def _database(*args):
-    """`make -pn`'s database: the variables and rules as make read them."""
-    res = _make("-pn", *args)
-    assert res.returncode == 0, res.stderr
-    return res.stdout.splitlines()
-
-
 def test_the_recursive_smoke_make_runs_after_the_venv_and_the_data():
     """Under -j the smoke tables' recursive make must find the venv and the full data built:
-    they are its prerequisites, so this make builds them once, before it."""
-    rule = next(l for l in _database("help") if l.startswith("smoke-tables:"))
-    assert ".venv/.installed" in rule.split() and "data/l_shape/laps.csv" in rule.split()
-    assert "data/m_shape_icra2022/laps.csv" in rule.split()
+    they are its prerequisites (every track's), so this make builds them once, before it."""
+    from racepaper.registry import DATA_TRACKS
+    res = _make("-pn", "help")                 # make's database: the rules as it read them
+    assert res.returncode == 0, res.stderr
+    rule = next(l for l in res.stdout.splitlines() if l.startswith("smoke-tables:")).split()
+    assert ".venv/.installed" in rule
+    assert all(f"data/{t}/laps.csv" in rule for t in DATA_TRACKS), rule
 
 
 def _planned_writes(*args):
