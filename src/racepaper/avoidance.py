@@ -5,7 +5,7 @@ minimum-lap-time lap *through* the opponents: it says what the car's speed allow
 the cars leave room for.  This module answers the second question for one case: the fastest
 lap from the race's start with every opponent an obstacle moving as the case draws it (at
 constant speed along its lane), judged by the bound's own definitions of passing.  It is a
-check of single cases (a solve takes 10 s to 2 min), not a campaign column.
+check of single cases (10 s to 4 min a case on l_shape), not a campaign column.
 
 Formulation
 -----------
@@ -370,7 +370,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(
         prog="python -m racepaper.avoidance",
         description="Table III cases: the bound (through the opponents) against the fastest "
-                    "lap around them (docs/tuning.md). A case takes 10 s to 2 min.")
+                    "lap around them (docs/tuning.md). A case takes 10 s to 4 min.")
     ap.add_argument("--track", default="l_shape")
     ap.add_argument("--seed", type=int, required=True,
                     help="the cases' seed (development seeds only for tuning)")
