@@ -310,7 +310,7 @@ def check_cases(cases, data_dir, params: AvoidanceParams | None = None,
 
     Parameters
     ----------
-    cases : sequence of racepaper.campaign.Case
+    cases : sequence of racepaper.cases.Case
         Cases of one track with ``stop="lap"`` (Table III's, :func:`racepaper.cases.table3_cases`).
     data_dir : str or os.PathLike
         The data folder (the track's ``ocp.csv``).
