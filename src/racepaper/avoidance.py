@@ -44,7 +44,8 @@ import casadi as ca
 import numpy as np
 import pandas as pd
 
-from .ocp import _NZ, _OK_STATUSES, _Z_ROWS, VX_FLOOR, _interval_function, space_grid
+from .ocp import (_NZ, _OK_STATUSES, _Z_ROWS, VX_FLOOR, OCPParams, _interval_function,
+                  space_grid)
 from .params import Limits, VehicleParams
 from .results import SolveResult
 from .track import Track
@@ -53,13 +54,15 @@ __all__ = ["AvoidanceParams", "AvoidanceResult", "AvoidanceOCP", "check_cases"]
 
 #: Columns of :attr:`AvoidanceResult.trajectory` (as the minimum-lap-time lap's).
 TRAJECTORY_COLUMNS = ("s", "t", "vx", "vy", "wz", "epsi", "ey", "a", "delta")
+#: Its columns of the grid states ``z``.
+_Z_COLUMNS = TRAJECTORY_COLUMNS[2:2 + _NZ]
 
 
 @dataclass(frozen=True)
 class AvoidanceParams:
     """Grid, obstacle shape and solver settings of :class:`AvoidanceOCP`."""
 
-    ds: float = 0.05
+    ds: float = OCPParams.ds
     """Largest grid interval [m] (as :attr:`racepaper.ocp.OCPParams.ds`)."""
     margin: float = 0.0
     """[m] Added to the car's length and width in the superellipse: 0 is the optimistic
@@ -68,18 +71,18 @@ class AvoidanceParams:
     """Even exponent ``p`` of the superellipse (2: an ellipse; larger: nearer the box)."""
     max_opponents: int = 3
     """Most opponents a case may have (the problem is built for this many)."""
-    ey_margin: float = 0.2
+    ey_margin: float = OCPParams.ey_margin
     """The lateral bound ``|e_y| <= half_width - ey_margin`` (as the minimum-lap-time lap)."""
-    epsi_max: float = 1.0
+    epsi_max: float = OCPParams.epsi_max
     """Bound on ``|e_psi|`` [rad] (as the minimum-lap-time lap)."""
-    rate_weight: float = 1e-3
+    rate_weight: float = OCPParams.rate_weight
     """Weight [s] of the input-rate regularisation (as the minimum-lap-time lap)."""
     side_offset: float = 0.15
     """[m] The initial guess beside a car: ``e_y,i +- (d + side_offset)`` where the
     minimum-lap-time lap overlaps it (within three car lengths)."""
     max_iter: int = 1500
     """IPOPT iteration cap of each start."""
-    tol: float = 1e-6
+    tol: float = OCPParams.tol
     """IPOPT convergence tolerance."""
 
     def __post_init__(self):
@@ -189,7 +192,7 @@ class AvoidanceOCP:
         ey_max = track.half_width - p.ey_margin
         z_lo = np.array([max(lim.vx_min, VX_FLOOR), -np.inf, -np.inf, -p.epsi_max, -ey_max])
         z_hi = np.array([lim.vx_max, np.inf, np.inf, p.epsi_max, ey_max])
-        z_start = lap[[TRAJECTORY_COLUMNS[2 + k] for k in range(_NZ)]].iloc[0].to_numpy(float)
+        z_start = lap[list(_Z_COLUMNS)].iloc[0].to_numpy(float)
         lbz, ubz = np.tile(z_lo, M + 1), np.tile(z_hi, M + 1)
         lbz[:_NZ] = ubz[:_NZ] = z_start
         lbt, ubt = np.zeros(M + 1), np.full(M + 1, np.inf)
@@ -208,7 +211,7 @@ class AvoidanceOCP:
         # the initial guess: the minimum-lap-time lap on this grid
         ls = lap["s"].to_numpy(float)
         self._zg = np.vstack([np.interp(s_grid, ls, lap[c].to_numpy(float))
-                              for c in TRAJECTORY_COLUMNS[2:2 + _NZ]])
+                              for c in _Z_COLUMNS])
         self._ug = np.vstack([np.interp(s_grid[:-1], ls, lap[c].to_numpy(float))
                               for c in ("a", "delta")])
         self._tg = np.interp(s_grid, ls, lap["t"].to_numpy(float))
@@ -292,7 +295,7 @@ class AvoidanceOCP:
         Us = wopt[_NZ * (M + 1):_NZ * (M + 1) + 2 * M].reshape(M, 2)
         Uf = np.vstack([Us, Us[-1:]])
         traj = pd.DataFrame({"s": self.s_grid, "t": T.ravel(),
-                             **{c: Z[:, k] for k, c in enumerate(TRAJECTORY_COLUMNS[2:7])},
+                             **{c: Z[:, k] for k, c in enumerate(_Z_COLUMNS)},
                              "a": Uf[:, 0], "delta": Uf[:, 1]})
         x = np.zeros((M + 1, 6))
         x[:, list(_Z_ROWS)] = Z
