@@ -162,9 +162,12 @@ def test_closed_corridors_are_skipped_without_changing_the_selection(track, plan
 @pytest.fixture(scope="module")
 def planner_all_edge(track, planner):
     """``planner_all`` with the paper's top and bottom references at +-0.8 m
-    (``edge_clearance=None``), mirror images about the car's lane."""
+    (``edge_clearance=None``), mirror images about the car's lane, and the paper's progress
+    at the plan's end (``lookahead_horizon=None``: the lookahead tells the sides apart by
+    what lies beyond the plan)."""
     return TrajectoryPlanner(track, planner.model, planner.time_optimal,
-                             replace(PlannerParams(), skip_closed=False, edge_clearance=None))
+                             replace(PlannerParams(), skip_closed=False, edge_clearance=None,
+                                     lookahead_horizon=None))
 
 
 @pytest.mark.parametrize("s0, ey0, region", [(3.0, 0.6, 0), (3.0, -0.7, 1), (12.0, 0.6, 0),
@@ -702,7 +705,9 @@ def test_corridors_are_judged_by_the_cars_in_the_order_the_ego_meets_them(track,
     (0.41 m apart, the centre needs 0.7); in sequence it is open: right of the first, then
     1.45 s to move 0.3 m left of the second (``corridor_rule="sequence"``, the default).  A
     third car beyond the range, 1.5 m past the first at e_y = 0.59, closes the pass on the
-    first car's left (0.94 is past the 0.8 bound, 0.24 too far across in 0.15 s)."""
+    first car's left (0.94 is past the 0.8 bound, 0.24 too far across in 0.15 s).  The pass
+    on the first car's left needs 0.79 m across in 0.6 s: ``a T^2 / 4`` is 0.81 m at the
+    lane change's 9 m/s^2 (open), 0.54 m at 6 (closed)."""
     x = planner.time_optimal.state_at(12.0)
     x[0], x[3], x[5] = 5.0, 0.0, -0.39
     opps = np.array([[x[4] + 3.2, 0.05, 0.77], [x[4] + 11.1, -0.36, 0.5]])
@@ -712,7 +717,10 @@ def test_corridors_are_judged_by_the_cars_in_the_order_the_ego_meets_them(track,
     old = {c.key: c.open for c in width.plan(x, opps).candidates}
     between = (0, 1)            # below car 0, above car 1
     assert key[between] and not old[between]
-    assert not key[(None, 0)]   # 0.79 m across to the first car's left in 0.6 s: closed
+    six = TrajectoryPlanner(track, planner.model, planner.time_optimal,
+                            replace(PlannerParams(), corridor_lateral_accel=6.0))
+    assert key[(None, 0)] and planner.params.corridor_lateral_accel == 9.0
+    assert not {c.key: c.open for c in six.plan(x, opps).candidates}[(None, 0)]
     x[0], x[5] = 2.63, 0.16
     first = np.array([[x[4] + 3.24, 0.14, 0.68]])
     third = np.array([[x[4] + 4.72, 0.59, 0.64]])

@@ -52,8 +52,8 @@ def test_each_witnessed_variant_is_the_full_strategy_with_its_one_change():
                 assert ch == {}, (variant, ch)
                 continue
             assert list(ch) == [field], (variant, ch)
-            want = {"inf": float("inf"), "False": False, "width": "width"}.get(value)
-            want = float(value) if want is None else want
+            named = {"inf": float("inf"), "False": False, "width": "width", "None": None}
+            want = named[value] if value in named else float(value)
             assert ch[field] == want, (variant, ch)
         if part == "planner":
             assert change in WITNESSED_CHANGES

@@ -196,12 +196,14 @@ class PlannerParams:
     planner's horizon ``n_steps * dt``; ``inf``: every car in range on the region's side
     (the rule before, variant ``fixed_sides``).
     Tuning history: ``docs/tuning.md``, PlannerParams.corridor_side_horizon."""
-    corridor_lateral_accel: float = 6.0
+    corridor_lateral_accel: float = 9.0
     """[m/s^2] Lateral acceleration of a lane change between two cars of the sequence: in a
-    free time ``T`` the ego's centre moves across by at most ``a T^2 / 4``; 0.5-0.7 of the
-    car's cornering acceleration on the time-optimal laps (8.6-12 m/s^2).  Measured on the
-    development seed 7 (Table III, 1,200 cases): 4.0 lost 0.011 of success on l_shape
-    against 6.0, which matches the width rule there."""
+    free time ``T`` the ego's centre moves across by at most ``a T^2 / 4``; 0.75-1.05 of the
+    car's cornering acceleration on the time-optimal laps (8.6-12 m/s^2).  6.0 before the
+    selection's lookahead (variant ``lane_change_6``): the faster lane change let the ego
+    take a corridor it then left for another (a departure, Table IV, development seed 8),
+    which the lookahead's side choice no longer does; 4.0 lost 0.011 of success on l_shape
+    against 6.0.  Tuning history: ``docs/tuning.md``, PlannerParams.lookahead_horizon."""
     skip_closed: bool = True
     """Solve the QPs of closed corridors only when no open corridor's QP succeeds (the
     selected trajectory is the one of solving all n+1).  False: always solve all n+1 (the
@@ -235,6 +237,21 @@ class PlannerParams:
     ellipse ``ds^2 + de_y^2 < l^2 + d^2`` (the authors' form of the separation term)."""
     switch_penalty: float = 100.0
     """b: added when a candidate's region differs from the region selected at the last step."""
+    lookahead_horizon: float | None = 3.0
+    """[s] The selection's progress is taken at this time ahead, not at the end of the plan:
+    each candidate is rolled on from its plan's last state to here on a coarse model of the
+    ego driving the time-optimal lap on the candidate's side of every car it comes alongside
+    (:mod:`racepaper.planning.lookahead`), and ``J_s = -K_s (s_L - s_0) + ...`` with ``s_L``
+    the ``s`` it reaches.  Which side of a car pays is often decided beyond the plan's 1.2
+    s: on ``l_shape`` a car met in the right arc is passed in the long left arc after it,
+    whose inside line is half as long as its outside one.  None: the progress at the plan's
+    end, eq. (6) as the paper's (variant ``no_lookahead``).  Must exceed ``n_steps * dt``.
+    Tuning history: ``docs/tuning.md``, PlannerParams.lookahead_horizon."""
+    lookahead_dt: float = 0.1
+    """[s] Step of the lookahead's rollout."""
+    lookahead_lateral_rate: float = 1.0
+    """[m/s] The lookahead's largest lateral speed ``|d e_y / dt|`` (1 m/s: a heading error
+    of 0.3 rad at 3.3 m/s)."""
     tie_tol: float = 0.5
     """Candidates whose ``J_s`` is within this of the minimum are ties (0.5: 5 cm of progress
     at ``K_s = 10``); the one whose corridor is nearest the ego's ``e_y`` is selected.  Before

@@ -44,7 +44,11 @@ __all__ = ["VARIANTS", "WITNESSES", "make_racer"]
 #: (``MPCCBFParams.R_rate``; neither is the paper's, whose eq. (8) has no rate term).
 #: ``narrow_corridors``: a corridor open from 0.10 m at every speed, not 0.15 m at racing
 #: speed (``PlannerParams.corridor_min_width``, ``corridor_min_width_slow``; ``paper``
-#: keeps the 0.10 m too).
+#: keeps the 0.10 m too).  ``no_lookahead``: the selection compares the candidates' progress
+#: at the end of their plans, eq. (6) as the paper's, not at the lookahead horizon
+#: (``PlannerParams.lookahead_horizon``; ``paper`` has none either).  ``lane_change_6``: the
+#: corridor check's lane change at 6 m/s^2, as before the lookahead, not 9
+#: (``PlannerParams.corridor_lateral_accel``; ``paper`` judges corridors by their width).
 VARIANTS = {
     "full": (True, {}, {}, {}),
     "mpc_cbf_only": (False, {}, {}, {}),
@@ -68,10 +72,12 @@ VARIANTS = {
     "steering_rate_5": (True, {}, {}, {"R_rate": (0.1, 5.0)}),
     "narrow_corridors": (True, {"corridor_min_width": 0.1, "corridor_min_width_slow": None},
                          {}, {}),
+    "no_lookahead": (True, {"lookahead_horizon": None}, {}, {}),
+    "lane_change_6": (True, {"corridor_lateral_accel": 6.0}, {}, {}),
     "paper": (True, {"separation_margin": 0.3, "corridor_rule": "width",
                      "separation_heading": False, "separation_margin_slow": None,
                      "edge_clearance": None, "corridor_min_width": 0.1,
-                     "corridor_min_width_slow": None},
+                     "corridor_min_width_slow": None, "lookahead_horizon": None},
               {"engage_at_stopping_distance": False, "plan_around_others": False,
                "commit_slack": None},
               {"barrier": "circle", "margin": 0.0, "metric_ds": False, "linearize_on": "plan",
@@ -87,6 +93,7 @@ VARIANTS = {
 #: every step the ego's speed gives both their full value.
 WITNESSES: dict[str, tuple[str, str]] = {
     "no_switch_penalty": ("planner", "switch_penalty=0"),
+    "no_lookahead": ("planner", "lookahead_horizon=None"),
     "no_follow_margin": ("strategy", "follow_margin=0"),
     "width_corridor": ("planner", "corridor_rule=width"),
     "fixed_sides": ("planner", "corridor_side_horizon=inf"),

@@ -39,7 +39,13 @@ class Candidate(RegionReference):
     n_inside: int = -1
     """Steps inside an opponent's barrier ellipse (``h < 0``; -1 when not solved)."""
     J_s: float = np.inf
-    """Selection cost, eq. (6) (inf when not solved)."""
+    """Selection cost, eq. (6) (inf when not solved), with the progress at the lookahead
+    horizon where :attr:`s_lookahead` is set, else at the plan's end."""
+    s_lookahead: float = np.nan
+    """``s`` the selection's lookahead reaches from the plan's end
+    (:attr:`PlannerParams.lookahead_horizon`) [m, cumulative]; NaN when it is off, the QP
+    was not solved, or the candidate was not compared (the selection's pool -- the solved
+    candidates it chooses among -- held one candidate only, or not this one)."""
 
     @classmethod
     def of(cls, ref: RegionReference, **outcome) -> Candidate:

@@ -41,9 +41,12 @@ car in range and either side of the cars ahead beyond it,
 :func:`racepaper.planning.geometry.corridor_traversable`; a closed corridor leads into an
 opponent, or a deadlock, even while its QP is feasible because no overlap falls inside the
 horizon yet), the minimum of
-``J_s = -K_s (s_N - s_0) + K_h * #{(k, i): h_ik < 0} + b [region != last region]`` with
+``J_s = -K_s (s_L - s_0) + K_h * #{(k, i): h_ik < 0} + b [region != last region]`` with
 ``h_ik = ds_ik^2 + de_y,ik^2 - l^2 - d^2`` (the paper's; the racer uses its controller's
-barrier shape, :attr:`TrajectoryPlanner.barrier`); candidates within ``tie_tol`` of the minimum
+barrier shape, :attr:`TrajectoryPlanner.barrier`) and ``s_L`` the progress at the lookahead
+horizon: the candidate rolled on from its plan's end, on its side of the cars
+(:mod:`racepaper.planning.lookahead`, :attr:`PlannerParams.lookahead_horizon`; the paper's
+``s_N``, the plan's end, when it is None); candidates within ``tie_tol`` of the minimum
 are ties, decided for the corridor nearest the ego's ``e_y``.  The paper writes the
 separation term as ``- sum h``, a reward for distance that is unbounded; we use the authors'
 code's penalty on the steps inside the ellipse, which keeps the meaning (safety) without
@@ -67,6 +70,7 @@ from ..sysid import CurvatureLTI
 from .geometry import (corridor_segments, in_overtaking_range, overlap_windows,
                        region_references, sweep_corridor)
 from .banks import _Region, _RegionBank
+from .lookahead import Lookahead
 from .reference import TimeOptimalTrajectory, planner_model_from_laps
 from .results import Candidate, PlannerResult
 
@@ -79,9 +83,10 @@ __all__ = ["Candidate", "TimeOptimalTrajectory", "TrajectoryPlanner", "PlannerRe
 #: :attr:`TrajectoryPlanner.divergences` (0 since the last reset: a planner so changed would
 #: have returned every plan of it bit for bit).  ``corridor_rule=width``: some corridor's
 #: open flag differs under the width rule; ``corridor_side_horizon=inf``: under fixed sides;
-#: ``switch_penalty=0``: the selection without the switch penalty picks another candidate.
+#: ``switch_penalty=0``: the selection without the switch penalty picks another candidate;
+#: ``lookahead_horizon=None``: the selection by the progress at the plan's end picks another.
 WITNESSED_CHANGES: tuple[str, ...] = ("corridor_rule=width", "corridor_side_horizon=inf",
-                                      "switch_penalty=0")
+                                      "switch_penalty=0", "lookahead_horizon=None")
 
 
 class TrajectoryPlanner:
@@ -137,6 +142,12 @@ class TrajectoryPlanner:
         self.N = int(p.n_steps)
         self.M_max = int(p.max_opponents)
         self.dt = float(p.dt)
+        if p.lookahead_horizon is not None and not (
+                np.isfinite(p.lookahead_horizon) and p.lookahead_horizon > self.N * self.dt):
+            raise ValueError(f"PlannerParams.lookahead_horizon must be None or a finite time "
+                             f"beyond the plan's {self.N * self.dt:g} s, got "
+                             f"{p.lookahead_horizon!r}")
+        self._lookahead: tuple[object, Lookahead] | None = None
         # one bank of region QPs per count M = 1..max_opponents of opponents with separation
         # rows, all built here: a step solves the QPs sized for the opponents it overlaps
         # within the horizon (fewer rows); each bank holds max_opponents + 1 region QPs
@@ -149,6 +160,20 @@ class TrajectoryPlanner:
         self._use(self.M_max)
         self._pool = ThreadPoolExecutor(max_workers=2) if p.parallel == "threads" else None
         self.reset()
+
+    @property
+    def lookahead(self) -> Lookahead | None:
+        """The selection's rollout (:attr:`PlannerParams.lookahead_horizon`; None when off),
+        built on first use for the current :attr:`time_optimal` (and again if it is
+        replaced)."""
+        p = self.params
+        if p.lookahead_horizon is None:
+            return None
+        if self._lookahead is None or self._lookahead[0] is not self.time_optimal:
+            self._lookahead = (self.time_optimal, Lookahead(
+                self.track, self.time_optimal, p.lookahead_horizon, p.lookahead_dt,
+                p.lookahead_lateral_rate, self.limits.a_max, p.ey_limit))
+        return self._lookahead[1]
 
     def _use(self, M: int) -> None:
         """Solve with the bank of region QPs built for ``M`` opponents (:attr:`_bank`)."""
@@ -553,6 +578,7 @@ class TrajectoryPlanner:
         n_skipped = sum(sol[1]["status"] == skipped_info["status"] for sol in sols)
         cands = []
         J_unpenalized = {}                 # candidate -> J_s with switch_penalty = 0
+        J_plan_end = {}                    # candidate -> J_s with lookahead_horizon = None
         rho2, r2 = self.barrier
         for ref, (z, info) in zip(refs, sols):
             key = (None if ref.above is None else int(ids[ref.above]),
@@ -583,6 +609,28 @@ class TrajectoryPlanner:
         # deadlock even while its QP is still feasible (no overlap within the horizon yet)
         pool_ = ([i for i in feas if cands[i].open] or [i for i in ok if cands[i].open]
                  or feas or ok)
+        look = self.lookahead
+        if look is not None and len(pool_) > 1:
+            # the progress at the lookahead horizon of the candidates the selection compares
+            # (a pool of one needs none), on the region's side of the cars in range (below
+            # those sorted before it), the others' current sides and either side of the cars
+            # beyond
+            lon_l, sep_l = veh.length + eps, veh.width + eps
+            look_cars = np.vstack([o_all, far])        # every car the rollout passes
+            look_other = [1 if a else -1 for a in above_other.tolist()]
+            for i in pool_:
+                c_ = cands[i]
+                above_set = set(order[:int(c_.region)].tolist())
+                sides = [-1 if k in above_set else 1 for k in range(n)] + look_other \
+                    + [0] * len(far)
+                X = c_.x
+                c_.s_lookahead = look.progress(
+                    N * self.dt, float(X[-1, 4]), float(X[-1, 5]), float(X[-1, 0]),
+                    look_cars, sides, lon_l, sep_l)
+                gain = -p.K_s * (c_.s_lookahead - X[-1, 4])
+                J_plan_end[i] = c_.J_s
+                c_.J_s = float(c_.J_s + gain)
+                J_unpenalized[i] = float(J_unpenalized[i] + gain)
         n_failed = len(cands) - len(ok) - n_skipped
         self.n_failed_solves += n_failed
         self.n_steps += 1
@@ -593,6 +641,10 @@ class TrajectoryPlanner:
                     pool_, [J_unpenalized.get(i, c_.J_s) for i, c_ in enumerate(cands)],
                     cands, ey0, p.tie_tol):
                 self.divergences["switch_penalty=0"] += 1
+            if look is not None and len(pool_) > 1 and best != _select(
+                    pool_, [J_plan_end.get(i, c_.J_s) for i, c_ in enumerate(cands)],
+                    cands, ey0, p.tie_tol):
+                self.divergences["lookahead_horizon=None"] += 1
             chosen = cands[best]
             self.last_key = chosen.key
             res = PlannerResult(success=True, status="solved" if feas else "no feasible region",
