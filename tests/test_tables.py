@@ -34,7 +34,8 @@ def cases(cells, campaign="table3"):
             row = {"campaign": campaign, "case": i, "seed": 1000 + i, "n_opponents": n_opp,
                    "speed_lo": b[0], "speed_hi": b[1], "complete": True, "success": False,
                    "collisions": 0, "departures": 0, "deadlock": False,
-                   "overtake_time_0": np.nan, "overtake_steps": 10, "follow_steps": 0,
+                   "overtake_time_0": np.nan, "overtake_time_max": np.nan,
+                   "overtake_steps": 10, "follow_steps": 0,
                    "planner_ms_mean": 2.0, "planner_ms_median": 2.0, "planner_ms_max": 3.0,
                    "controller_ms_mean": 1.0, "controller_ms_median": 1.0,
                    "controller_ms_max": 2.0, "wall_s": 1.0, "collision_cause": "",
@@ -282,7 +283,9 @@ def test_table1_needs_a_measured_rate():
 def test_ablation_rates_and_shared_scenarios():
     b = SPEED_BINS[1]
     full = cases([(1, b, outcomes(8, 10))])
+    full["overtake_time_max"] = [1.0 + 0.1 * i for i in range(10)]
     variant = full.copy()
+    variant["overtake_time_max"] = [2.0] * 5 + [np.nan] * 5      # 5 races without a pass
     variant["success"] = [i < 3 for i in range(10)]
     variant.loc[0, "collisions"] = 1
     variant.loc[0, "collision_cause"] = "side_contact"
@@ -309,6 +312,10 @@ def test_ablation_rates_and_shared_scenarios():
     assert r["shared_success_rate"] == 0.0
     assert r["reference_success_rate_on_shared"] == pytest.approx(4 / 6)
     assert ab.loc["full", "shared_success_rate"] == pytest.approx(0.8)
+    # the mean longest overtake over the races with one; the full's on the shared cases 4-9
+    assert r["overtake_time_mean_s"] == pytest.approx(2.0)
+    assert ab.loc["full", "overtake_time_mean_s"] == pytest.approx(1.45)
+    assert r["reference_overtake_time_on_shared_s"] == pytest.approx(1.0 + 0.1 * 6.5)
     with pytest.raises(ValueError, match="reference"):
         T.ablation_table({"single_region": variant})
     assert not [c for c in ab.columns if "_ms" in c or "wall" in c]

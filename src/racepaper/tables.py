@@ -137,19 +137,25 @@ CAPTIONS = {
                  "to the track's edge as the paper's (boundary_reference), with the "
                  "MPC-DCBF's steering-rate weight 5 instead of 20 (steering_rate_5), with "
                  "a corridor open from 0.10 m at every speed instead of 0.15 m at racing "
-                 "speed (narrow_corridors) and with all of "
+                 "speed (narrow_corridors), with the selection comparing the candidates' "
+                 "progress at the end of their plans as the paper's instead of 3 s ahead "
+                 "(no_lookahead), with the corridor check's lane change at 6 m/s^2 "
+                 "instead of 9 (lane_change_6) and with all of "
                  "the paper's choices at once (paper: its engagement, barrier and "
                  "separation, corridors judged by their width, no commit rule, plain Frenet "
-                 "ds in the barrier, the centre's bound, the plan's linearization), on the "
-                 "paper's track. "
-                 "collision_<cause>: collision "
+                 "ds in the barrier, the centre's bound, the plan's linearization, the "
+                 "progress at the plan's end), on the "
+                 "paper's track. overtake_time_mean_s: the mean of each race's longest "
+                 "overtake [s], over the races with one. collision_<cause>: collision "
                  "cases by the cause of their first contact (ego_into_opponent: the ego's "
                  "front into the opponent's rear; opponent_from_behind: the opponent's front "
                  "into the ego's rear; side_contact). shared_scenarios: cases whose opponents "
                  "are identical "
                  "to a case of the full campaign; shared_success_rate and "
                  "reference_success_rate_on_shared: the variant's and the full strategy's "
-                 "success rates on those same races (a paired comparison). " + DEFINITIONS),
+                 "success rates on those same races (a paired comparison), "
+                 "reference_overtake_time_on_shared_s the full strategy's "
+                 "overtake_time_mean_s on them. " + DEFINITIONS),
 }
 
 # --------------------------------------------------------------------------- loading
@@ -541,13 +547,16 @@ def ablation_table(tables: Mapping[str, pd.DataFrame], reference: str = "full") 
     pandas.DataFrame
         One row per variant: ``variant, cases, successes, success_rate, ci_low, ci_high``
         (Wilson 95 %), ``collision_cases, departure_cases, deadlocks, incomplete_cases``,
+        ``overtake_time_mean_s`` (the mean over the cases of each race's longest overtake,
+        ``overtake_time_max``, over the races with one; NaN with none),
         ``collision_<cause>`` for each of :data:`racepaper.sim.COLLISION_CAUSES` (collision
         cases by the cause of their first contact),
         ``success_rate_minus_reference`` (overall rates), ``shared_scenarios`` (cases whose
         opponents -- count, start, offset and speed -- are those of a case of the reference)
         and, over those paired cases, ``shared_success_rate`` (this variant) and
         ``reference_success_rate_on_shared`` (the reference on the same races); NaN with no
-        shared case.  Deterministic.
+        shared case; ``reference_overtake_time_on_shared_s``: the reference's
+        ``overtake_time_mean_s`` on those races.  Deterministic.
 
     Raises
     ------
@@ -562,15 +571,21 @@ def ablation_table(tables: Mapping[str, pd.DataFrame], reference: str = "full") 
                          f"{list(tables)}")
     ref = tables[reference]
     _require(ref, (*_BASE_COLS, "collision_cause"), f"ablation_table[{reference}]")
-    ref_success = {}
-    for k, ok in zip(_scenario_keys(ref), _flag(ref, "success", f"ablation_table[{reference}]")):
+    ref_success, ref_ot = {}, {}
+    _require(ref, ("overtake_time_max",), f"ablation_table[{reference}]")
+    for k, ok, t in zip(_scenario_keys(ref), _flag(ref, "success", f"ablation_table[{reference}]"),
+                        _numeric(ref, "overtake_time_max", f"ablation_table[{reference}]")):
         ref_success.setdefault(k, bool(ok))
+        ref_ot.setdefault(k, float(t))
     rows = []
     for name, df in tables.items():
         what = f"ablation_table[{name}]"
-        _require(df, (*_BASE_COLS, "collision_cause"), what)
+        _require(df, (*_BASE_COLS, "collision_cause", "overtake_time_max"), what)
         o = _outcomes(df, what)
         row = {"variant": str(name), **_success_block(o, np.ones(len(df), dtype=bool))}
+        ot = _numeric(df, "overtake_time_max", what)
+        ot = ot[np.isfinite(ot)]
+        row["overtake_time_mean_s"] = float(ot.mean()) if ot.size else math.nan
         cause = df["collision_cause"].fillna("").astype(str).to_numpy()
         hit = o["collisions"] > 0
         unknown = sorted(set(cause[hit]) - set(COLLISION_CAUSES))
@@ -585,6 +600,10 @@ def ablation_table(tables: Mapping[str, pd.DataFrame], reference: str = "full") 
         row["shared_success_rate"] = _rate(int((o["success"] & shared).sum()), n_sh)
         row["reference_success_rate_on_shared"] = _rate(
             sum(ref_success[k] for k, sh in zip(keys, shared) if sh), n_sh)
+        t_sh = np.array([ref_ot[k] for k, sh in zip(keys, shared) if sh], dtype=float)
+        t_sh = t_sh[np.isfinite(t_sh)]
+        row["reference_overtake_time_on_shared_s"] = float(t_sh.mean()) if t_sh.size \
+            else math.nan
         rows.append(row)
     out = pd.DataFrame(rows)
     ref_rate = float(out.loc[out["variant"] == reference, "success_rate"].iloc[0])
