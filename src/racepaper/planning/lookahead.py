@@ -140,19 +140,16 @@ class Lookahead:
                     sides[j] = 1 if up and (not dn or abs(max(tgt, eyj + sep) - ey)
                                             <= abs(min(tgt, eyj - sep) - ey)) else -1
                 b_lo, b_hi = (eyj + sep, lim) if sides[j] > 0 else (-lim, eyj - sep)
-                if b_lo > b_hi:
-                    if alongside and gap > 0.0:   # no room beside it: stay behind it
-                        if blocked is None or gap < blocked[2]:
-                            blocked = (s_new + gap - lon, vj, gap)
+                room = b_lo <= b_hi
+                away = max(b_lo - ey, ey - b_hi, 0.0) if room else math.inf
+                if alongside and gap > 0.0 and away > rate + 1e-12:
+                    # no room beside it, or not on its side in time: stay behind it
+                    if blocked is None or gap < blocked[2]:
+                        blocked = (s_new + gap - lon, vj, gap)
                     continue
-                away = max(b_lo - ey, ey - b_hi, 0.0)
-                if alongside:
-                    if away > rate + 1e-12 and gap > 0.0:   # not on its side in time
-                        if blocked is None or gap < blocked[2]:
-                            blocked = (s_new + gap - lon, vj, gap)
-                        continue
-                elif away < self.rate * (t_in - 2.0 * dt):
-                    continue                  # time enough to get there later (two steps spare)
+                # no side to keep, or time enough to get there later (two steps spare)
+                if not room or (not alongside and away < self.rate * (t_in - 2.0 * dt)):
+                    continue
                 lo, hi = max(lo, b_lo), min(hi, b_hi)
             if blocked is not None:
                 s_new = max(min(s_new, blocked[0]), s)

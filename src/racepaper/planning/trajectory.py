@@ -34,7 +34,7 @@ eliminated (``condensed``: the model is LTI so every matrix stays constant) and 
 solved by DAQP, a dual active-set method (:class:`racepaper.qp.DenseQP`; exact, and faster
 than OSQP on these small dense QPs, ``make bench``: ``planner_ms_n3_osqp``).
 
-Selection, eq. (6): among the candidates whose solve succeeded (a failed one is never
+Selection, eq. (6) (:mod:`racepaper.planning.selection`): among the candidates whose solve succeeded (a failed one is never
 chosen), preferring those that are feasible (no separation slack) and whose corridor is open
 (the ego can drive through the cars in the order it meets them, on the region's side of each
 car in range and either side of the cars ahead beyond it,
@@ -73,6 +73,7 @@ from .banks import _Region, _RegionBank
 from .lookahead import Lookahead
 from .reference import TimeOptimalTrajectory, planner_model_from_laps
 from .results import Candidate, PlannerResult
+from .selection import add_lookahead, corridor_distance, select, selection_pool
 
 __all__ = ["Candidate", "TimeOptimalTrajectory", "TrajectoryPlanner", "PlannerResult",
            "planner_model_from_laps", "WITNESSED_CHANGES"]
@@ -524,7 +525,7 @@ class TrajectoryPlanner:
         ey0 = float(x[5])
         excursion = max(abs(ey0) - p.ey_limit, 0.0)
         if p.single_region and len(refs) > 1:
-            dist = [_corridor_distance(r_, ey0) + (0.0 if r_.open else 10.0) for r_ in refs]
+            dist = [corridor_distance(r_, ey0) + (0.0 if r_.open else 10.0) for r_ in refs]
             refs = [refs[int(np.argmin(dist))]]
         shared = None
         if p.condensed:
@@ -578,7 +579,6 @@ class TrajectoryPlanner:
         n_skipped = sum(sol[1]["status"] == skipped_info["status"] for sol in sols)
         cands = []
         J_unpenalized = {}                 # candidate -> J_s with switch_penalty = 0
-        J_plan_end = {}                    # candidate -> J_s with lookahead_horizon = None
         rho2, r2 = self.barrier
         for ref, (z, info) in zip(refs, sols):
             key = (None if ref.above is None else int(ids[ref.above]),
@@ -605,45 +605,35 @@ class TrajectoryPlanner:
             cands.append(cand)
         ok = [i for i, c_ in enumerate(cands) if c_.success]
         feas = [i for i in ok if cands[i].feasible]
-        # a closed corridor (narrower than the car plus margins) leads into the opponent or a
-        # deadlock even while its QP is still feasible (no overlap within the horizon yet)
-        pool_ = ([i for i in feas if cands[i].open] or [i for i in ok if cands[i].open]
-                 or feas or ok)
+        pool_ = selection_pool(cands)
         look = self.lookahead
-        if look is not None and len(pool_) > 1:
-            # the progress at the lookahead horizon of the candidates the selection compares
-            # (a pool of one needs none), on the region's side of the cars in range (below
-            # those sorted before it), the others' current sides and either side of the cars
-            # beyond
-            lon_l, sep_l = veh.length + eps, veh.width + eps
-            look_cars = np.vstack([o_all, far])        # every car the rollout passes
+        gains, J_plan_end = {}, [c_.J_s for c_ in cands]
+        if look is not None and len(pool_) > 1:     # a pool of one compares nothing
+            # on the region's side of the cars in range (below those sorted before it), the
+            # others' current sides and either side of the cars beyond
             look_other = [1 if a else -1 for a in above_other.tolist()]
-            for i in pool_:
-                c_ = cands[i]
+
+            def sides_of(c_):
                 above_set = set(order[:int(c_.region)].tolist())
-                sides = [-1 if k in above_set else 1 for k in range(n)] + look_other \
+                return [-1 if k in above_set else 1 for k in range(n)] + look_other \
                     + [0] * len(far)
-                X = c_.x
-                c_.s_lookahead = look.progress(
-                    N * self.dt, float(X[-1, 4]), float(X[-1, 5]), float(X[-1, 0]),
-                    look_cars, sides, lon_l, sep_l)
-                gain = -p.K_s * (c_.s_lookahead - X[-1, 4])
-                J_plan_end[i] = c_.J_s
-                c_.J_s = float(c_.J_s + gain)
-                J_unpenalized[i] = float(J_unpenalized[i] + gain)
+
+            gains = add_lookahead(look, cands, pool_, N * self.dt, np.vstack([o_all, far]),
+                                  sides_of, p.K_s, veh.length + eps, veh.width + eps)
         n_failed = len(cands) - len(ok) - n_skipped
         self.n_failed_solves += n_failed
         self.n_steps += 1
         qp_ms = float(sum(c_.qp_ms for c_ in cands))
         if pool_:
-            best = _select(pool_, [c_.J_s for c_ in cands], cands, ey0, p.tie_tol)
-            if self.last_key is not None and p.switch_penalty != 0.0 and best != _select(
-                    pool_, [J_unpenalized.get(i, c_.J_s) for i, c_ in enumerate(cands)],
-                    cands, ey0, p.tie_tol):
+            J_now = [c_.J_s for c_ in cands]
+            best = select(pool_, J_now, cands, ey0, p.tie_tol)
+            # the witnesses (divergences): the selection without the switch penalty, and by
+            # the progress at the plan's end
+            if self.last_key is not None and p.switch_penalty != 0.0 and best != select(
+                    pool_, [J_unpenalized.get(i, J) + gains.get(i, 0.0)
+                            for i, J in enumerate(J_plan_end)], cands, ey0, p.tie_tol):
                 self.divergences["switch_penalty=0"] += 1
-            if look is not None and len(pool_) > 1 and best != _select(
-                    pool_, [J_plan_end.get(i, c_.J_s) for i, c_ in enumerate(cands)],
-                    cands, ey0, p.tie_tol):
+            if gains and best != select(pool_, J_plan_end, cands, ey0, p.tie_tol):
                 self.divergences["lookahead_horizon=None"] += 1
             chosen = cands[best]
             self.last_key = chosen.key
@@ -673,17 +663,3 @@ class TrajectoryPlanner:
         o = np.asarray(opps, dtype=float).reshape(-1, 3)
         return in_overtaking_range(x[4], x[0], o[:, 0], o[:, 2], self.track, self.params)
 
-
-def _select(pool, J, cands, ey0: float, tie_tol: float) -> int:
-    """The candidate of ``pool`` (indices) of least selection cost ``J[i]``; ties (within
-    ``tie_tol``): the corridor nearest the ego's ``e_y``, so the ego does not cross in front of
-    an opponent for nothing."""
-    best = min(pool, key=lambda i: J[i])
-    ties = [i for i in pool if J[i] <= J[best] + tie_tol]
-    return min(ties, key=lambda i: (_corridor_distance(cands[i], ey0), J[i]))
-
-
-def _corridor_distance(ref: Candidate, ey: float) -> float:
-    """Lateral distance [m] from ``ey`` to a region's corridor (0 inside it)."""
-    lo, hi = ref.corridor
-    return float(max(lo - ey, ey - hi, 0.0))
