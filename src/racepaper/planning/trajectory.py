@@ -34,10 +34,11 @@ eliminated (``condensed``: the model is LTI so every matrix stays constant) and 
 solved by DAQP, a dual active-set method (:class:`racepaper.qp.DenseQP`; exact, and faster
 than OSQP on these small dense QPs, ``make bench``: ``planner_ms_n3_osqp``).
 
-Selection, eq. (6) (:mod:`racepaper.planning.selection`): among the candidates whose solve succeeded (a failed one is never
-chosen), preferring those that are feasible (no separation slack) and whose corridor is open
-(the ego can drive through the cars in the order it meets them, on the region's side of each
-car in range and either side of the cars ahead beyond it,
+Selection, eq. (6) (:mod:`racepaper.planning.selection`): among the candidates whose solve
+succeeded (a failed one is never chosen), preferring those that are feasible (no separation
+slack) and whose corridor is open (:mod:`racepaper.planning.corridors`: the ego can drive
+through the cars in the order it meets them, on the region's side of each car in range and
+either side of the cars ahead beyond it,
 :func:`racepaper.planning.geometry.corridor_traversable`; a closed corridor leads into an
 opponent, or a deadlock, even while its QP is feasible because no overlap falls inside the
 horizon yet), the minimum of
@@ -67,8 +68,8 @@ from ..controllers.base import footprint_reach
 from ..params import NU, NX, Limits, PlannerParams, VehicleParams
 from ..qp import DenseQP, SparseQP
 from ..sysid import CurvatureLTI
-from .geometry import (corridor_segments, in_overtaking_range, overlap_windows,
-                       region_references, sweep_corridor)
+from .corridors import judge_corridors
+from .geometry import in_overtaking_range, region_references
 from .banks import _Region, _RegionBank
 from .lookahead import Lookahead
 from .reference import TimeOptimalTrajectory, planner_model_from_laps
@@ -468,58 +469,10 @@ class TrajectoryPlanner:
             else self._opponents(x, beyond, None)[0]
         seq = np.vstack([o_all, far])
         seq[:, 0] -= float(x[4])                           # ds ahead of the ego
-        if p.corridor_rule == "sequence":
-            segments = corridor_segments(float(x[0]), seq, lon=veh.length + eps,
-                                         horizon=p.corridor_lookahead)
-            seq_ey = seq[:, 1].tolist()
-            seq_rate = None
-            if ey_rate is not None and p.corridor_lateral_rate_horizon > 0.0:
-                groups = [np.asarray(r_, dtype=float).reshape(-1) if r_ is not None
-                          else np.zeros(0) for r_ in ey_rate]
-                sizes = (n, len(oth), len(far))
-                if len(groups) != 3 or any(len(g) != k for g, k in zip(groups, sizes)):
-                    raise ValueError(f"ey_rate: expected rates for {sizes} cars (opponents in "
-                                     f"range, others, beyond), got "
-                                     f"{tuple(len(g) for g in groups)}")
-                seq_rate = np.concatenate(groups).tolist()
-            base_sides = [1] * n + [1 if a else -1 for a in above_other.tolist()] \
-                + [0] * len(far)
-            rank = {int(i): r for r, i in enumerate(order.tolist())}
-            # the cars in range reached late: either side unless they bound the region
-            t_side = p.n_steps * p.dt if p.corridor_side_horizon is None \
-                else float(p.corridor_side_horizon)
-            late = [t_in > t_side for t_in, _ in overlap_windows(
-                float(x[0]), seq[:n], lon=veh.length + eps,
-                horizon=p.corridor_lookahead)]
-        width_differs = sides_differ = False
-        min_width = p.corridor_min_width_at(float(x[0]))
-        for ref in refs:   # the corridor the ego's centre may use (eq. (7)'s separation)
-            lo_c = -p.ey_limit if ref.below is None else o[ref.below, 1] + sep
-            hi_c = p.ey_limit if ref.above is None else o[ref.above, 1] - sep
-            ref.corridor = (float(lo_c), float(hi_c))
-            by_width = bool(hi_c - lo_c >= min_width)
-            if p.corridor_rule == "width":
-                ref.open = by_width
-                continue
-            # the region lies below the opponents sorted before it, above the others; the
-            # cars near but out of range keep their side, those beyond the range take any
-            j = int(ref.region)
-            fixed = [-1 if rank[i] < j else 1 for i in range(n)]
-            sides = [0 if late[i] and i != ref.above and i != ref.below
-                     else fixed[i] for i in range(n)] + base_sides[n:]
-
-            def sweep(sides_):
-                return sweep_corridor(
-                    float(x[5]), segments, seq_ey, sides_, sep=sep, ey_limit=p.ey_limit,
-                    min_width=min_width, lateral_accel=p.corridor_lateral_accel,
-                    ey_rate=seq_rate, rate_horizon=p.corridor_lateral_rate_horizon)
-
-            ref.open = sweep(sides)
-            # the witnesses (divergences): would the width rule, or fixed sides, judge this
-            # corridor otherwise?
-            width_differs |= by_width != ref.open
-            if not sides_differ and sides[:n] != fixed:
-                sides_differ = sweep(fixed + base_sides[n:]) != ref.open
+        width_differs, sides_differ = judge_corridors(
+            refs, x, o, seq, n, order, [1 if a else -1 for a in above_other.tolist()],
+            sep=sep, lon=veh.length + eps, params=p, ey_rate=ey_rate,
+            sizes=(n, len(oth), len(far)))
         self.divergences["corridor_rule=width"] += int(width_differs)
         self.divergences["corridor_side_horizon=inf"] += int(sides_differ)
         ey0 = float(x[5])
