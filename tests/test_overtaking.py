@@ -713,6 +713,7 @@ def test_corridors_are_judged_by_the_cars_in_the_order_the_ego_meets_them(track,
     opps = np.array([[x[4] + 3.2, 0.05, 0.77], [x[4] + 11.1, -0.36, 0.5]])
     width = TrajectoryPlanner(track, planner.model, planner.time_optimal,
                               replace(PlannerParams(), corridor_rule="width"))
+    planner.reset()
     key = {c.key: c.open for c in planner.plan(x, opps).candidates}
     old = {c.key: c.open for c in width.plan(x, opps).candidates}
     between = (0, 1)            # below car 0, above car 1
@@ -721,6 +722,11 @@ def test_corridors_are_judged_by_the_cars_in_the_order_the_ego_meets_them(track,
                             replace(PlannerParams(), corridor_lateral_accel=6.0))
     assert key[(None, 0)] and planner.params.corridor_lateral_accel == 9.0
     assert not {c.key: c.open for c in six.plan(x, opps).candidates}[(None, 0)]
+    # the witness of lane_change_6: this step counted, by the planner at 9 only
+    assert planner.divergences["corridor_lateral_accel=6"] == 1
+    assert six.divergences["corridor_lateral_accel=6"] == 0
+    planner.plan(x, opps[1:])          # one car, far: both lane changes reach its sides
+    assert planner.divergences["corridor_lateral_accel=6"] == 1
     x[0], x[5] = 2.63, 0.16
     first = np.array([[x[4] + 3.24, 0.14, 0.68]])
     third = np.array([[x[4] + 4.72, 0.59, 0.64]])

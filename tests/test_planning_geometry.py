@@ -12,12 +12,15 @@ from racepaper.planning.geometry import (
     bezier_ey_at,
     bezier_point,
     bezier_reference,
+    corridor_segments,
     corridor_traversable,
     curve_conflicts,
     homotopy_regions,
     in_overtaking_range,
     region_references,
+    sweep_corridor,
 )
+from racepaper.planning.corridors import SLOW_LANE_CHANGE
 from racepaper.track import Track
 
 P = PlannerParams()
@@ -311,3 +314,32 @@ def test_a_car_moving_across_closes_the_gap_it_moves_into():
     assert corridor_traversable(-0.6, 3.5, cars, [-1, -1], **_CORRIDOR, **closing)
     with pytest.raises(ValueError, match="2 cars but 1 lateral rates"):
         corridor_traversable(0.0, 3.5, cars, [-1, +1], **_CORRIDOR, ey_rate=[0.1])
+
+
+def _random_sweeps(seed: int, n: int):
+    """``n`` random corridor checks: 1-3 cars 0.5-6 m ahead at -0.8..0.8 m, random sides,
+    the ego at 2-5 m/s from -0.8..0.8 m (the sweep's arguments but the least width and the
+    lane change)."""
+    rng = np.random.default_rng(seed)
+    for _ in range(n):
+        k = int(rng.integers(1, 4))
+        cars = np.column_stack([rng.uniform(0.5, 6.0, k), rng.uniform(-0.8, 0.8, k),
+                                rng.uniform(0.0, 1.6, k)])
+        vx = float(rng.uniform(2.0, 5.0))
+        segments = corridor_segments(vx, cars, lon=0.55, horizon=2.5)
+        yield dict(ey0=float(rng.uniform(-0.8, 0.8)), segments=segments,
+                   ey=cars[:, 1].tolist(), sides=rng.choice([-1, 0, 1], k).tolist(),
+                   sep=0.35, ey_limit=0.8)
+
+
+def test_a_slower_lane_change_never_opens_a_corridor_the_faster_one_closes():
+    """The witness of ``lane_change_6`` sweeps again at 6 m/s^2 only the corridors open at
+    9: a slower lane change reaches a subset of the offsets, so a corridor closed at 9 is
+    closed at 6 (checked on random corridors; and some open at 9 close at 6)."""
+    closes = 0
+    for kw in _random_sweeps(1, 3000):
+        fast = sweep_corridor(**kw, min_width=0.15, lateral_accel=9.0)
+        slow = sweep_corridor(**kw, min_width=0.15, lateral_accel=SLOW_LANE_CHANGE)
+        assert fast or not slow, kw
+        closes += fast and not slow
+    assert closes > 0

@@ -100,6 +100,7 @@ WITNESSES: dict[str, tuple[str, str]] = {
     "sqp_max_iter_5": ("controller", "max_iter=5"),
     "no_keep_pass": ("strategy", "keep_pass=False"),
     "constant_margins": ("margins", "margin_slow=None"),
+    "lane_change_6": ("planner", "corridor_lateral_accel=6"),
 }
 
 

@@ -10,7 +10,11 @@ import numpy as np
 
 from .geometry import corridor_segments, overlap_windows, sweep_corridor
 
-__all__ = ["judge_corridors"]
+__all__ = ["judge_corridors", "SLOW_LANE_CHANGE"]
+
+#: The corridor check's lane change [m/s^2] whose effect it witnesses (variant
+#: ``lane_change_6``: ``PlannerParams.corridor_lateral_accel = 6``).
+SLOW_LANE_CHANGE = 6.0
 
 
 def judge_corridors(refs, x, o, seq, n: int, order, other_sides, *, sep: float, lon: float,
@@ -52,9 +56,15 @@ def judge_corridors(refs, x, o, seq, n: int, order, other_sides, *, sep: float, 
 
     Returns
     -------
-    (bool, bool)
-        The witnesses: some corridor's flag would differ under the width rule; under fixed
-        sides (``corridor_side_horizon = inf``).
+    dict
+        The witnesses, :data:`racepaper.planning.trajectory.WITNESSED_CHANGES` -> bool, each
+        True when some corridor's flag would differ with that change:
+        ``"corridor_rule=width"`` (the width rule), ``"corridor_side_horizon=inf"`` (fixed
+        sides) and ``"corridor_lateral_accel=6"`` (the lane change at
+        :data:`SLOW_LANE_CHANGE`).  The last is judged by sweeping again only the corridors
+        found open: a slower lane change reaches a subset of the offsets at every stretch
+        (each bound moved by less, rounding being monotone), so a corridor closed at the
+        faster one is closed at the slower one too.
     """
     p = params
     if p.corridor_rule == "sequence":
@@ -76,7 +86,7 @@ def judge_corridors(refs, x, o, seq, n: int, order, other_sides, *, sep: float, 
             else float(p.corridor_side_horizon)
         late = [t_in > t_side for t_in, _ in overlap_windows(
             float(x[0]), seq[:n], lon=lon, horizon=p.corridor_lookahead)]
-    width_differs = sides_differ = False
+    width_differs = sides_differ = accel_differs = False
     min_width = p.corridor_min_width_at(float(x[0]))
     for ref in refs:   # the corridor the ego's centre may use (eq. (7)'s separation)
         lo_c = -p.ey_limit if ref.below is None else o[ref.below, 1] + sep
@@ -93,15 +103,21 @@ def judge_corridors(refs, x, o, seq, n: int, order, other_sides, *, sep: float, 
         sides = [0 if late[i] and i != ref.above and i != ref.below
                  else fixed[i] for i in range(n)] + base_sides[n:]
 
-        def sweep(sides_):
+        def sweep(sides_, accel=p.corridor_lateral_accel):
             return sweep_corridor(
                 float(x[5]), segments, seq_ey, sides_, sep=sep, ey_limit=p.ey_limit,
-                min_width=min_width, lateral_accel=p.corridor_lateral_accel,
+                min_width=min_width, lateral_accel=accel,
                 ey_rate=seq_rate, rate_horizon=p.corridor_lateral_rate_horizon)
 
         ref.open = sweep(sides)
-        # the witnesses: would the width rule, or fixed sides, judge this corridor otherwise?
+        # the witnesses: would the width rule, fixed sides or the slower lane change judge
+        # this corridor otherwise?
         width_differs |= by_width != ref.open
         if not sides_differ and sides[:n] != fixed:
             sides_differ = sweep(fixed + base_sides[n:]) != ref.open
-    return width_differs, sides_differ
+        if ref.open and not accel_differs and p.corridor_lateral_accel > SLOW_LANE_CHANGE:
+            accel_differs = not sweep(sides, accel=SLOW_LANE_CHANGE)
+        # (a lane change below the witnessed one is not judged: counted as differing)
+        accel_differs |= p.corridor_lateral_accel < SLOW_LANE_CHANGE
+    return {"corridor_rule=width": width_differs, "corridor_side_horizon=inf": sides_differ,
+            "corridor_lateral_accel=6": accel_differs}

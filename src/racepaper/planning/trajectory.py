@@ -86,9 +86,12 @@ __all__ = ["Candidate", "TimeOptimalTrajectory", "TrajectoryPlanner", "PlannerRe
 #: have returned every plan of it bit for bit).  ``corridor_rule=width``: some corridor's
 #: open flag differs under the width rule; ``corridor_side_horizon=inf``: under fixed sides;
 #: ``switch_penalty=0``: the selection without the switch penalty picks another candidate;
-#: ``lookahead_horizon=None``: the selection by the progress at the plan's end picks another.
+#: ``lookahead_horizon=None``: the selection by the progress at the plan's end picks another;
+#: ``corridor_lateral_accel=6``: some corridor's open flag differs with the lane change at
+#: 6 m/s^2 (:func:`racepaper.planning.corridors.judge_corridors`).
 WITNESSED_CHANGES: tuple[str, ...] = ("corridor_rule=width", "corridor_side_horizon=inf",
-                                      "switch_penalty=0", "lookahead_horizon=None")
+                                      "switch_penalty=0", "lookahead_horizon=None",
+                                      "corridor_lateral_accel=6")
 
 
 class TrajectoryPlanner:
@@ -469,12 +472,12 @@ class TrajectoryPlanner:
             else self._opponents(x, beyond, None)[0]
         seq = np.vstack([o_all, far])
         seq[:, 0] -= float(x[4])                           # ds ahead of the ego
-        width_differs, sides_differ = judge_corridors(
+        differs = judge_corridors(
             refs, x, o, seq, n, order, [1 if a else -1 for a in above_other.tolist()],
             sep=sep, lon=veh.length + eps, params=p, ey_rate=ey_rate,
             sizes=(n, len(oth), len(far)))
-        self.divergences["corridor_rule=width"] += int(width_differs)
-        self.divergences["corridor_side_horizon=inf"] += int(sides_differ)
+        for change, d in differs.items():
+            self.divergences[change] += int(d)
         ey0 = float(x[5])
         excursion = max(abs(ey0) - p.ey_limit, 0.0)
         if p.single_region and len(refs) > 1:
