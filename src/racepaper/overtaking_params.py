@@ -265,9 +265,11 @@ class MPCCBFParams:
     """The overtaking controller: MPC with discrete-time CBF, eq. (8) of the paper."""
 
     N: int = 10
-    """N_c: controller horizon."""
+    """N_c: controller horizon.
+    Tuning history: ``docs/tuning.md``, MPCCBFParams.Q (the heading weight) and N."""
     Q: tuple[float, float, float, float, float, float] = (10.0, 0.0, 0.0, 5.0, 0.0, 50.0)
-    """Q~1: weights on the deviation from the planned trajectory (authors' code)."""
+    """Q~1: weights on the deviation from the planned trajectory (authors' code).
+    Tuning history: ``docs/tuning.md``, MPCCBFParams.Q (the heading weight) and N."""
     R: tuple[float, float] = (0.1, 0.1)
     """Q~2: input weights."""
     R_rate: tuple[float, float] = (0.1, 20.0)
