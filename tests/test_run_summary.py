@@ -46,3 +46,20 @@ def test_summary_counts_rows_taken_from_identical_races(tmp_path):
     assert text.splitlines()[1] == (
         "campaigns: 3 in 3 runs, 1800 cases: 1300 raced, 200 taken from identical "
         "full-strategy races, 300 read from the cache (at each campaign's last run)")
+
+
+def test_summary_gives_the_speed_probe_range_of_the_campaign_runs(tmp_path):
+    """The probes each run recorded before and after it (``probe_ms``) give one range; runs
+    from before the probe was recorded are left out of it, and with none there is no line."""
+    camp = tmp_path / "campaigns" / "l_shape"
+    camp.mkdir(parents=True)
+    for name, probe in [("table2", [3.61, 4.02]), ("table3", [2.05, 3.9]), ("old", None)]:
+        (camp / f"{name}.run.json").write_text(json.dumps(
+            {"campaign": name, "track": "l_shape", "raced": 1,
+             **({"probe_ms": probe} if probe else {})}))
+    lines = summary(0.0, [], tmp_path / "campaigns", [], now=10.0).splitlines()
+    assert lines[2].startswith("speed probe: 2.05-4.02 ms before and after the campaign runs")
+    (camp / "table2.run.json").unlink()
+    (camp / "table3.run.json").unlink()
+    assert not any(line.startswith("speed probe") for line in
+                   summary(0.0, [], tmp_path / "campaigns", [], now=10.0).splitlines())

@@ -1,5 +1,6 @@
 """The closing summary of ``make figures``: each stage's wall time, the campaigns' cases raced,
-taken from identical races and read from the cache, and where the outputs were written.
+taken from identical races and read from the cache, the machine's speed probe around the
+campaign runs, and where the outputs were written.
 
 Read from what the stages leave behind, nothing else: papermill's record in every executed
 notebook (``metadata.papermill``: start, end, duration) and the ``<campaign>.run.json`` that
@@ -88,6 +89,11 @@ def summary(since: float, notebooks, campaigns, written, now: float | None = Non
         lines.append(f"campaigns: {len(runs)} in {n_runs} runs, {raced + cached + reused} "
                      f"cases: {raced} raced, {taken}{cached} read from the cache (at each "
                      "campaign's last run)")
+        probes = [float(v) for r in runs for v in (r.get("probe_ms") or [])]
+        if probes:
+            lines.append(f"speed probe: {min(probes):.2f}-{max(probes):.2f} ms before and "
+                         "after the campaign runs (racepaper.bench.report.speed_probe: a fixed "
+                         "workload, longer when the machine runs slow)")
     lines.append("written: " + "; ".join(f"{Path(w)}/ {_count(Path(w))}" for w in written))
     return "\n".join(lines) + "\n"
 
