@@ -515,6 +515,13 @@ def table1(solve_df: pd.DataFrame) -> pd.DataFrame:
 
 
 # --------------------------------------------------------------------------- ablation
+def _finite_mean(values) -> float:
+    """The mean of the finite ``values`` (NaN with none)."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    return float(v.mean()) if v.size else math.nan
+
+
 def _scenario_keys(df, decimals: int = 9) -> list:
     """One hashable key per case: its number of opponents and their (s0, e_y, v_x)."""
     n_opp = pd.to_numeric(df["n_opponents"], errors="coerce").fillna(-1).astype(int)
@@ -570,9 +577,9 @@ def ablation_table(tables: Mapping[str, pd.DataFrame], reference: str = "full") 
         raise ValueError(f"ablation_table: the reference {reference!r} is not among "
                          f"{list(tables)}")
     ref = tables[reference]
-    _require(ref, (*_BASE_COLS, "collision_cause"), f"ablation_table[{reference}]")
+    _require(ref, (*_BASE_COLS, "collision_cause", "overtake_time_max"),
+             f"ablation_table[{reference}]")
     ref_success, ref_ot = {}, {}
-    _require(ref, ("overtake_time_max",), f"ablation_table[{reference}]")
     for k, ok, t in zip(_scenario_keys(ref), _flag(ref, "success", f"ablation_table[{reference}]"),
                         _numeric(ref, "overtake_time_max", f"ablation_table[{reference}]")):
         ref_success.setdefault(k, bool(ok))
@@ -583,9 +590,7 @@ def ablation_table(tables: Mapping[str, pd.DataFrame], reference: str = "full") 
         _require(df, (*_BASE_COLS, "collision_cause", "overtake_time_max"), what)
         o = _outcomes(df, what)
         row = {"variant": str(name), **_success_block(o, np.ones(len(df), dtype=bool))}
-        ot = _numeric(df, "overtake_time_max", what)
-        ot = ot[np.isfinite(ot)]
-        row["overtake_time_mean_s"] = float(ot.mean()) if ot.size else math.nan
+        row["overtake_time_mean_s"] = _finite_mean(_numeric(df, "overtake_time_max", what))
         cause = df["collision_cause"].fillna("").astype(str).to_numpy()
         hit = o["collisions"] > 0
         unknown = sorted(set(cause[hit]) - set(COLLISION_CAUSES))
@@ -600,10 +605,8 @@ def ablation_table(tables: Mapping[str, pd.DataFrame], reference: str = "full") 
         row["shared_success_rate"] = _rate(int((o["success"] & shared).sum()), n_sh)
         row["reference_success_rate_on_shared"] = _rate(
             sum(ref_success[k] for k, sh in zip(keys, shared) if sh), n_sh)
-        t_sh = np.array([ref_ot[k] for k, sh in zip(keys, shared) if sh], dtype=float)
-        t_sh = t_sh[np.isfinite(t_sh)]
-        row["reference_overtake_time_on_shared_s"] = float(t_sh.mean()) if t_sh.size \
-            else math.nan
+        row["reference_overtake_time_on_shared_s"] = _finite_mean(
+            [ref_ot[k] for k, sh in zip(keys, shared) if sh])
         rows.append(row)
     out = pd.DataFrame(rows)
     ref_rate = float(out.loc[out["variant"] == reference, "success_rate"].iloc[0])

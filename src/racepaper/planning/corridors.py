@@ -10,15 +10,23 @@ import numpy as np
 
 from .geometry import corridor_segments, overlap_windows, sweep_corridor
 
-__all__ = ["judge_corridors", "SLOW_LANE_CHANGE"]
+__all__ = ["judge_corridors", "region_sides", "SLOW_LANE_CHANGE"]
 
 #: The corridor check's lane change [m/s^2] whose effect it witnesses (variant
 #: ``lane_change_6``: ``PlannerParams.corridor_lateral_accel = 6``).
 SLOW_LANE_CHANGE = 6.0
 
 
+def region_sides(order, region: int, n: int) -> list[int]:
+    """The ego's side of each of the ``n`` cars in range in region ``region``: below (-1)
+    the cars sorted before the region (``order``: by decreasing ``e_y``), above (+1) the
+    others."""
+    above = set(order[:int(region)].tolist())
+    return [-1 if i in above else 1 for i in range(n)]
+
+
 def judge_corridors(refs, x, o, seq, n: int, order, other_sides, *, sep: float, lon: float,
-                    params, ey_rate=None, sizes=None) -> tuple[bool, bool]:
+                    params, ey_rate=None, sizes=None) -> dict[str, bool]:
     """Set each region reference's ``corridor`` (the band eq. (7)'s separation leaves the
     ego's centre between its bounding cars) and ``open`` flag.
 
@@ -80,7 +88,6 @@ def judge_corridors(refs, x, o, seq, n: int, order, other_sides, *, sep: float, 
                                  f"{tuple(len(g) for g in groups)}")
             seq_rate = np.concatenate(groups).tolist()
         base_sides = [1] * n + list(other_sides) + [0] * (len(seq) - n - len(other_sides))
-        rank = {int(i): r for r, i in enumerate(order.tolist())}
         # the cars in range reached late: either side unless they bound the region
         t_side = p.n_steps * p.dt if p.corridor_side_horizon is None \
             else float(p.corridor_side_horizon)
@@ -98,8 +105,7 @@ def judge_corridors(refs, x, o, seq, n: int, order, other_sides, *, sep: float, 
             continue
         # the region lies below the opponents sorted before it, above the others; the
         # cars near but out of range keep their side, those beyond the range take any
-        j = int(ref.region)
-        fixed = [-1 if rank[i] < j else 1 for i in range(n)]
+        fixed = region_sides(order, ref.region, n)
         sides = [0 if late[i] and i != ref.above and i != ref.below
                  else fixed[i] for i in range(n)] + base_sides[n:]
 
@@ -117,7 +123,7 @@ def judge_corridors(refs, x, o, seq, n: int, order, other_sides, *, sep: float, 
             sides_differ = sweep(fixed + base_sides[n:]) != ref.open
         if ref.open and not accel_differs and p.corridor_lateral_accel > SLOW_LANE_CHANGE:
             accel_differs = not sweep(sides, accel=SLOW_LANE_CHANGE)
-        # (a lane change below the witnessed one is not judged: counted as differing)
-        accel_differs |= p.corridor_lateral_accel < SLOW_LANE_CHANGE
+    # a lane change below the witnessed one is not judged: counted as differing
+    accel_differs |= p.corridor_rule == "sequence" and p.corridor_lateral_accel < SLOW_LANE_CHANGE
     return {"corridor_rule=width": width_differs, "corridor_side_horizon=inf": sides_differ,
             "corridor_lateral_accel=6": accel_differs}

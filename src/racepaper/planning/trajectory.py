@@ -68,7 +68,7 @@ from ..controllers.base import footprint_reach
 from ..params import NU, NX, Limits, PlannerParams, VehicleParams
 from ..qp import DenseQP, SparseQP
 from ..sysid import CurvatureLTI
-from .corridors import judge_corridors
+from .corridors import judge_corridors, region_sides
 from .geometry import in_overtaking_range, region_references
 from .banks import _Region, _RegionBank
 from .lookahead import Lookahead
@@ -472,8 +472,9 @@ class TrajectoryPlanner:
             else self._opponents(x, beyond, None)[0]
         seq = np.vstack([o_all, far])
         seq[:, 0] -= float(x[4])                           # ds ahead of the ego
+        other_sides = [1 if a else -1 for a in above_other.tolist()]
         differs = judge_corridors(
-            refs, x, o, seq, n, order, [1 if a else -1 for a in above_other.tolist()],
+            refs, x, o, seq, n, order, other_sides,
             sep=sep, lon=veh.length + eps, params=p, ey_rate=ey_rate,
             sizes=(n, len(oth), len(far)))
         for change, d in differs.items():
@@ -567,12 +568,8 @@ class TrajectoryPlanner:
         if look is not None and len(pool_) > 1:     # a pool of one compares nothing
             # on the region's side of the cars in range (below those sorted before it), the
             # others' current sides and either side of the cars beyond
-            look_other = [1 if a else -1 for a in above_other.tolist()]
-
             def sides_of(c_):
-                above_set = set(order[:int(c_.region)].tolist())
-                return [-1 if k in above_set else 1 for k in range(n)] + look_other \
-                    + [0] * len(far)
+                return region_sides(order, c_.region, n) + other_sides + [0] * len(far)
 
             gains = add_lookahead(look, cands, pool_, N * self.dt, np.vstack([o_all, far]),
                                   sides_of, p.K_s, veh.length + eps, veh.width + eps)
