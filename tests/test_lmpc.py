@@ -97,10 +97,11 @@ def test_lmpc_needs_data(tracks, model):
         lm.solve(np.zeros(6))
 
 
-@pytest.mark.parametrize("solver", ["piqp", "osqp"])
+@pytest.mark.parametrize("solver", ["daqp", "piqp", "osqp"])
 def test_failed_solves_fall_back_and_are_counted(offline, tracks, model, solver):
     track = tracks["l_shape"]
-    params = LMPCParams(qp_solver=solver, max_iter=1, ipm_max_iter=1)  # stopped: a failure
+    params = LMPCParams(qp_solver=solver, max_iter=1, ipm_max_iter=1,
+                        daqp_max_iter=1)                            # stopped: a failure
     lm = lmpc_from_data(track, offline, params, model=model)
     from racepaper.sim import RaceState
     x = offline.laps.query("lap == 3").iloc[10][["vx", "vy", "wz", "epsi", "s", "ey"]]
@@ -192,7 +193,7 @@ def test_stored_laps_reach_the_limit(name):
 
 
 def test_an_unknown_qp_solver_is_refused(tracks, model):
-    with pytest.raises(ValueError, match="qp_solver must be 'piqp' or 'osqp', got 'cvx'"):
+    with pytest.raises(ValueError, match="qp_solver must be 'daqp', 'piqp' or 'osqp', got 'cvx'"):
         LMPC(tracks["l_shape"], LMPCParams(qp_solver="cvx"), model=model)
 
 
@@ -266,3 +267,62 @@ def test_observe_many_is_observe_row_by_row(offline, tracks, model, cut):
     assert np.isfinite(np.asarray(bulk._hist_x)).all()
     with pytest.raises(ValueError, match=r"shape \(n, 6\)"):
         bulk.observe_many(X[:, :5], U)
+
+
+@pytest.mark.parametrize("where", ["mid", "finish"])
+def test_condensed_daqp_solves_the_sparse_piqp_qp(offline, tracks, model, where):
+    """The condensed QP on DAQP (the default) and the sparse one on PIQP, at the same states
+    after the same history: the same plan to the solvers' tolerances (measured on 955 QPs of
+    races: the first input within 8e-4, median 7e-7), the multipliers >= 0 to 1e-4 (DAQP's
+    1e-6 on sqrt(lambda_reg) lambda = 1e-2 lambda), and the same promised cost-to-go."""
+    track = tracks["l_shape"]
+    L = track.lap_length
+    data = type(offline)(offline.track_name, offline.laps.query("lap < 3"), offline.lap_times,
+                         offline.time_optimal)
+    lap3 = offline.laps.query("lap == 3")
+    step = 20 if where == "mid" else len(lap3) - 3
+    res = {}
+    for solver in ("daqp", "piqp"):
+        lm = lmpc_from_data(track, data, LMPCParams(qp_solver=solver), model=model)
+        for _, r in lap3.iloc[:step].iterrows():
+            xr = r[["vx", "vy", "wz", "epsi", "s", "ey"]].to_numpy(float)
+            xr[4] += 3 * L
+            lm.observe(xr, r[["a", "delta"]].to_numpy(float))
+        # two solves: the second from the first's plan (and DAQP from its working set)
+        x, first = _solve_at(lm, offline, track, 3, step)
+        lm._x_plan, lm._u_plan, lm._plan_lap = first.x, first.u, first.lap
+        _, second = _solve_at(lm, offline, track, 3, step + 1)
+        res[solver] = (first, second)
+    for d, p in zip(res["daqp"], res["piqp"]):
+        assert d.success and p.success, (d.status, p.status)
+        np.testing.assert_allclose(d.u, p.u, atol=2e-3)
+        np.testing.assert_allclose(d.u[0], p.u[0], atol=1e-3)
+        np.testing.assert_allclose(d.x, p.x, atol=1e-2)
+        assert d.lam.min() > -1e-4 and abs(d.lam.sum() - 1) < 1e-6
+        assert abs(d.cost_to_go - p.cost_to_go) < 1e-3
+
+
+def test_the_safe_set_slots_are_a_permutation_and_do_not_change_the_solution(offline, tracks,
+                                                                              model):
+    """Each multiplier at the slot of its point's index modulo n_points: a permutation of the
+    selection, and the QP solved in that order or in the selection's gives the same plan."""
+    track = tracks["l_shape"]
+    lm = lmpc_from_data(track, offline, model=model)
+    x = offline.laps.query("lap == 3").iloc[15][["vx", "vy", "wz", "epsi", "s", "ey"]]
+    x = x.to_numpy(float)
+    x[4] += 3 * track.lap_length
+    a = lm.solve(x)
+    order = lm._ss_order(lm.last_selection["which"])
+    assert order is not None and sorted(order.tolist()) == list(range(lm.n_ss))
+    lm.qp.reset()
+    lm._ss_order = lambda which: None                 # the selection's own order
+    b = lm.solve(x)
+    np.testing.assert_allclose(a.u, b.u, atol=1e-6)
+    np.testing.assert_allclose(a.lam, b.lam, atol=1e-6)
+
+
+def test_the_condensed_qp_refuses_a_bad_multiplier_weight(tracks, model):
+    with pytest.raises(ValueError, match="lambda_reg must be > 0"):
+        LMPC(tracks["l_shape"], LMPCParams(lambda_reg=0.0), model=model)
+    with pytest.raises(ValueError, match="daqp_max_iter must be >= 1"):
+        LMPC(tracks["l_shape"], LMPCParams(daqp_max_iter=0), model=model)

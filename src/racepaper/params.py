@@ -223,11 +223,26 @@ class LMPCParams:
     derivatives (:meth:`racepaper.dynamics.VehicleModel.linearize_on_track`; None: the plain
     derivatives, which miss when a step crosses a segment boundary).
     Tuning history: ``docs/tuning.md``, LMPCParams.boundary_width."""
-    qp_solver: str = "piqp"
-    """The QP solver: ``"piqp"`` (:class:`racepaper.qp.InteriorPointQP`, the default) or
-    ``"osqp"`` (:class:`racepaper.qp.SparseQP`, ADMM, the solver before; kept so that the change
-    can be measured).  On 358 recorded LMPC QPs PIQP took a median 0.45 ms and 12 iterations
-    against OSQP's 1.49 ms and 250 iterations, and solves to ``ipm_eps`` instead of ``eps``."""
+    qp_solver: str = "daqp"
+    """The QP solver: ``"daqp"`` (the default: the QP condensed, the states eliminated, on
+    DAQP hot-started from its last working set,
+    :class:`racepaper.controllers.lmpc_condensed.CondensedLMPCQP`), ``"piqp"`` (the sparse form
+    on :class:`racepaper.qp.InteriorPointQP`, the default before) or ``"osqp"`` (the sparse
+    form on :class:`racepaper.qp.SparseQP`, ADMM, the first solver).  On 358 recorded LMPC QPs
+    PIQP took a median 0.45 ms and 12 iterations against OSQP's 1.49 ms and 250 iterations.  On
+    955 QPs of closed-loop races the condensed form on DAQP took 0.34 ms against PIQP's 0.61 ms
+    (the whole QP step each), its first input within 8e-4 of PIQP's (median 7e-7).
+    Tuning history: ``docs/history.md``, "The LMPC's QP on DAQP"."""
+    lambda_reg: float = 1e-4
+    """Quadratic weight on the safe-set multipliers ``lambda`` in the condensed form
+    (``qp_solver="daqp"``; the sparse form has ``1e-8``).  DAQP needs a positive definite
+    Hessian, and its primal tolerance (1e-6) acts on ``sqrt(lambda_reg) lambda``.  On 955 LMPC
+    QPs of closed-loop races: at ``1e-8`` multipliers came out as low as -0.08 (a tenth of the
+    QPs below -3e-3); at ``1e-4`` the lowest was -8e-5 and the costs matched PIQP's within 4e-5.
+    Tuning history: ``docs/history.md``, "The LMPC's QP on DAQP"."""
+    daqp_max_iter: int = 1000
+    """DAQP's iteration cap (``qp_solver="daqp"``; measured: a median 23, at most 143 on 955
+    LMPC QPs of closed-loop races)."""
     ipm_eps: float = 1e-6
     """PIQP's absolute tolerance (primal and dual residuals, duality gap)."""
     ipm_max_iter: int = 100

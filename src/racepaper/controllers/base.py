@@ -1,5 +1,5 @@
-"""Pieces shared by every controller: the fallback policy for failed solves, and the footprint's
-linearized reach across the track."""
+"""Pieces shared by every controller: the fallback policy for failed solves, the footprint's
+linearized reach across the track, and the condensing of an LTV model (the states eliminated)."""
 
 from __future__ import annotations
 
@@ -7,9 +7,9 @@ from typing import Protocol
 
 import numpy as np
 
-from ..params import Limits
+from ..params import NU, NX, Limits
 
-__all__ = ["Fallback", "SolverStats", "footprint_reach", "footprint_rows"]
+__all__ = ["Fallback", "SolverStats", "condense", "footprint_reach", "footprint_rows"]
 
 
 class SolverStats(Protocol):
@@ -50,6 +50,38 @@ def footprint_rows(vehicle, epsi_bar, ey_max: float):
     reach = 0.5 * vehicle.length * np.abs(sin_e) + 0.5 * vehicle.width * cos_e
     r0 = reach - c * e
     return c, ey_max + 0.5 * vehicle.width - r0
+
+
+def condense(A, B, C, x0):
+    """The states of the LTV model ``x_{k+1} = A_k x_k + B_k u_k + C_k`` as an affine function
+    of the inputs: ``x_{k+1} = X0_k + sum_j S_kj u_j``.
+
+    Parameters
+    ----------
+    A, B, C : numpy.ndarray
+        Shapes (N, 6, 6), (N, 6, 2), (N, 6).
+    x0 : numpy.ndarray
+        The state ``x_0``, shape (6,).
+
+    Returns
+    -------
+    X0 : numpy.ndarray
+        The free response ``x_1..x_N`` (all inputs zero), shape (N, 6).
+    S : numpy.ndarray
+        The input sensitivity, shape (6 N, 2 N): row ``6 k + i`` is state ``i`` of ``x_{k+1}``,
+        column ``2 j + l`` input ``l`` of ``u_j`` (zero for ``j > k``).
+    """
+    N = len(A)
+    X0 = np.empty((N, NX))
+    S = np.zeros((N, NX, N * NU))
+    x = x0
+    for k in range(N):
+        x = A[k] @ x + C[k]
+        X0[k] = x
+        if k > 0:
+            S[k, :, :NU * k] = A[k] @ S[k - 1, :, :NU * k]
+        S[k, :, NU * k:NU * (k + 1)] = B[k]
+    return X0, S.reshape(N * NX, N * NU)
 
 
 class Fallback:

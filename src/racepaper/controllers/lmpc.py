@@ -25,9 +25,11 @@ paper's eq. (4)); if too few data are near, the exact rows are used instead.  Th
 in a trust region ``|u_k - ubar_k| <= u_trust`` around the linearization inputs (the shifted
 previous plan): the LTV model is only local, and without it the QP exploits its error in the
 steering (see :attr:`racepaper.params.LMPCParams.u_trust`).  The QP is built once
-for its fixed size (PIQP, an interior-point solver, :attr:`racepaper.params.LMPCParams.qp_solver`);
-each step updates the matrix values and vectors.  A failed solve
-applies the previous plan shifted, then braking, and is counted.
+for its fixed size and re-solved every step (:attr:`racepaper.params.LMPCParams.qp_solver`): by
+default condensed, the states eliminated, on DAQP hot-started from its last working set
+(:mod:`racepaper.controllers.lmpc_condensed`); or in the sparse form here, on PIQP (an
+interior-point solver) or OSQP, each step updating the matrix values and vectors.  A failed
+solve applies the previous plan shifted, then braking, and is counted.
 """
 
 from __future__ import annotations
@@ -42,6 +44,7 @@ from ..results import SolveResult, timed
 from ..sim import ControlAction, RaceState
 from ..sysid import identify_local
 from .base import Fallback, footprint_rows
+from .lmpc_condensed import CondensedLMPCQP
 
 __all__ = ["LMPC", "LapData", "LapSchedule"]
 
@@ -303,14 +306,18 @@ class LMPC:
         q = np.zeros(nz)
         q[self._ie:] = 10.0 * p.track_slack_weight
         self._q_eps = q[self._ie:].copy()
-        if p.qp_solver == "piqp":
+        if p.qp_solver == "daqp":
+            self.qp = CondensedLMPCQP(self._P, (N, M, self._iu, self._il, self._isg, self._ie),
+                                      self._q_eps, self.limits, p.lambda_reg,
+                                      p.daqp_max_iter)
+        elif p.qp_solver == "piqp":
             self.qp = InteriorPointQP(self._P, q, A0, lo, hi, eps_abs=p.ipm_eps,
                                       max_iter=p.ipm_max_iter)
         elif p.qp_solver == "osqp":
             self.qp = SparseQP(self._P, q, A0, lo, hi, eps_abs=p.eps, eps_rel=p.eps,
                                max_iter=p.max_iter)
         else:
-            raise ValueError(f"LMPCParams.qp_solver must be 'piqp' or 'osqp', "
+            raise ValueError(f"LMPCParams.qp_solver must be 'daqp', 'piqp' or 'osqp', "
                              f"got {p.qp_solver!r}")
 
     def _bound_templates(self) -> None:
@@ -345,13 +352,31 @@ class LMPC:
             lo[re_:re_ + 2 * N:2] = -lateral
             hi[re_ + 1:re_ + 2 * N:2] = lateral
         if ubar is not None and self._u_trust is not None:
-            # trust region around the linearization inputs (the LTV model is only local)
-            lim = self.limits
-            ub = np.clip(np.asarray(ubar, float)[:N], lim.u_min, lim.u_max).reshape(-1)
             sl = slice(self._ru, self._ru + NU * N)
-            lo[sl] = np.maximum(self._u_lo, ub - self._u_trust)
-            hi[sl] = np.minimum(self._u_hi, ub + self._u_trust)
+            lo[sl], hi[sl] = self._input_bounds(ubar)
         return lo, hi
+
+    def _input_bounds(self, ubar):
+        """The inputs' bounds (2N,): the limits, inside the trust region around the
+        linearization inputs ``ubar`` (N, 2) if there is one (the LTV model is only local)."""
+        if self._u_trust is None:
+            return self._u_lo, self._u_hi
+        lim = self.limits
+        ub = np.clip(np.asarray(ubar, float)[:self.N], lim.u_min, lim.u_max).reshape(-1)
+        return np.maximum(self._u_lo, ub - self._u_trust), np.minimum(self._u_hi,
+                                                                      ub + self._u_trust)
+
+    def _ss_order(self, which):
+        """The multipliers' slots for :class:`CondensedLMPCQP`: each safe-set point at the slot
+        of its index modulo ``n_points`` within its lap's block, so that a point keeps its
+        slot (and DAQP's hot start its bound) while it stays in the window.  None (the
+        selection's order) if two points would share a slot."""
+        npts = int(self.params.n_points)
+        slot = np.concatenate([i * npts + np.asarray(sel) % npts
+                               for i, (_, sel) in enumerate(which)])
+        order = np.full(slot.size, -1)
+        order[slot] = np.arange(slot.size)
+        return None if (order < 0).any() else order
 
     # ------------------------------------------------------------------ online
     def reset(self) -> None:
@@ -468,25 +493,33 @@ class LMPC:
         SS, Q, which = self._ss_points(s_term)
         self.last_selection = {"lap_now": lap_now, "SS": SS, "Q": Q, "which": which,
                                "s_term": s_term}
-        # fill matrix values in entry order
-        v = self._vals
-        v[self._A_entries] = -A[1:].reshape(-1)
-        v[self._B_entries] = -B.reshape(-1)
-        v[self._ss_entries] = -SS.T.reshape(-1)
-        lateral = None
+        c = lateral = None
         if self.params.footprint_bound:
             # e_psi of x_1..x_N along the linearization trajectory (the shifted plan)
             c, lateral = self._footprint_rows(np.append(xbar[1:N, 3], xbar[N - 1, 3]))
-            v[self._epsi_entries[0::2]] = -c          # right edge: e_y - c e_psi + eps >= -.
-            v[self._epsi_entries[1::2]] = c           # left edge: e_y + c e_psi - eps <= .
-        beq = C.reshape(-1).copy()
-        beq[:NX] += A[0] @ xr
-        lo, hi = self._bounds(beq, xr, ubar[:N], lateral)
-        q = np.zeros(self.nz)
-        q[self._il:self._il + self.n_ss] = self.params.q_weight * Q
-        q[self._iu:self._iu + NU] = -2.0 * np.asarray(self.params.R_rate, float) * self._u_last
-        q[self._ie:] = self._q_eps
-        z, info = self.qp.solve(q=q, l=lo, u=hi, Ax=v[self._perm])
+        q_u0 = -2.0 * np.asarray(self.params.R_rate, float) * self._u_last
+        if isinstance(self.qp, CondensedLMPCQP):
+            u_lo, u_hi = self._input_bounds(ubar[:N])
+            z, info = self.qp.solve(A, B, C, xr, SS, Q, self.params.q_weight, q_u0, u_lo, u_hi,
+                                    c, self.ey_max if lateral is None else lateral,
+                                    order=self._ss_order(which))
+        else:
+            # fill matrix values in entry order
+            v = self._vals
+            v[self._A_entries] = -A[1:].reshape(-1)
+            v[self._B_entries] = -B.reshape(-1)
+            v[self._ss_entries] = -SS.T.reshape(-1)
+            if c is not None:
+                v[self._epsi_entries[0::2]] = -c      # right edge: e_y - c e_psi + eps >= -.
+                v[self._epsi_entries[1::2]] = c       # left edge: e_y + c e_psi - eps <= .
+            beq = C.reshape(-1).copy()
+            beq[:NX] += A[0] @ xr
+            lo, hi = self._bounds(beq, xr, ubar[:N], lateral)
+            q = np.zeros(self.nz)
+            q[self._il:self._il + self.n_ss] = self.params.q_weight * Q
+            q[self._iu:self._iu + NU] = q_u0
+            q[self._ie:] = self._q_eps
+            z, info = self.qp.solve(q=q, l=lo, u=hi, Ax=v[self._perm])
         res = SolveResult(**info, fallback="", lap=lap_now)
         if z is not None:
             Xp = np.vstack([xr, z[:NX * N].reshape(N, NX)])

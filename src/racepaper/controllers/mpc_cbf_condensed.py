@@ -13,7 +13,7 @@ from scipy.linalg import lapack as _lapack
 
 from ..params import NU, NX
 from ..qp import _DAQP_STATUS
-from .base import footprint_rows
+from .base import condense, footprint_rows
 from .mpc_cbf_sparse import Backend, sqp_problem
 
 __all__ = ["CondensedSQPBackend"]
@@ -91,18 +91,8 @@ class CondensedSQPBackend(Backend):
 
     def _condense(self, lin, x0):
         """Free response ``X0`` (N, 6) and input sensitivity ``S`` (6 N, 2 N) of the LTV
-        model: ``x_{k+1} = X0_k + sum_j S_kj u_j``."""
-        N = self.N
-        X0 = np.empty((N, NX))
-        S = np.zeros((N, NX, N * NU))
-        x = x0
-        for k in range(N):
-            x = lin.A[k] @ x + lin.C[k]
-            X0[k] = x
-            if k > 0:
-                S[k, :, :NU * k] = lin.A[k] @ S[k - 1, :, :NU * k]
-            S[k, :, NU * k:NU * (k + 1)] = lin.B[k]
-        return X0, S.reshape(N * NX, N * NU)
+        model (:func:`racepaper.controllers.base.condense`)."""
+        return condense(lin.A, lin.B, lin.C, x0)
 
     def _barrier_holds(self, x0, X, W, ods, oey, oc, on, tol, grow=None) -> bool:
         """Every guarded car's CBF row ``h(x_{k+1}) - gamma w_k h(x_k)`` above ``tol`` at
