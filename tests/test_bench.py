@@ -79,3 +79,17 @@ def test_bench_smoke_whole_race_rows(tmp_path):
     # the safety set's races meet opponents: the planner and the MPC-CBF ran
     assert b["race_step_ms"]["extra"]["planner_calls"] > 0
     assert b["race_step_ms"]["extra"]["mpc_cbf_calls"] > 0
+
+
+def test_bench_smoke_lmpc_rows_time_both_qp_forms(tmp_path):
+    """lmpc_ms (the condensed QP on DAQP) and lmpc_ms_piqp (the sparse form on PIQP) time the
+    same closed-loop LMPC laps, each with its own solver."""
+    out = tmp_path / "bench.json"
+    assert bench.main(["--profile", "smoke", "--out", str(out), "--only", "lmpc_ms",
+                       "--only", "lmpc_ms_piqp"]) == 0
+    b = json.loads(out.read_text())["benchmarks"]
+    assert list(b) == ["lmpc_ms", "lmpc_ms_piqp"]
+    # one LMPC lap of about 50 solves each, the five warm-up solves dropped; the laps differ
+    # only by the solvers' tolerances (measured: the same count)
+    assert 30 < b["lmpc_ms"]["n"] and abs(b["lmpc_ms"]["n"] - b["lmpc_ms_piqp"]["n"]) <= 2
+    assert "PIQP" in b["lmpc_ms_piqp"]["description"]

@@ -33,7 +33,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from .kernels import bench_lmpc, bench_mpc_tracking, bench_sim_period
+from .kernels import bench_lmpc, bench_lmpc_piqp, bench_mpc_tracking, bench_sim_period
 from .planner import (bench_mpc_cbf_n3, bench_planner_n1, bench_planner_n1_all_regions,
                       bench_planner_n1_osqp, bench_planner_n1_threads, bench_planner_n2,
                       bench_planner_n3, bench_planner_n3_all_regions, bench_planner_n3_osqp,
@@ -43,7 +43,8 @@ from .report import _fmt, format_table, machine_info, speed_probe, summarize
 from .settings import EXTRAS, PROFILES, REPS, reps
 
 __all__ = ["BENCHMARKS", "TARGETS_MS", "DESCRIPTIONS", "PROFILES", "REPS", "reps",
-           "bench_sim_period", "bench_mpc_tracking", "bench_lmpc", "bench_safety_set",
+           "bench_sim_period", "bench_mpc_tracking", "bench_lmpc", "bench_lmpc_piqp",
+           "bench_safety_set",
            "bench_cluster_set",
            "bench_planner_n1", "bench_planner_n2", "bench_planner_n3", "bench_planner_n1_osqp",
            "bench_planner_n3_osqp", "bench_planner_n1_all_regions", "bench_planner_n3_all_regions",
@@ -61,6 +62,7 @@ BENCHMARKS: dict[str, Callable[[str], list[float]]] = {
     "sim_period_ms": bench_sim_period,
     "mpc_tracking_ms": bench_mpc_tracking,
     "lmpc_ms": bench_lmpc,
+    "lmpc_ms_piqp": bench_lmpc_piqp,
     "race_step_ms": bench_race_step,
     "campaign_case_s": bench_campaign_case,
     "safety_set": bench_safety_set,
@@ -95,6 +97,7 @@ DESCRIPTIONS: dict[str, str] = {
     "sim_period_ms": "Simulator.step, ego only, noise on (0.1 s = 100 Euler sub-steps)",
     "mpc_tracking_ms": "TrackingMPC.solve(x) over closed-loop MPC laps on l_shape",
     "lmpc_ms": "LMPC.solve(x) (LTV model, safe set, QP) over closed-loop LMPC laps on l_shape",
+    "lmpc_ms_piqp": "as lmpc_ms, the QP in the sparse form on PIQP instead of condensed on DAQP",
     "safety_set": "one lap of a safety-set race (1-3 opponents), whole closed loop [per race]",
     "cluster_set": "one lap of a cluster-set race (3 opponents 5-8 m ahead) [per race]",
     "planner_ms_n1": "TrajectoryPlanner.plan, 1 opponent in range (open corridors' QPs), replayed",

@@ -9,7 +9,7 @@ import numpy as np
 
 from .settings import _SEED, _TRACK, _V_TARGET, reps
 
-__all__ = ["bench_sim_period", "bench_mpc_tracking", "bench_lmpc"]
+__all__ = ["bench_sim_period", "bench_mpc_tracking", "bench_lmpc", "bench_lmpc_piqp"]
 
 
 def bench_sim_period(profile: str = "full") -> list[float]:
@@ -99,13 +99,20 @@ def bench_mpc_tracking(profile: str = "full") -> list[float]:
     return times[n["warmup"]:]
 
 
-def bench_lmpc(profile: str = "full") -> list[float]:
+def bench_lmpc(profile: str = "full", qp_solver: str | None = None) -> list[float]:
     """Wall time of :meth:`racepaper.controllers.lmpc.LMPC.solve` in closed loop.
 
     Two tracking laps then LMPC laps on ``l_shape`` with the noise on
     (:func:`racepaper.offline.collect_laps`); each ``solve(x)`` call is timed from outside: the
     LTV linearization along the previous plan, the safe-set selection, the matrix updates and
-    the OSQP solve.
+    the QP's solve.
+
+    Parameters
+    ----------
+    profile : str
+        ``"full"`` or ``"smoke"``.
+    qp_solver : str, optional
+        :attr:`racepaper.params.LMPCParams.qp_solver` (default: the default's).
 
     Returns
     -------
@@ -114,6 +121,7 @@ def bench_lmpc(profile: str = "full") -> list[float]:
     """
     from ..controllers import lmpc as lmpc_mod
     from ..offline import collect_laps
+    from ..params import LMPCParams
     from ..track import Track
 
     n = reps("lmpc_ms", profile)
@@ -129,8 +137,15 @@ def bench_lmpc(profile: str = "full") -> list[float]:
 
     lmpc_mod.LMPC.solve = timed_solve
     try:
+        params = None if qp_solver is None else LMPCParams(qp_solver=qp_solver)
         collect_laps(Track.from_name(_TRACK), n["laps"], np.random.default_rng(_SEED),
-                     progress=False)
+                     lmpc_params=params, progress=False)
     finally:
         lmpc_mod.LMPC.solve = orig
     return times[n["warmup"]:]
+
+
+def bench_lmpc_piqp(profile: str = "full") -> list[float]:
+    """As :func:`bench_lmpc` with the QP in the sparse form on PIQP (the solver before the
+    condensed form on DAQP, ``qp_solver="piqp"``)."""
+    return bench_lmpc(profile, qp_solver="piqp")
