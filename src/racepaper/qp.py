@@ -17,6 +17,10 @@
   For the planner's small dense (condensed) QPs it is exact (no ADMM tolerance) and 2-4x
   faster than OSQP (measured on recorded planner QPs: 0.12 against 0.45 ms with one
   opponent, 0.30 against 0.91 ms with three).
+* :class:`DAQPWorkspace`: the hot-started DAQP workspace under :class:`DenseQP` and under the
+  condensed forms whose rows change every solve (the LMPC's,
+  :mod:`racepaper.controllers.lmpc_condensed`, and the MPC-DCBF's SQP,
+  :mod:`racepaper.controllers.mpc_cbf_condensed`).
 """
 
 from __future__ import annotations
@@ -35,7 +39,7 @@ import osqp
 piqp = importlib.import_module("piqp.piqp_python")
 import scipy.sparse as sp
 
-__all__ = ["SparseQP", "InteriorPointQP", "DenseQP"]
+__all__ = ["SparseQP", "InteriorPointQP", "DenseQP", "DAQPWorkspace"]
 
 _OK = {"solved"}
 
@@ -270,6 +274,67 @@ class InteriorPointQP:
         }
 
 
+class DAQPWorkspace:
+    """One DAQP workspace: set up at its first solve, then hot-started from its last working
+    set with only the data given updated; dropped after a failed solve (a failed working set
+    is never carried on) and by :meth:`reset`, so the next solve starts cold.
+
+    Parameters
+    ----------
+    **settings
+        DAQP settings applied at each setup (``iter_limit``, ``primal_tol``, ...), see
+        https://darnstrom.github.io/daqp/parameters.
+    """
+
+    def __init__(self, **settings):
+        self._settings = dict(settings)
+        self._model = None
+
+    def reset(self) -> None:
+        """Cold start: the next solve sets a new workspace up."""
+        self._model = None
+
+    @property
+    def is_setup(self) -> bool:
+        """A workspace is set up (the next solve is hot-started)."""
+        return self._model is not None
+
+    def solve(self, setup, **update):
+        """Solve: set up with ``setup`` when cold, else update with ``update`` first.
+
+        Parameters
+        ----------
+        setup : callable
+            Returns DAQP's setup arguments ``(H, f, A, bupper, blower, sense)``; called only
+            for a cold start.
+        **update
+            The data changed since the last solve (``f``, ``A``, ``bupper``, ``blower``), as
+            ``daqp.Model.update`` takes them.
+
+        Returns
+        -------
+        x : numpy.ndarray or None
+            The solution (None unless DAQP reports an optimal, finite one).
+        info : dict
+            ``success``, ``status``, ``nit`` (DAQP's iterations) and ``cost``.
+        """
+        if self._model is None:
+            self._model = daqp.Model()
+            self._model.setup(*setup())
+            settings = self._model.settings
+            settings.update(self._settings)
+            self._model.settings = settings
+        else:
+            self._model.update(**update)
+        x, fval, flag, info = self._model.solve()
+        ok = flag == 1 and x is not None and bool(np.isfinite(x).all())
+        if not ok:
+            self._model = None
+        return (np.array(x, dtype=float) if ok else None), {     # a copy: DAQP's may be reused
+            "success": bool(ok), "status": _DAQP_STATUS.get(int(flag), f"exitflag {int(flag)}"),
+            "nit": int(info["iterations"]), "cost": float(fval) if ok else np.nan}
+
+
 class DenseQP:
     """DAQP problem with constant matrices, hot-started from its previous active set.
 
@@ -318,7 +383,7 @@ class DenseQP:
         self._bu = np.empty(self.n + self._general.size)
         self._bl = np.empty_like(self._bu)
         self._sense = np.zeros(self._bu.size, dtype=np.int32)
-        self._settings = dict(settings)
+        self._ws = DAQPWorkspace(**settings)
         self._l0, self._u0 = np.asarray(l, float).copy(), np.asarray(u, float).copy()
         self.reset()
 
@@ -341,18 +406,14 @@ class DenseQP:
         self._f[:] = self._q0
         self._l_cur, self._u_cur = self._l0, self._u0
         self._bounds_stale = True
-        self._model = None
+        self._ws.reset()
 
-    def _setup(self) -> None:
+    def _setup_args(self) -> tuple:
         if self._bounds_stale:
             self._set_bounds(self._l_cur, self._u_cur)
             self._bounds_stale = False
         self._sense[:] = 0
-        self._model = daqp.Model()
-        self._model.setup(self._H, self._f, self._A, self._bu, self._bl, self._sense)
-        settings = self._model.settings
-        settings.update(self._settings)
-        self._model.settings = settings
+        return self._H, self._f, self._A, self._bu, self._bl, self._sense
 
     def solve(self, q=None, l=None, u=None):
         """Update the given vectors and solve (same return values as :meth:`SparseQP.solve`).
@@ -378,20 +439,11 @@ class DenseQP:
             self._u_cur = vecs.get("u", self._u_cur)
             self._set_bounds(self._l_cur, self._u_cur)
             self._bounds_stale = False
-        if self._model is None:
-            self._setup()
-        else:
-            self._model.update(f=self._f, bupper=self._bu, blower=self._bl)
-        x, fval, flag, info = self._model.solve()
-        dt = time.perf_counter() - t0
-        ok = flag == 1 and x is not None and bool(np.isfinite(x).all())
-        status = _DAQP_STATUS.get(int(flag), f"exitflag {int(flag)}")
-        if not ok:
-            self.reset()     # never carry a failed working set into the next solve
-        return (np.array(x, dtype=float) if ok else None), {
-            "success": bool(ok), "status": status, "solve_time": dt,
-            "nit": int(info["iterations"]), "cost": float(fval) if ok else np.nan,
-        }
+        x, info = self._ws.solve(self._setup_args, f=self._f, bupper=self._bu, blower=self._bl)
+        info["solve_time"] = time.perf_counter() - t0
+        if x is None:
+            self.reset()     # the initial vectors again, and a cold start
+        return x, info
 
 
 # DAQP's exit flags (https://darnstrom.github.io/daqp/parameters)

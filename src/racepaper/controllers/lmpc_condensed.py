@@ -23,7 +23,7 @@ import numpy as np
 from scipy.linalg import lapack as _lapack
 
 from ..params import NU, NX
-from ..qp import _DAQP_STATUS
+from ..qp import DAQPWorkspace
 from .base import condense
 
 __all__ = ["CondensedLMPCQP"]
@@ -77,7 +77,6 @@ class CondensedLMPCQP:
             raise ValueError(f"LMPCParams.lambda_reg must be > 0 (DAQP needs a positive "
                              f"definite Hessian), got {lambda_reg!r}")
         self.N, self.M = N, M
-        self._layout = (iu, il, isg, ie)
         nuv = NU * N
         self.n = n = nuv + M + NX + N
         Pd = P.toarray()
@@ -123,26 +122,23 @@ class CondensedLMPCQP:
         bl[:n], bu[:n] = -_INF, _INF
         bl[jl:js] = 0.0                                  # lambda >= 0
         bl[je:n] = 0.0                                   # eps >= 0
-        g = n
-        bl[g + self._r_lo:g + self._r_hi] = -_INF  # placeholders, set per solve
-        bu[g + self._r_lo:g + self._r_hi] = _INF
-        bl[g + self._r_hi:g + self._r_s] = -_INF
-        bu[g + self._r_hi:g + self._r_s] = _INF
-        bl[g + self._r_s] = bu[g + self._r_s] = 1.0
+        g = n                                            # the general rows' bounds
+        bu[g + self._r_lo:g + self._r_hi] = _INF          # lateral below: e_y ... >= (per solve)
+        bl[g + self._r_hi:g + self._r_s] = -_INF         # lateral above: e_y ... <= (per solve)
+        bl[g + self._r_s] = bu[g + self._r_s] = 1.0      # sum lambda = 1
         self._sense = np.zeros(n + self.m_gen, dtype=np.int32)
         self._sense[g + self._r_t:g + self._r_v] = _EQUALITY
         self._sense[g + self._r_s] = _EQUALITY
         self._f = np.zeros(n)
         self._f[je:] = np.asarray(q_eps, float) / d[M + NX:]
         self._vx = (float(limits.vx_min), float(limits.vx_max))
-        self._max_iter = int(max_iter)
-        if self._max_iter < 1:
+        if int(max_iter) < 1:
             raise ValueError(f"LMPCParams.daqp_max_iter must be >= 1, got {max_iter!r}")
-        self.reset()
+        self._ws = DAQPWorkspace(iter_limit=int(max_iter))
 
     def reset(self) -> None:
         """Forget DAQP's working set: the next solves are those of a new instance."""
-        self._model = None
+        self._ws.reset()
 
     def solve(self, A, B, C, x0, SS, Q, q_weight, q_u0, u_lo, u_hi, c, lateral, order=None):
         """Solve from ``x0`` with the LTV model ``(A, B, C)`` and the safe set ``(SS, Q)``.
@@ -204,25 +200,11 @@ class CondensedLMPCQP:
         f = self._f
         f[:nuv] = T[:NU].T @ q_u0                       # T^T f_U, f_U nonzero on u_0 only
         f[nuv:nuv + M] = q_weight * Q / d[:M]
-        if self._model is None:
-            import daqp
-
-            self._model = daqp.Model()
-            self._model.setup(np.eye(n), f, Av, bu, bl, self._sense)
-            settings = self._model.settings
-            settings["iter_limit"] = self._max_iter
-            self._model.settings = settings
-        else:
-            self._model.update(f=f, A=Av, bupper=bu, blower=bl)
-        v, fval, flag, dinfo = self._model.solve()
-        ok = flag == 1 and v is not None and bool(np.isfinite(v).all())
-        info = {"success": bool(ok), "status": _DAQP_STATUS.get(int(flag), f"exitflag {flag}"),
-                "nit": int(dinfo["iterations"]), "cost": float(fval) if ok else np.nan}
-        if not ok:
-            self._model = None               # never carry a failed working set on
+        v, info = self._ws.solve(lambda: (np.eye(n), f, Av, bu, bl, self._sense),
+                                 f=f, A=Av, bupper=bu, blower=bl)
+        if v is None:
             info["solve_time"] = time.perf_counter() - t0
             return None, info
-        v = np.asarray(v, dtype=float)
         U = T @ v[:nuv]
         z = np.empty(NX * N + n)
         z[:NX * N] = X0.reshape(-1) + S @ U

@@ -12,7 +12,7 @@ import numpy as np
 from scipy.linalg import lapack as _lapack
 
 from ..params import NU, NX
-from ..qp import _DAQP_STATUS
+from ..qp import DAQPWorkspace
 from .base import condense, footprint_rows
 from .mpc_cbf_sparse import Backend, sqp_problem
 
@@ -87,7 +87,7 @@ class CondensedSQPBackend(Backend):
         b.bl[b.n_w:b.n_w + nuv], b.bu[b.n_w:b.n_w + nuv] = lo[:nuv], hi[:nuv]
         # the scaled rows' constant part: the track and speed rows on (omega, eps, nu)
         b.A_v[nuv + nw:, nuv:] = b.A_c[nw:, nuv:] / b.d
-        b.model = None
+        b.model = DAQPWorkspace(iter_limit=2000)
 
     def _condense(self, lin, x0):
         """Free response ``X0`` (N, 6) and input sensitivity ``S`` (6 N, 2 N) of the LTV
@@ -112,8 +112,6 @@ class CondensedSQPBackend(Backend):
         It stops at a step below ``tol``, or as soon as every barrier row is slack at the
         QP's solution and the barrier holds there (:attr:`MPCCBFParams.inactive_tol`): the
         QP linearized at that point would return it again."""
-        import daqp
-
         p, N, M = self.params, self.N, b.M
         nuv, nw = NU * N, N * M
         iw, ie, inu = nuv, nuv + nw, nuv + nw + N
@@ -183,6 +181,10 @@ class CondensedSQPBackend(Backend):
         Xb = ref.copy()
         Wb = np.ones((N, M))
         t_total, nit = 0.0, 0
+
+        def setup():
+            return np.eye(b.n_w), fv, Av, b.bu, b.bl, np.zeros(b.bu.size, dtype=np.int32)
+
         info = {"success": False, "status": "not solved", "nit": 0, "cost": np.nan}
         U = None
         for it in range(max(1, int(p.max_iter))):
@@ -206,28 +208,15 @@ class CondensedSQPBackend(Backend):
             Av[nuv:nuv + nw, :nuv] = A[:nw, :nuv] @ T
             Av[nuv:nuv + nw, nuv:] = A[:nw, nuv:] / d
             t0 = time.perf_counter()
-            if b.model is None:
-                b.model = daqp.Model()
-                b.model.setup(np.eye(b.n_w), fv, Av, b.bu, b.bl,
-                              np.zeros(b.bu.size, dtype=np.int32))
-                settings = b.model.settings
-                settings["iter_limit"] = 2000
-                b.model.settings = settings
-            elif it == 0:
-                b.model.update(f=fv, A=Av, bupper=b.bu, blower=b.bl)
-            else:
-                b.model.update(A=Av, bupper=b.bu, blower=b.bl)
-            vsol, fval, flag, dinfo = b.model.solve()
+            # the cost changes once per step, the rows at every iteration
+            vsol, dinfo = b.model.solve(setup, A=Av, bupper=b.bu, blower=b.bl,
+                                        **({"f": fv} if it == 0 else {}))
             t_total += time.perf_counter() - t0
             nit += 1
-            ok = flag == 1 and vsol is not None and bool(np.isfinite(vsol).all())
-            info = {"success": bool(ok), "status": _DAQP_STATUS.get(int(flag), f"exitflag {flag}"),
-                    "nit": nit, "cost": float(fval) if ok else np.nan}
-            if not ok:
-                b.model = None               # never carry a failed working set on
+            info = {**dinfo, "nit": nit}
+            if vsol is None:             # the workspace is dropped (a cold start next)
                 U = None
                 break
-            vsol = np.asarray(vsol, dtype=float)
             wsol = np.concatenate([T @ vsol[:nuv], vsol[nuv:] / d])
             U = wsol[:nuv]
             Xn = (X0f + S @ U).reshape(N, NX)

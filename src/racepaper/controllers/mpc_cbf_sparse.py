@@ -15,7 +15,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..params import NU, NX
-from ..qp import SparseQP
+from ..qp import DAQPWorkspace, SparseQP
 
 __all__ = ["Backend", "SQPProblem", "sqp_problem", "SparseSQPBackend"]
 
@@ -257,10 +257,11 @@ class SQPProblem:
     A_c: np.ndarray | None = None
     bl: np.ndarray | None = None
     bu: np.ndarray | None = None
-    model: object = None
+    model: DAQPWorkspace | None = None
 
     def reset(self) -> None:
         """Cold start (the next solve sets a new workspace up)."""
         if self.qp is not None:
             self.qp.reset()
-        self.model = None
+        if self.model is not None:
+            self.model.reset()
