@@ -27,6 +27,7 @@ DATA_PROFILE ?= $(PROFILE)
 SEED ?= 0
 SCHEDULER ?=
 PYTEST_ARGS ?=
+JOBS ?= 2
 # Tracks, profiles and campaigns come from the registry (src/racepaper/registry.py, standard
 # library only, so it is read before .venv exists): one make word per assignment.
 REGISTRY_VARS := $(shell $(PYTHON) src/racepaper/registry.py make)
@@ -46,8 +47,25 @@ endif
 ifeq ($(shell [[ '$(SEED)' =~ ^[0-9]+$$ ]] && echo ok),)
 $(error SEED=$(SEED) is not a non-negative integer)
 endif
+ifeq ($(shell [[ '$(JOBS)' =~ ^[1-9][0-9]*$$ ]] && echo ok),)
+$(error JOBS=$(JOBS) is not a positive integer)
+endif
 # When this make started (the closing summary marks the stages run since).
 RUN_START := $(shell date +%s)
+# The pipeline's goals run JOBS stages at a time (-j), unless make was given its own -j: on
+# this project's 2-core machine a figure or data notebook (one process) then runs beside the
+# campaign whose workers race, instead of leaving a core idle while it runs (measured in
+# README, "Wall time").  The campaign runs still go one at a time, each on every core (the
+# chain below).  Not for test or bench: the suite's own calls of make, and the bench's
+# timings, must not share the machine or a job server.
+PIPELINE_GOALS := data campaigns tables smoke-tables figures
+ifeq ($(MAKELEVEL),0)
+ifneq ($(MAKECMDGOALS),)
+ifeq ($(filter-out $(PIPELINE_GOALS),$(MAKECMDGOALS)),)
+MAKEFLAGS += -j$(JOBS)
+endif
+endif
+endif
 
 # Written last by the venv recipe: its presence means .venv is complete.
 STAMP := $(VENV)/.installed
@@ -131,6 +149,7 @@ help: ## show this help (default goal)
 		SEED 0 "seed of the offline LMPC laps (the campaigns keep 2022 / 2023)" \
 		SCHEDULER '(none)' "Dask scheduler address for the campaigns (installs the dask extra)" \
 		PYTEST_ARGS '(none)' "extra pytest flags for make test, e.g. \"-m 'not slow'\"" \
+		JOBS 2 "stages of data, campaigns, tables, figures run at once (make -jN overrides)" \
 		PYTHON python3 "the interpreter that creates .venv" \
 		LAB_ARGS '(none)' "extra jupyter lab flags for make lab, e.g. --no-browser --port=8890"
 	@echo
@@ -223,6 +242,20 @@ $(foreach g,$(CAMPAIGN_GROUPS),$(eval $(call CAMPAIGN_GROUP_RULE,$(g))))
 $(foreach r,$(CAMPAIGN_REFERENCES),$(eval $(CAMPAIGN_DIR)/$(word 1,$(subst $(comma), ,$(r))).csv: \
 	$(CAMPAIGN_DIR)/$(word 2,$(subst $(comma), ,$(r))).csv))
 
+# One campaign run at a time, whatever -j says: each already races on every core, and shows
+# its progress on one terminal line.  The runs (a campaign of its own, or a group) are chained
+# in the registry's order by order-only prerequisites, so under -j2 what runs beside a campaign
+# is a one-process stage (a figure notebook, the tables).  Only for the goals that need every
+# campaign: `make <one campaign's csv>` still runs that campaign alone.
+run_group = $(firstword $(foreach g,$(CAMPAIGN_GROUPS),$(if $(filter $(call run_name,$(1)),$(GROUP_$(call run_name,$(g)))),$(if $(filter $(call run_track,$(1)),$(call run_track,$(g))),$(g)))))
+uniq = $(if $(1),$(firstword $(1)) $(call uniq,$(filter-out $(firstword $(1)),$(1))))
+CAMPAIGN_UNITS := $(call uniq,$(foreach r,$(CAMPAIGN_RUNS),$(or $(call run_group,$(r)),$(r))))
+unit_files = $(if $(filter $(1),$(CAMPAIGN_GROUPS)),$(patsubst %,$(CAMPAIGN_DIR)/$(call run_track,$(1))/%.csv,$(GROUP_$(call run_name,$(1)))),$(CAMPAIGN_DIR)/$(1).csv)
+ifneq ($(filter campaigns tables smoke-tables figures,$(MAKECMDGOALS)),)
+$(foreach i,$(wordlist 2,$(words $(CAMPAIGN_UNITS)),$(shell seq $(words $(CAMPAIGN_UNITS)))),$(eval \
+	$(call unit_files,$(word $(i),$(CAMPAIGN_UNITS))): | $(firstword $(call unit_files,$(word $(shell expr $(i) - 1),$(CAMPAIGN_UNITS))))))
+endif
+
 tables: $(TABLE_STAMP) ## write Tables I-III, solve times, ablation (csv, md, tex) from the campaigns
 
 $(TABLE_STAMP): notebooks/05_tables.ipynb $(STAMP) $(PACKAGE_SOURCES) $(CAMPAIGN_FILES) | $(KERNEL)
@@ -245,7 +278,7 @@ figures: $(SUMMARY) ## regenerate every figure with papermill (PROFILE=full|smok
 
 # The closing summary: every stage with its wall time (those run by this make marked), the
 # campaigns' cases raced and read from the cache, where everything was written.
-$(SUMMARY): $(EXECUTED_NOTEBOOKS) $(TABLE_STAMP) src/racepaper/run_summary.py
+$(SUMMARY): $(TABLE_STAMP) $(EXECUTED_NOTEBOOKS) src/racepaper/run_summary.py
 	@$(PY) -m racepaper.run_summary --since $(RUN_START) --out $@ \
 		--notebooks $(DATA_NB_DIR) $(NB_DIR) --campaigns $(CAMPAIGN_DIR) \
 		--written $(DATA_DIR) $(TABLE_DIR) $(TIMING_DIR) $(FIG_DIR)
@@ -255,12 +288,16 @@ nb_data = $(if $(filter 02_% 03_%,$(1)),-p data_dir ../$(DATA_DIR)) $(if $(filte
 
 # One recipe per notebook, each writing only its own executed copy (and its own figures): -j2 safe.
 # A failed run is kept as <notebooks>/X.failed.ipynb for inspection, never as the target.
-$(NB_DIR)/%.ipynb: notebooks/%.ipynb $(STAMP) $(PACKAGE_SOURCES) $(DATA_FILES) | $(KERNEL)
+$(NB_DIR)/%.ipynb: notebooks/%.ipynb $(STAMP) $(PACKAGE_SOURCES) | $(KERNEL)
 	@mkdir -p $(NB_DIR) $(FIG_DIR)
 	@echo "figures   $*.ipynb -> $(FIG_DIR)/"
 	@$(PAPERMILL) --execution-timeout 1800 \
 		-p profile $(PROFILE) $(call nb_data,$*) -p fig_dir ../$(FIG_DIR) $< $@ \
 		|| { status=$$?; [ -f $@ ] && mv -f $@ $(basename $@).failed.ipynb; exit $$status; }
+
+# The figure notebooks that read the LMPC data wait for it (01 draws the tracks and races its
+# own tracking lap: under -j it runs beside the data notebooks).
+$(filter $(NB_DIR)/02_% $(NB_DIR)/03_%,$(EXECUTED_NOTEBOOKS)): $(DATA_FILES)
 
 # The campaign figures read the profile's campaigns (and no LMPC data).
 $(NB_DIR)/06_campaign_figures.ipynb: notebooks/06_campaign_figures.ipynb $(STAMP) $(PACKAGE_SOURCES) $(CAMPAIGN_FILES) | $(KERNEL)

@@ -46,7 +46,7 @@ def test_help_lists_every_public_variable_with_its_default():
     assert res.returncode == 0
     for var, default in (("PROFILE", "full"), ("DATA_PROFILE", "$(PROFILE)"), ("SEED", "0"),
                          ("SCHEDULER", "(none)"), ("PYTEST_ARGS", "(none)"),
-                         ("PYTHON", "python3"), ("LAB_ARGS", "(none)")):
+                         ("PYTHON", "python3"), ("LAB_ARGS", "(none)"), ("JOBS", "2")):
         line = next((l for l in res.stdout.splitlines() if l.split()[:1] == [var]), None)
         assert line is not None and line.split()[1] == default, (var, line)
     for target in ("figures", "test", "bench", "lab", "dask-venv", "strip", "data",
@@ -120,3 +120,82 @@ def test_make_pins_openblas_to_the_same_kernels_on_every_x86_64_machine():
     core = subprocess.run([str(py), "-c", code], env={**env, "OPENBLAS_CORETYPE": "Haswell"},
                           capture_output=True, text=True, timeout=60)
     assert core.stdout.strip() == "Haswell", core.stderr
+
+
+def _database(*args):
+    """make's database (`make -pn`): the variables and rules as it read them for ``args``."""
+    res = _make("-pn", *args)
+    assert res.returncode == 0, res.stderr
+    return res.stdout.splitlines()
+
+
+def _jobs(db):
+    """The -j the database's MAKEFLAGS carries (None: serial)."""
+    flags = next(l for l in db if l.startswith("MAKEFLAGS = ")).split()
+    return next((f for f in flags if f.startswith("-j")), None)
+
+
+def _order_only(db, target):
+    """``target``'s order-only prerequisites as the database states them."""
+    rule = next(l for l in db if l.startswith(f"{target}:") and not l.startswith(f"{target}::"))
+    return rule.split("|", 1)[1].split() if "|" in rule else []
+
+
+def test_the_pipeline_runs_two_stages_at_once_unless_told_otherwise():
+    """data, campaigns, tables and figures run JOBS (2) stages at once; JOBS=1 or make's own
+    -j decide otherwise; the suite and the bench stay serial."""
+    assert _jobs(_database("campaigns", "PROFILE=smoke")) == "-j2"
+    assert _jobs(_database("figures", "JOBS=3")) == "-j3"
+    assert _jobs(_database("figures", "JOBS=1")) == "-j1"
+    assert _jobs(_database("-j1", "figures")) == "-j1"            # the user's -j wins
+    assert _jobs(_database("test")) is None
+    assert _jobs(_database("bench")) is None
+    assert _jobs(_database("figures", "bench")) is None           # bench shares no machine
+    res = _make("figures", "JOBS=0")
+    assert res.returncode != 0 and "JOBS=0 is not a positive integer" in res.stderr
+
+
+def test_only_the_figure_notebooks_that_read_the_lmpc_data_wait_for_it():
+    """01 draws the tracks and races its own tracking lap, so under -j it runs beside the data
+    notebooks; 02 and 03 read the stored laps and wait for every track's."""
+    from racepaper.registry import DATA_TRACKS
+    db = _database("figures")
+    data = {f"data/{t}/laps.csv" for t in DATA_TRACKS}
+
+    def prerequisites(nb):
+        rule = next(l for l in db if l.startswith(f"build/full/notebooks/{nb}.ipynb:"))
+        return set(rule.split(":", 1)[1].split("|")[0].split())
+
+    assert not prerequisites("01_tracks_and_tracking") & data
+    assert data <= prerequisites("02_lmpc") and data <= prerequisites("03_overtaking")
+
+
+def test_the_campaign_runs_go_one_at_a_time_in_the_registrys_order():
+    """Under -j each campaign run (a campaign, or a group in one run) waits for the one before
+    it (an order-only prerequisite), so no two runs share the cores; a single campaign's CSV
+    asked for alone waits for none."""
+    db = _database("campaigns", "PROFILE=smoke")
+    units = next(l for l in db if l.startswith("CAMPAIGN_UNITS :=")).split()[2:]
+    runs = next(l for l in db if l.startswith("CAMPAIGN_RUNS :=")).split()[2:]
+    groups = next(l for l in db if l.startswith("CAMPAIGN_GROUPS :=")).split()[2:]
+    assert len(units) >= 3 and set(groups) <= set(units)
+    assert set(units) - set(groups) <= set(runs)
+    out = "build/smoke/data-smoke/campaigns"
+
+    def files(unit):
+        if unit in groups:
+            track, name = unit.split("/")
+            members = next(l for l in db if l.startswith(f"GROUP_{name} :=")).split()[2:]
+            return [f"{out}/{track}/{m}.csv" for m in members]
+        return [f"{out}/{unit}.csv"]
+
+    chained = set()
+    for before, after in zip(units, units[1:]):
+        for f in files(after):
+            assert files(before)[0] in _order_only(db, f), (after, before)
+        chained.update(files(before) + files(after))
+    every = next(l for l in db if l.startswith("CAMPAIGN_FILES :=")).split()[2:]
+    assert chained == set(every)                  # no campaign run outside the chain
+    alone = f"{out}/{units[-1]}.csv" if units[-1] not in groups else files(units[-1])[0]
+    assert not any(p.endswith(".csv") for p in _order_only(
+        _database(alone, "PROFILE=smoke"), alone))
