@@ -202,8 +202,9 @@ def test_footprint_rows_are_the_reach_linearized(tracks, model):
     linearization is exact at its point and a tangent elsewhere (within 2 mm over 0.1 rad)."""
     lm = LMPC(tracks["l_shape"], model=model)
     veh = model.vehicle
-    reach = lambda e: 0.5 * veh.length * abs(np.sin(e)) + 0.5 * veh.width * np.cos(e)
-    eb = np.array([0.0, 0.3, -0.68, 0.68])
+    reach = lambda e: 0.5 * veh.length * abs(np.sin(e)) + 0.5 * veh.width * abs(np.cos(e))
+    # beyond a quarter turn too (a car turning round): the width reaches across again
+    eb = np.array([0.0, 0.3, -0.68, 0.68, 2.2, -2.9])
     c, lateral = lm._footprint_rows(eb)
     H = lm.ey_max + 0.5 * veh.width
     assert c[0] == 0.0 and lateral[0] == pytest.approx(lm.ey_max)
@@ -215,6 +216,12 @@ def test_footprint_rows_are_the_reach_linearized(tracks, model):
                 assert abs(r0 + c[k] * (e + de) - reach(e + de)) < 2e-3
     # turned 0.68 rad: the centre's bound there is 0.1 m tighter than the old one
     assert lateral[3] - c[3] * eb[3] < lm.ey_max - 0.1
+    # the body's half extent across the track at any heading: the rectangle's corners
+    from racepaper.controllers.base import footprint_reach
+    for e in (0.4, 1.2, 2.2, np.pi, -2.9):
+        corners = [0.5 * (sl * veh.length * np.sin(e) + sw * veh.width * np.cos(e))
+                   for sl in (-1, 1) for sw in (-1, 1)]
+        assert float(footprint_reach(veh, e)) == pytest.approx(max(corners), abs=1e-12)
 
 
 def test_the_plan_keeps_the_footprint_on_the_track(offline, tracks, model):

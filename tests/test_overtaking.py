@@ -870,22 +870,33 @@ def test_the_sqp_stops_once_its_barrier_rows_are_slack_and_the_barrier_holds(tra
     np.testing.assert_allclose(c.u, d.u, atol=1e-9)
 
 
+def _left_edge_reference(epsi: float):
+    """A reference along the left edge (e_y = 0.8, the centre's bound) at 2 m/s, turned
+    ``epsi``."""
+    xr = np.zeros((13, 6))
+    xr[:, 0] = 2.0
+    xr[:, 3] = epsi
+    xr[:, 4] = 12.3 + 0.2 * np.arange(13)
+    xr[:, 5] = 0.8
+    return xr
+
+
+def _corner(res):
+    """How far from the centre line the predicted body reaches on the left, per step."""
+    veh = VehicleParams()
+    e = res.x[1:]
+    return e[:, 5] + 0.5 * veh.length * np.abs(np.sin(e[:, 3])) \
+        + 0.5 * veh.width * np.abs(np.cos(e[:, 3]))
+
+
 def test_mpc_cbf_keeps_the_footprint_on_the_track(track):
     """A reference along the left edge (e_y = 0.8, the centre's bound) turned 0.5 rad towards
     it, from e_y = 0.5: with ``footprint_bound`` the predicted body corners stay within
     half_width - ey_margin + d/2 = 0.9 m of the centre line (measured 0.897); with the
     centre's bound alone (``footprint_bound=False``) they reach 0.918 m."""
     x = np.array([2.0, 0.0, 0.0, 0.5, 12.3, 0.5])
-    xr = np.zeros((13, 6))
-    xr[:, 0] = 2.0
-    xr[:, 3] = 0.5
-    xr[:, 4] = 12.3 + 0.2 * np.arange(13)
-    xr[:, 5] = 0.8
-    veh = VehicleParams()
-
-    def corner(res):
-        e = res.x[1:]
-        return e[:, 5] + 0.5 * veh.length * np.abs(np.sin(e[:, 3])) + 0.5 * veh.width * np.cos(e[:, 3])
+    xr = _left_edge_reference(0.5)
+    corner = _corner
 
     on = MPCCBF(track).solve(x, xr)                         # the default: the footprint
     off = MPCCBF(track, MPCCBFParams(footprint_bound=False)).solve(x, xr)   # the centre only
@@ -893,6 +904,31 @@ def test_mpc_cbf_keeps_the_footprint_on_the_track(track):
     assert corner(on).max() <= 0.9 + 0.002
     assert corner(off).max() > 0.91
     assert np.abs(off.x[1:, 5]).max() <= 0.8 + 0.01          # the centre's bound alone
+
+
+def test_the_footprint_bound_sees_the_yaw_a_lane_reference_does_not_have(track):
+    """A lane reference (``e_psi = 0``, as the follow mode's) along the left edge at e_y = 0.8,
+    the car at e_y = 0.6 turned 0.5 rad towards it.  At ``e_psi = 0`` the footprint's rows are
+    the centre's alone, so linearized at the reference's heading (``footprint_heading=
+    "reference"``) the body's corners leave the 0.9 m the footprint may reach; linearized at
+    the controller's own prediction (``"prediction"``, from the second step on) they stay in."""
+    x = np.array([2.0, 0.0, 0.0, 0.5, 12.3, 0.6])
+    xr = _left_edge_reference(0.0)
+    worst = {}
+    for heading in ("prediction", "reference"):
+        ctrl = MPCCBF(track, MPCCBFParams(footprint_heading=heading))
+        first = ctrl.solve(x, xr)
+        x1 = first.x[1].copy()                       # one step on, along its own prediction
+        xr1 = xr.copy()
+        xr1[:, 4] += x1[4] - xr[0, 4]
+        xr1[0] = x1
+        second = ctrl.solve(x1, xr1)
+        assert first.success and second.success
+        worst[heading] = _corner(second).max()
+    assert worst["prediction"] <= 0.9 + 0.005
+    assert worst["reference"] > worst["prediction"] + 0.01
+    with pytest.raises(ValueError, match="footprint_heading must be prediction or reference"):
+        MPCCBF(track, MPCCBFParams(footprint_heading="plan"))
 
 
 def test_the_planners_lateral_bound_follows_the_footprint_when_asked(track, planner):

@@ -367,10 +367,19 @@ class MPCCBFParams:
     0.10-0.16 m beyond the centre at the headings of a pass)."""
     footprint_bound: bool = True
     """Bound the footprint, as the LMPC does (:func:`racepaper.controllers.base.footprint_rows`),
-    linearized in ``e_psi`` at the reference's heading, on the condensed QP
+    linearized in ``e_psi`` at :attr:`footprint_heading`, on the condensed QP
     (``qp_solver="daqp"``; the sparse and NLP forms bound the centre).  False: the centre only
     (variant ``centre_bound``).
     Tuning history: ``docs/tuning.md``, MPCCBFParams.footprint_bound."""
+    footprint_heading: str = "reference"
+    """The heading the footprint bound is linearized at: ``"reference"`` (default) the
+    reference's; ``"prediction"`` this controller's own prediction of the last step, shifted
+    by one step, as :attr:`linearize_on` ``"previous"`` takes it (the reference's when there
+    is none).  A follow or lane reference has ``e_psi = 0``, where the linearized bound is the
+    centre's alone and the body's yaw is invisible to it.  Not the default yet: on the
+    development seeds it removed three departures on the paper's track and brought one on
+    ``l_shape`` (a car turning round in an emergency pass).
+    Tuning history: ``docs/tuning.md``, MPCCBFParams.footprint_heading."""
     track_slack_weight: float = 1e4
     """Quadratic (and 10x that linear) penalty on the lateral bound's slack."""
     linearize_on: str = "previous"

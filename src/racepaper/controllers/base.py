@@ -25,9 +25,10 @@ class SolverStats(Protocol):
 
 def footprint_reach(vehicle, epsi):
     """How far the body reaches beyond its centre across the track [m] at heading errors
-    ``epsi``, on either side: ``l/2 |sin e_psi| + d/2 cos e_psi``."""
+    ``epsi``, on either side: ``l/2 |sin e_psi| + d/2 |cos e_psi|`` (the rectangle's half
+    extent across the track at any heading, turned around too)."""
     e = np.asarray(epsi, float)
-    return 0.5 * vehicle.length * np.abs(np.sin(e)) + 0.5 * vehicle.width * np.cos(e)
+    return 0.5 * vehicle.length * np.abs(np.sin(e)) + 0.5 * vehicle.width * np.abs(np.cos(e))
 
 
 def footprint_rows(vehicle, epsi_bar, ey_max: float):
@@ -46,8 +47,11 @@ def footprint_rows(vehicle, epsi_bar, ey_max: float):
     """
     e = np.asarray(epsi_bar, float)
     sin_e, cos_e = np.sin(e), np.cos(e)          # each once (footprint_reach's terms below)
-    c = 0.5 * vehicle.length * np.sign(sin_e) * cos_e - 0.5 * vehicle.width * sin_e
-    reach = 0.5 * vehicle.length * np.abs(sin_e) + 0.5 * vehicle.width * cos_e
+    # |cos e_psi|: beyond a quarter turn the body's width reaches across again (at the small
+    # headings of the LMPC's plans cos > 0, so these are its numbers bit for bit)
+    c = 0.5 * vehicle.length * np.sign(sin_e) * cos_e \
+        - 0.5 * vehicle.width * np.sign(cos_e) * sin_e
+    reach = 0.5 * vehicle.length * np.abs(sin_e) + 0.5 * vehicle.width * np.abs(cos_e)
     r0 = reach - c * e
     return c, ey_max + 0.5 * vehicle.width - r0
 

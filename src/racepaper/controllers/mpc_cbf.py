@@ -88,6 +88,9 @@ class MPCCBF:
         if p.linearize_on not in ("plan", "previous"):
             raise ValueError(f"MPCCBFParams.linearize_on must be plan or previous, "
                              f"got {p.linearize_on!r}")
+        if p.footprint_heading not in ("prediction", "reference"):
+            raise ValueError(f"MPCCBFParams.footprint_heading must be prediction or "
+                             f"reference, got {p.footprint_heading!r}")
         if len(p.prediction_growth) != 2 or min(p.prediction_growth) < 0:
             raise ValueError(f"MPCCBFParams.prediction_growth must be two rates >= 0 [m/s], "
                              f"got {p.prediction_growth!r}")
@@ -259,12 +262,19 @@ class MPCCBF:
             ur = np.vstack([ur, np.repeat(ur[-1:], N - ur.shape[0], axis=0)])
         xl = xr[:N].copy()
         xl[0] = x
-        if p.linearize_on == "previous" and self._last is not None:
+        # the heading of x_1..x_N the footprint bound is linearized at (footprint_heading)
+        epsi_bar = xr[1:N + 1, 3].copy()
+        if self._last is not None and (p.linearize_on == "previous"
+                                       or p.footprint_heading == "prediction"):
             X_last, U_last = self._last            # the last step's prediction, one step on
             # only if it predicted this step (not a step or more skipped in between)
             if abs(X_last[1, 4] - s0) < 0.5 * max(abs(x[0]), 1.0) * self.dt:
-                xl[1:] = X_last[2:N + 1]
-                ur = np.vstack([U_last[1:], U_last[-1:]])
+                if p.linearize_on == "previous":
+                    xl[1:] = X_last[2:N + 1]
+                    ur = np.vstack([U_last[1:], U_last[-1:]])
+                if p.footprint_heading == "prediction":
+                    epsi_bar[:N - 1] = X_last[2:N + 1, 3]
+                    epsi_bar[N - 1] = X_last[N, 3]
         # linearize at v_x >= 0.1 m/s: at v_x = vy = wz = 0 the slip angles' atan2 has no
         # derivative (NaN Jacobians; measured: a follow reference at standstill did this)
         xl[:, 0] = np.maximum(xl[:, 0], 0.1)
@@ -311,7 +321,8 @@ class MPCCBF:
                 on_pred[:n, 0] = pred
                 tg = np.minimum(tk, float(p.prediction_growth_until))
                 grow = (on_pred * (g_s * tg)[None, :], on_pred * (g_e * tg)[None, :])
-        u, om, X, info = self.backend.solve(b, x0, lin, ref, ods, oey, oc, actv, ur, up, grow)
+        u, om, X, info = self.backend.solve(b, x0, lin, ref, ods, oey, oc, actv, ur, up, grow,
+                                            epsi_bar=epsi_bar)
         ok = info["success"]
         status, dt, nit, cost = info["status"], info["solve_time"], info["nit"], info["cost"]
         self.n_solves += 1

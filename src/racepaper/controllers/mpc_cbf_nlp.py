@@ -118,8 +118,9 @@ class NLPBackend(Backend):
 
     # ------------------------------------------------------------------ online
 
-    def solve(self, b, x0, lin, ref, ods, oey, oc, actv, ur, up, grow=None):
-        """Solve ``nlpsol`` problem ``b`` warm-started from its previous solution shifted;
+    def solve(self, b, x0, lin, ref, ods, oey, oc, actv, ur, up, grow=None, epsi_bar=None):
+        """Solve ``nlpsol`` problem ``b`` warm-started from its previous solution shifted (the
+        centre bounded: ``epsi_bar`` not used);
         returns ``(u, omega, X, info)`` as every backend does.  Its barrier's shape is built
         in; a grown barrier (predicted opponents) is refused: ``ValueError``."""
         if grow is not None:

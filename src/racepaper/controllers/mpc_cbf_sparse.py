@@ -46,7 +46,10 @@ class Backend:
     def build(self, M: int):
         raise NotImplementedError
 
-    def solve(self, b, x0, lin, ref, ods, oey, oc, actv, ur, u_prev, grow=None):
+    def solve(self, b, x0, lin, ref, ods, oey, oc, actv, ur, u_prev, grow=None, epsi_bar=None):
+        """One step's problem ``b`` from ``x0``; ``epsi_bar`` (N,) is the heading the
+        footprint bound is linearized at (``MPCCBFParams.footprint_heading``), for the forms
+        that bound the footprint.  Returns ``(u, omega, X, info)``."""
         raise NotImplementedError
 
 
@@ -153,9 +156,9 @@ class SparseSQPBackend(Backend):
                             max_iter=4000, polishing=p.polish)
         return b
 
-    def solve(self, b, x0, lin, ref, ods, oey, oc, actv, ur, u_prev, grow=None):
+    def solve(self, b, x0, lin, ref, ods, oey, oc, actv, ur, u_prev, grow=None, epsi_bar=None):
         """SQP on OSQP (problem ``b``): the barrier linearized at the iterate, the exact-cost
-        Hessian (convex).
+        Hessian (convex); the centre bounded (``epsi_bar`` not used).
 
         Iterates until the step is below ``tol`` or ``max_iter``; returns (u, omega, X, info).
         """
