@@ -251,9 +251,11 @@ run_group = $(firstword $(foreach g,$(CAMPAIGN_GROUPS),$(if $(filter $(call run_
 uniq = $(if $(1),$(firstword $(1)) $(call uniq,$(filter-out $(firstword $(1)),$(1))))
 CAMPAIGN_UNITS := $(call uniq,$(foreach r,$(CAMPAIGN_RUNS),$(or $(call run_group,$(r)),$(r))))
 unit_files = $(if $(filter $(1),$(CAMPAIGN_GROUPS)),$(patsubst %,$(CAMPAIGN_DIR)/$(call run_track,$(1))/%.csv,$(GROUP_$(call run_name,$(1)))),$(CAMPAIGN_DIR)/$(1).csv)
-ifneq ($(filter campaigns tables smoke-tables figures,$(MAKECMDGOALS)),)
-$(foreach i,$(wordlist 2,$(words $(CAMPAIGN_UNITS)),$(shell seq $(words $(CAMPAIGN_UNITS)))),$(eval \
-	$(call unit_files,$(word $(i),$(CAMPAIGN_UNITS))): | $(firstword $(call unit_files,$(word $(shell expr $(i) - 1),$(CAMPAIGN_UNITS))))))
+# chain = each unit of the list $(1) after the one before it
+chain = $(if $(word 2,$(1)),$(eval $(call unit_files,$(word 2,$(1))): | $(firstword \
+	$(call unit_files,$(firstword $(1)))))$(call chain,$(wordlist 2,$(words $(1)),$(1))))
+ifneq ($(filter $(filter-out data,$(PIPELINE_GOALS)),$(MAKECMDGOALS)),)
+$(call chain,$(CAMPAIGN_UNITS))
 endif
 
 tables: $(TABLE_STAMP) ## write Tables I-III, solve times, ablation (csv, md, tex) from the campaigns

@@ -28,7 +28,7 @@ class CondensedSQPBackend(Backend):
         self._build_condensed(b)
         return b
 
-    def solve(self, b, x0, lin, ref, ods, oey, oc, actv, ur, u_prev, grow=None, epsi_bar=None):
+    def solve(self, b, x0, lin, ref, ods, oey, oc, actv, ur, u_prev, grow=None, *, epsi_bar):
         """The SQP on the condensed QP (:meth:`_solve_sqp_condensed`; ``ur`` is not used:
         the inputs are the variables)."""
         return self._solve_sqp_condensed(b, x0, lin, ref, ods, oey, oc, actv, u_prev, grow,
@@ -104,8 +104,8 @@ class CondensedSQPBackend(Backend):
         g = self._cbf_values(Xp, W, ods, oey, oc, grow)[1]
         return bool(g[on].min(initial=np.inf) > tol)
 
-    def _solve_sqp_condensed(self, b, x0, lin, ref, ods, oey, oc, actv, u_prev, grow=None,
-                             epsi_bar=None):
+    def _solve_sqp_condensed(self, b, x0, lin, ref, ods, oey, oc, actv, u_prev, grow,
+                             epsi_bar):
         """The SQP of :meth:`_solve_sqp` on the condensed QP (:meth:`_build_condensed`),
         solved by DAQP (a dual active-set method: exact, hot-started from its last working
         set).  Measured on the QPs where OSQP stopped at its 4000-iteration cap (m_shape,
@@ -142,11 +142,9 @@ class CondensedSQPBackend(Backend):
         lo_g = np.empty(b.n_gen)
         hi_g = np.empty(b.n_gen)
         if p.footprint_bound:
-            # the footprint's reach, linearized at epsi_bar (MPCCBFParams.footprint_heading;
-            # None: the reference's heading):
+            # the footprint's reach, linearized at epsi_bar (MPCCBFParams.footprint_heading):
             # e_y - c e_psi + eps >= -lat and e_y + c e_psi - eps <= lat
-            c, lat = footprint_rows(self.vehicle, ref[:, 3] if epsi_bar is None else epsi_bar,
-                                    ey_lim)
+            c, lat = footprint_rows(self.vehicle, epsi_bar, ey_lim)
             Sp = S[3::NX]
             A[r_t:r_v:2, :nuv] = Se - c[:, None] * Sp
             A[r_t + 1:r_v:2, :nuv] = Se + c[:, None] * Sp

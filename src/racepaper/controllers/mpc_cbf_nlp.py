@@ -118,7 +118,7 @@ class NLPBackend(Backend):
 
     # ------------------------------------------------------------------ online
 
-    def solve(self, b, x0, lin, ref, ods, oey, oc, actv, ur, up, grow=None, epsi_bar=None):
+    def solve(self, b, x0, lin, ref, ods, oey, oc, actv, ur, up, grow=None, *, epsi_bar):
         """Solve ``nlpsol`` problem ``b`` warm-started from its previous solution shifted (the
         centre bounded: ``epsi_bar`` not used);
         returns ``(u, omega, X, info)`` as every backend does.  Its barrier's shape is built

@@ -46,7 +46,7 @@ class Backend:
     def build(self, M: int):
         raise NotImplementedError
 
-    def solve(self, b, x0, lin, ref, ods, oey, oc, actv, ur, u_prev, grow=None, epsi_bar=None):
+    def solve(self, b, x0, lin, ref, ods, oey, oc, actv, ur, u_prev, grow=None, *, epsi_bar):
         """One step's problem ``b`` from ``x0``; ``epsi_bar`` (N,) is the heading the
         footprint bound is linearized at (``MPCCBFParams.footprint_heading``), for the forms
         that bound the footprint.  Returns ``(u, omega, X, info)``."""
@@ -156,7 +156,7 @@ class SparseSQPBackend(Backend):
                             max_iter=4000, polishing=p.polish)
         return b
 
-    def solve(self, b, x0, lin, ref, ods, oey, oc, actv, ur, u_prev, grow=None, epsi_bar=None):
+    def solve(self, b, x0, lin, ref, ods, oey, oc, actv, ur, u_prev, grow=None, *, epsi_bar):
         """SQP on OSQP (problem ``b``): the barrier linearized at the iterate, the exact-cost
         Hessian (convex); the centre bounded (``epsi_bar`` not used).
 
