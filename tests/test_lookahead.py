@@ -127,3 +127,85 @@ def test_the_selection_takes_the_progress_at_the_lookahead(track, data, to):
             assert c.J_s == pytest.approx(-p.K_s * (c.x[-1, 4] - x[4]) + p.K_h * c.n_inside)
     differs = res.selected != ref.selected
     assert on.divergences["lookahead_horizon=None"] == int(differs)
+
+
+def _progress_reference(look, t0, s, ey, v, cars, sides, lon, sep):
+    """The rollout of :meth:`Lookahead.progress` written with the builtins ``min``/``max``
+    (its form before they were written out): the reference its values must equal bit for
+    bit."""
+    import math
+    dt, rate, lim = look.dt, look.rate * look.dt, look.ey_limit
+    eyT, vT, kap, cos, at = look._ey, look._v, look._kap, look._cos, look._at
+    L, inv, last = look.L, 1.0 / 0.02, look._n - 1
+    cars = [(float(c[0]), float(c[1]), float(c[2])) for c in cars]
+    t = float(t0)
+    s, ey, v = float(s), float(ey), float(v)
+    while t < look.horizon - 1e-9:
+        t += dt
+        i0 = min(int((s % L) * inv), last)
+        k0 = kap[i0]
+        f = (1.0 - k0 * ey) / (1.0 - k0 * eyT[i0])
+        v_new = min(v + look.a_max * dt, vT[i0] * math.sqrt(min(max(f, 0.25), 4.0)))
+        s_new = s + dt * v_new * cos[i0] / max(1.0 - k0 * ey, 0.2)
+        lo, hi = -lim, lim
+        blocked = None
+        for j, (sj, eyj, vj) in enumerate(cars):
+            gap = sj + vj * t - s_new
+            alongside = abs(gap) < lon
+            if not alongside:
+                closing = v_new - vj
+                if gap < 0.0 or closing <= 0.0:
+                    continue
+                t_in = (gap - lon) / closing
+                if t_in > 2.0 * lim / look.rate:
+                    continue
+            if sides[j] == 0:
+                tgt = eyT[at(s_new + gap)]
+                up, dn = eyj + sep <= lim, eyj - sep >= -lim
+                sides[j] = 1 if up and (not dn or abs(max(tgt, eyj + sep) - ey)
+                                        <= abs(min(tgt, eyj - sep) - ey)) else -1
+            b_lo, b_hi = (eyj + sep, lim) if sides[j] > 0 else (-lim, eyj - sep)
+            room = b_lo <= b_hi
+            away = max(b_lo - ey, ey - b_hi, 0.0) if room else math.inf
+            if alongside and gap > 0.0 and away > rate + 1e-12:
+                if blocked is None or gap < blocked[2]:
+                    blocked = (s_new + gap - lon, vj, gap)
+                continue
+            if not room or (not alongside and away < look.rate * (t_in - 2.0 * dt)):
+                continue
+            lo, hi = max(lo, b_lo), min(hi, b_hi)
+        if blocked is not None:
+            s_new = max(min(s_new, blocked[0]), s)
+            v_new = min(v_new, blocked[1])
+        target = eyT[min(int((s_new % L) * inv), last)]
+        if lo <= hi:
+            target = min(max(target, lo), hi)
+        ey += min(max(target - ey, -rate), rate)
+        s, v = s_new, v_new
+    return s
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_rollout_equals_its_builtin_min_max_form_bit_for_bit(track, to, look, seed):
+    """400 random rollouts (1-4 cars anywhere near, every side, offsets to the edges and
+    beyond, speeds 0-6 m/s, the lap's wrap crossed): the same ``s`` and the same sides
+    decided as the reference written with ``min``/``max``."""
+    rng = np.random.default_rng(seed)
+    for _ in range(100):
+        s0 = rng.uniform(0.0, 2.0 * track.lap_length)
+        n = int(rng.integers(1, 5))
+        cars = np.column_stack([s0 + rng.uniform(-1.0, 6.0, n), rng.uniform(-1.0, 1.0, n),
+                                rng.uniform(0.0, 6.0, n)])
+        sides = [int(v) for v in rng.integers(-1, 2, n)]
+        ey0, v0 = float(rng.uniform(-0.9, 0.9)), float(rng.uniform(0.0, 6.0))
+        got_sides, want_sides = list(sides), list(sides)
+        got = look.progress(1.2, s0, ey0, v0, cars, got_sides, LON, SEP)
+        want = _progress_reference(look, 1.2, s0, ey0, v0, cars, want_sides, LON, SEP)
+        assert got == want and got_sides == want_sides
+
+
+def test_the_lap_columns_at_once_equal_each_lookup(to):
+    s = np.linspace(-3.0, 40.0, 57)
+    vx, ey, epsi = to.columns_at(s, ("vx", "ey", "epsi"))
+    assert np.array_equal(vx, to.vx_at(s)) and np.array_equal(ey, to.ey_at(s))
+    assert np.array_equal(epsi, to.epsi_at(s))

@@ -89,6 +89,40 @@ def test_regions_narrow_corridor_kept_and_flagged():
     assert regs[2].hi < regs[2].lo
 
 
+
+@pytest.mark.parametrize("seed", range(3))
+def test_regions_order_and_bounds_as_numpy_computes_them(seed):
+    """The regions in plain floats: the order of numpy's stable argsort of -e_y (ties kept in
+    input order, NaN last) and the bounds of its array arithmetic, bit for bit."""
+    rng = np.random.default_rng(seed)
+    for _ in range(200):
+        n = int(rng.integers(0, 6))
+        ey = rng.choice([-0.4, 0.0, 0.1, 0.1, 0.35, np.nan], n) if rng.random() < 0.3 \
+            else rng.uniform(-1.0, 1.0, n)
+        regs = homotopy_regions(ey, 1.0, 0.8, W_CAR)
+        order = np.argsort(-ey, kind="stable")
+        his = np.concatenate(([0.8], ey[order] - 0.5 * W_CAR))
+        los = np.concatenate((ey[order] + 0.5 * W_CAR, [-0.8]))
+        assert [r.above for r in regs] == [None, *order.tolist()]
+        assert [r.below for r in regs] == [*order.tolist(), None]
+        assert np.array_equal([r.hi for r in regs], his, equal_nan=True)
+        assert np.array_equal([r.lo for r in regs], los, equal_nan=True)
+        assert [r.feasible_width for r in regs] == (his - los >= W_CAR).tolist()
+
+
+def test_intersect_of_two_intervals_is_the_general_rule():
+    """The shortcut for one interval on each side gives the general rule's answer (touching,
+    disjoint, nested, infinite and degenerate intervals)."""
+    from racepaper.planning import geometry as geo
+    inf = float("inf")
+    vals = [-inf, -1.0, -0.5, 0.0, 0.0, 0.3, 1.0, inf]
+    pairs = [(a, b) for a in vals for b in vals if a <= b]
+    for a in pairs:
+        for b in pairs:
+            general = geo._intersect([a], [b, b])     # b twice: the general rule, merged
+            assert geo._intersect([a], [b]) == general, (a, b)
+
+
 # ------------------------------------------------------------------ Bezier curve
 CASE = dict(s0=2.0, ey0=-0.6, s_end=7.3, ey_end=0.25, ey_mid=0.7)
 
@@ -343,3 +377,20 @@ def test_a_slower_lane_change_never_opens_a_corridor_the_faster_one_closes():
         assert fast or not slow, kw
         closes += fast and not slow
     assert closes > 0
+
+
+def test_the_time_line_from_given_overlap_windows_is_the_same():
+    """``corridor_segments(windows=)`` (judge_corridors passes the windows it also reads for
+    the late cars) equals the time line computed from the cars, and the windows of the
+    first rows are those of the cars alone."""
+    from racepaper.planning.geometry import overlap_windows
+    rng = np.random.default_rng(5)
+    for _ in range(300):
+        k = int(rng.integers(1, 5))
+        cars = np.column_stack([rng.uniform(-0.6, 6.0, k), rng.uniform(-0.8, 0.8, k),
+                                rng.uniform(0.0, 5.0, k)])
+        vx = float(rng.uniform(0.0, 5.0))
+        w = overlap_windows(vx, cars, lon=0.55, horizon=2.5)
+        assert w[:2] == overlap_windows(vx, cars[:2], lon=0.55, horizon=2.5)
+        assert corridor_segments(vx, cars, lon=0.55, horizon=2.5, windows=w) == \
+            corridor_segments(vx, cars, lon=0.55, horizon=2.5)

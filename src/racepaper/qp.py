@@ -380,24 +380,28 @@ class DenseQP:
         # persistent arrays: each solve writes into them and hands the same arrays to DAQP
         self._q0 = np.asarray(q, float).copy()
         self._f = self._q0.copy()
-        self._bu = np.empty(self.n + self._general.size)
-        self._bl = np.empty_like(self._bu)
+        # the bounds DAQP sees, both in one array (one clip for both): row 0 lower, row 1
+        # upper; entry i comes from row _gather[i] of l and u (a variable without a bound
+        # row: any row, then +-inf, _free)
+        self._b = np.empty((2, self.n + self._general.size))
+        self._bl, self._bu = self._b[0], self._b[1]
+        self._gather = np.concatenate([np.where(self._has_bound, self._bound_row, 0),
+                                       self._general])
+        self._free = np.flatnonzero(~self._has_bound)
         self._sense = np.zeros(self._bu.size, dtype=np.int32)
         self._ws = DAQPWorkspace(**settings)
         self._l0, self._u0 = np.asarray(l, float).copy(), np.asarray(u, float).copy()
         self.reset()
 
     def _set_bounds(self, l, u) -> None:
-        n = self.n
-        self._bl[:n] = -self.INF
-        self._bu[:n] = self.INF
-        self._bl[self._bound_vars] = l[self._bound_rows]
-        self._bu[self._bound_vars] = u[self._bound_rows]
-        self._bl[n:] = l[self._general]
-        self._bu[n:] = u[self._general]
+        np.take(l, self._gather, out=self._bl)
+        np.take(u, self._gather, out=self._bu)
+        if self._free.size:
+            self._bl[self._free] = -self.INF
+            self._bu[self._free] = self.INF
         # np.clip's values (min(max(.))) without its Python wrapper
-        for b in (self._bl, self._bu):
-            np.minimum(np.maximum(b, -self.INF, out=b), self.INF, out=b)
+        b = self._b
+        np.minimum(np.maximum(b, -self.INF, out=b), self.INF, out=b)
 
     def reset(self) -> None:
         """Cold start: the next solve sets a new DAQP workspace up (bit-for-bit the solves of
@@ -426,17 +430,23 @@ class DenseQP:
             ``success, status, solve_time, nit, cost``.
         """
         t0 = time.perf_counter()
-        vecs = {k: np.asarray(v, float) for k, v in (("q", q), ("l", l), ("u", u))
-                if v is not None}
-        if "q" in vecs and not np.isfinite(vecs["q"]).all() or any(
-                np.isnan(v).any() for v in vecs.values()):
+        if q is not None:
+            q = np.asarray(q, float)
+        if l is not None:
+            l = np.asarray(l, float)
+        if u is not None:
+            u = np.asarray(u, float)
+        if (q is not None and not np.isfinite(q).all()
+                or l is not None and np.isnan(l).any() or u is not None and np.isnan(u).any()):
             return None, {"success": False, "status": "non-finite data",
                           "solve_time": time.perf_counter() - t0, "nit": 0, "cost": np.nan}
-        if "q" in vecs:
-            self._f[:] = vecs["q"]
-        if "l" in vecs or "u" in vecs or self._bounds_stale:
-            self._l_cur = vecs.get("l", self._l_cur)
-            self._u_cur = vecs.get("u", self._u_cur)
+        if q is not None:
+            self._f[:] = q
+        if l is not None or u is not None or self._bounds_stale:
+            if l is not None:
+                self._l_cur = l
+            if u is not None:
+                self._u_cur = u
             self._set_bounds(self._l_cur, self._u_cur)
             self._bounds_stale = False
         x, info = self._ws.solve(self._setup_args, f=self._f, bupper=self._bu, blower=self._bl)

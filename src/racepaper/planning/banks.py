@@ -23,8 +23,9 @@ class _RegionBank:
     """The region QPs built for ``M`` opponents with separation rows: the variable layout
     (``z = [x_1..x_N | u | separation slack (N) | lateral slack (N)]``: offsets ``iu``, ``isg``,
     ``ie``, sizes ``nz``, ``m``), the sparse cost and rows (``P``, ``A``, ``rows``), the input
-    bounds, the condensed form (``T``, ``Z``, ``Pc``, ``Ac``, ``K1``, ``K2``, ``q_slack``) and
-    one :class:`_Region` per region."""
+    bounds, the rows' bounds that are the same at every step (``lo_const``, ``hi_const``),
+    the condensed form (``T``, ``Z``, ``Pc``, ``Ac``, ``K1``, ``K2``, ``q_slack``) and one
+    :class:`_Region` per region."""
 
     M: int
     nz: int = 0
@@ -38,6 +39,8 @@ class _RegionBank:
     u_lo: np.ndarray | None = None
     u_hi: np.ndarray | None = None
     q_slack: np.ndarray | None = None
+    lo_const: np.ndarray | None = None
+    hi_const: np.ndarray | None = None
     T: np.ndarray | None = None
     Z: np.ndarray | None = None
     Pc: np.ndarray | None = None

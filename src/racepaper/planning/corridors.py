@@ -76,7 +76,9 @@ def judge_corridors(refs, x, o, seq, n: int, order, other_sides, *, sep: float, 
     """
     p = params
     if p.corridor_rule == "sequence":
-        segments = corridor_segments(float(x[0]), seq, lon=lon, horizon=p.corridor_lookahead)
+        windows = overlap_windows(float(x[0]), seq, lon=lon, horizon=p.corridor_lookahead)
+        segments = corridor_segments(float(x[0]), seq, lon=lon, horizon=p.corridor_lookahead,
+                                     windows=windows)
         seq_ey = seq[:, 1].tolist()
         seq_rate = None
         if ey_rate is not None and p.corridor_lateral_rate_horizon > 0.0:
@@ -91,8 +93,7 @@ def judge_corridors(refs, x, o, seq, n: int, order, other_sides, *, sep: float, 
         # the cars in range reached late: either side unless they bound the region
         t_side = p.n_steps * p.dt if p.corridor_side_horizon is None \
             else float(p.corridor_side_horizon)
-        late = [t_in > t_side for t_in, _ in overlap_windows(
-            float(x[0]), seq[:n], lon=lon, horizon=p.corridor_lookahead)]
+        late = [t_in > t_side for t_in, _ in windows[:n]]
     width_differs = sides_differ = accel_differs = False
     min_width = p.corridor_min_width_at(float(x[0]))
     for ref in refs:   # the corridor the ego's centre may use (eq. (7)'s separation)

@@ -138,17 +138,19 @@ def homotopy_regions(ey_opps, track_half_width: float, ey_limit: float, width: f
     list of Region
         ``n + 1`` regions, ``regions[j].index == j``, top (+e_y) first.
     """
-    ey = np.atleast_1d(np.asarray(ey_opps, dtype=float)).reshape(-1)
+    ey = np.atleast_1d(np.asarray(ey_opps, dtype=float)).reshape(-1).tolist()
     bound = min(float(ey_limit), float(track_half_width))
     half = 0.5 * float(width)
-    order = np.argsort(-ey, kind="stable")
-    his = np.concatenate(([bound], ey[order] - half))  # upper bound of region j
-    los = np.concatenate((ey[order] + half, [-bound]))  # lower bound of region j
-    above = [None, *(int(i) for i in order)]
-    below = [*(int(i) for i in order), None]
+    # by decreasing e_y, stable for ties (numpy's stable argsort of -e_y, NaN last): a few
+    # cars, plain floats, the same numbers without numpy's per-call cost
+    order = sorted(range(len(ey)), key=lambda i: (ey[i] != ey[i], -ey[i]))
+    his = [bound] + [ey[i] - half for i in order]      # upper bound of region j
+    los = [ey[i] + half for i in order] + [-bound]     # lower bound of region j
+    above = [None, *order]
+    below = [*order, None]
     return [
-        Region(index=j, lo=float(los[j]), hi=float(his[j]), above=above[j], below=below[j],
-               feasible_width=bool(his[j] - los[j] >= width))
+        Region(index=j, lo=los[j], hi=his[j], above=above[j], below=below[j],
+               feasible_width=his[j] - los[j] >= width)
         for j in range(len(order) + 1)
     ]
 
@@ -351,27 +353,36 @@ def region_references(s_ego: float, ey_ego: float, vx_ego: float, opps, time_opt
     out = []
     if p.edge_clearance is not None and n:   # the racing line halfway, cleared of the bounding car
         ey_half = float(time_optimal_ey_at(track.wrap(0.5 * (s_ego + s_end))))
+    oy = o[:, 1].tolist()
     for reg in homotopy_regions(o[:, 1], track.half_width, p.ey_limit, width):
         if reg.above is None and reg.below is None:
             ey_mid = ey_end
         elif reg.above is None:
             ey_mid = ey_bnd if p.edge_clearance is None else \
-                min(max(ey_half, o[reg.below, 1] + p.edge_clearance), ey_bnd)
+                min(max(ey_half, oy[reg.below] + p.edge_clearance), ey_bnd)
         elif reg.below is None:
             ey_mid = -ey_bnd if p.edge_clearance is None else \
-                max(min(ey_half, o[reg.above, 1] - p.edge_clearance), -ey_bnd)
+                max(min(ey_half, oy[reg.above] - p.edge_clearance), -ey_bnd)
         else:
-            ey_mid = 0.5 * (o[reg.above, 1] + o[reg.below, 1])
+            ey_mid = 0.5 * (oy[reg.above] + oy[reg.below])
         ctrl = bezier_control_points(s_ego, float(ey_ego), s_end, ey_end, float(ey_mid))
         out.append(RegionReference(
             region=reg.index, lo=reg.lo, hi=reg.hi, above=reg.above, below=reg.below,
             feasible_width=reg.feasible_width, control_points=ctrl, s_end=s_end,
             ey_mid=float(ey_mid), k=k, t=t, s=s_k))
     # every region's curve at the same s_k (as bezier_ey_at): one Bernstein basis, one product
+    # (the arrays np.stack would give, filled in place)
     tau = np.minimum(np.maximum((s_k - s_ego) / (s_end - s_ego), 0.0), 1.0)    # np.clip
     u = 1.0 - tau
-    basis = np.stack([u**3, 3.0 * u**2 * tau, 3.0 * u * tau**2, tau**3], axis=-1)
-    ey = basis @ np.stack([r.control_points[:, 1] for r in out], axis=1)
+    basis = np.empty((len(tau), 4))
+    basis[:, 0] = u**3
+    basis[:, 1] = 3.0 * u**2 * tau
+    basis[:, 2] = 3.0 * u * tau**2
+    basis[:, 3] = tau**3
+    ctrl_ey = np.empty((4, len(out)))
+    for j, r in enumerate(out):
+        ctrl_ey[:, j] = r.control_points[:, 1]
+    ey = basis @ ctrl_ey
     for j, r in enumerate(out):
         r.ey = ey[:, j]
     return out
@@ -419,6 +430,10 @@ def curve_conflicts(ref: RegionReference, opps, length: float, width: float, mar
 
 def _intersect(a: list, b: list) -> list:
     """Intersection of two unions of closed intervals (lists of ``(lo, hi)``)."""
+    if len(a) == 1 and len(b) == 1:          # the common case: the same result, directly
+        (lo1, hi1), (lo2, hi2) = a[0], b[0]
+        lo, hi = max(lo1, lo2), min(hi1, hi2)
+        return [(lo, hi)] if lo <= hi else []
     out = []
     for lo1, hi1 in a:
         for lo2, hi2 in b:
@@ -520,17 +535,25 @@ def overlap_windows(vx: float, cars, *, lon: float, horizon: float) -> list:
     return out
 
 
-def corridor_segments(vx: float, cars, *, lon: float, horizon: float) -> list:
+def corridor_segments(vx: float, cars, *, lon: float, horizon: float,
+                      windows: list | None = None) -> list:
     """The time line of :func:`corridor_traversable`, shared by every region of a step:
     ``[(duration, active), ...]`` from ``t = 0``, ``active`` the tuple of the cars (row
-    indices) whose overlap window covers that stretch."""
-    windows = [(t_in, t_out, i) for i, (t_in, t_out) in
-               enumerate(overlap_windows(vx, cars, lon=lon, horizon=horizon)) if t_in < horizon]
+    indices) whose overlap window covers that stretch.  ``windows``: the cars'
+    :func:`overlap_windows` when the caller has them."""
+    if windows is None:
+        windows = overlap_windows(vx, cars, lon=lon, horizon=horizon)
+    windows = [(t_in, t_out, i) for i, (t_in, t_out) in enumerate(windows) if t_in < horizon]
     if not windows:
         return []
     times = sorted({0.0, *[w[0] for w in windows], *[w[1] for w in windows]})
-    return [(tb - ta, tuple(i for t_in, t_out, i in windows if t_in <= ta and t_out >= tb))
-            for ta, tb in zip(times[:-1], times[1:])]
+    out = []
+    ta = times[0]
+    for tb in times[1:]:
+        out.append((tb - ta, tuple([i for t_in, t_out, i in windows
+                                    if t_in <= ta and t_out >= tb])))
+        ta = tb
+    return out
 
 
 def sweep_corridor(ey0: float, segments: list, ey: list, sides: list, *, sep: float,

@@ -107,19 +107,38 @@ class Lookahead:
             Longitudinal overlap distance ``l + epsilon`` and lateral separation
             ``d + epsilon`` [m].
         """
+        # the loop is the planner's hottest Python: min(a, b) and max(a, b) are written out
+        # as the builtins compute them (``b if b < a else a``, ``b if b > a else a``: the same
+        # value, NaN and signed zeros included) and the constants hoisted
         dt, rate, lim = self.dt, self.rate * self.dt, self.ey_limit
         eyT, vT, kap, cos, at = self._ey, self._v, self._kap, self._cos, self._at
         L, inv, last = self.L, 1.0 / GRID_DS, self._n - 1
+        a_dt, full_rate = self.a_max * dt, self.rate
+        t_far = 2.0 * lim / full_rate            # later than this, a car ahead does not count
+        t_end = self.horizon - 1e-9
+        sqrt, inf = math.sqrt, math.inf
         cars = [(float(c[0]), float(c[1]), float(c[2])) for c in cars]
         t = float(t0)
         s, ey, v = float(s), float(ey), float(v)
-        while t < self.horizon - 1e-9:
+        while t < t_end:
             t += dt
-            i0 = min(int((s % L) * inv), last)          # at(s), inlined
+            i0 = int((s % L) * inv)                     # at(s), inlined
+            if last < i0:
+                i0 = last
             k0 = kap[i0]
             f = (1.0 - k0 * ey) / (1.0 - k0 * eyT[i0])
-            v_new = min(v + self.a_max * dt, vT[i0] * math.sqrt(min(max(f, 0.25), 4.0)))
-            s_new = s + dt * v_new * cos[i0] / max(1.0 - k0 * ey, 0.2)
+            if 0.25 > f:                                # min(max(f, 0.25), 4.0)
+                f = 0.25
+            if 4.0 < f:
+                f = 4.0
+            v_new = v + a_dt
+            v_cap = vT[i0] * sqrt(f)
+            if v_cap < v_new:
+                v_new = v_cap
+            den = 1.0 - k0 * ey
+            if 0.2 > den:
+                den = 0.2
+            s_new = s + dt * v_new * cos[i0] / den
             lo, hi = -lim, lim
             blocked = None                    # (s behind the car, its speed, its gap)
             for j, (sj, eyj, vj) in enumerate(cars):
@@ -132,7 +151,7 @@ class Lookahead:
                     if gap < 0.0 or closing <= 0.0:
                         continue
                     t_in = (gap - lon) / closing
-                    if t_in > 2.0 * lim / self.rate:
+                    if t_in > t_far:
                         continue
                 if sides[j] == 0:             # beyond the range: the side nearer the target
                     tgt = eyT[at(s_new + gap)]
@@ -141,22 +160,46 @@ class Lookahead:
                                             <= abs(min(tgt, eyj - sep) - ey)) else -1
                 b_lo, b_hi = (eyj + sep, lim) if sides[j] > 0 else (-lim, eyj - sep)
                 room = b_lo <= b_hi
-                away = max(b_lo - ey, ey - b_hi, 0.0) if room else math.inf
+                if room:                      # max(b_lo - ey, ey - b_hi, 0.0)
+                    away = b_lo - ey
+                    if ey - b_hi > away:
+                        away = ey - b_hi
+                    if 0.0 > away:
+                        away = 0.0
+                else:
+                    away = inf
                 if alongside and gap > 0.0 and away > rate + 1e-12:
                     # no room beside it, or not on its side in time: stay behind it
                     if blocked is None or gap < blocked[2]:
                         blocked = (s_new + gap - lon, vj, gap)
                     continue
                 # no side to keep, or time enough to get there later (two steps spare)
-                if not room or (not alongside and away < self.rate * (t_in - 2.0 * dt)):
+                if not room or (not alongside and away < full_rate * (t_in - 2.0 * dt)):
                     continue
-                lo, hi = max(lo, b_lo), min(hi, b_hi)
+                if b_lo > lo:                 # lo, hi = max(lo, b_lo), min(hi, b_hi)
+                    lo = b_lo
+                if b_hi < hi:
+                    hi = b_hi
             if blocked is not None:
-                s_new = max(min(s_new, blocked[0]), s)
-                v_new = min(v_new, blocked[1])
-            target = eyT[min(int((s_new % L) * inv), last)]
-            if lo <= hi:
-                target = min(max(target, lo), hi)
-            ey += min(max(target - ey, -rate), rate)
+                s_b = blocked[0]              # max(min(s_new, s_b), s)
+                if s_b < s_new:
+                    s_new = s_b
+                if s > s_new:
+                    s_new = s
+                if blocked[1] < v_new:
+                    v_new = blocked[1]
+            i1 = int((s_new % L) * inv)
+            target = eyT[last if last < i1 else i1]
+            if lo <= hi:                      # min(max(target, lo), hi)
+                if lo > target:
+                    target = lo
+                if hi < target:
+                    target = hi
+            d_ey = target - ey                # min(max(target - ey, -rate), rate)
+            if -rate > d_ey:
+                d_ey = -rate
+            if rate < d_ey:
+                d_ey = rate
+            ey += d_ey
             s, v = s_new, v_new
         return s

@@ -5,10 +5,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..params import NU, NX
+from ..params import NU, NX, STATE_NAMES
 from ..sysid import CurvatureLTI, identify_curvature_lti
 
 __all__ = ["TimeOptimalTrajectory", "planner_model_at", "planner_model_from_laps"]
+
+
+#: Column of each state in the lap's table.
+_COLUMN = {name: j for j, name in enumerate(STATE_NAMES)}
 
 
 class TimeOptimalTrajectory:
@@ -41,7 +45,6 @@ class TimeOptimalTrajectory:
     @classmethod
     def from_frame(cls, df, lap_length: float) -> "TimeOptimalTrajectory":
         """From the ``time_optimal`` table of :class:`racepaper.offline.OfflineData`."""
-        from ..params import STATE_NAMES
         return cls(df["s"].to_numpy(float), df[list(STATE_NAMES)].to_numpy(float), lap_length)
 
     def state_at(self, s) -> np.ndarray:
@@ -50,6 +53,13 @@ class TimeOptimalTrajectory:
         out = np.stack([np.interp(sw, self._s, col) for col in self._cols], axis=-1)
         out[..., 4] = s
         return out
+
+    def columns_at(self, s, names) -> list[np.ndarray]:
+        """The states named in ``names`` (of ``"vx", "vy", "wz", "epsi", "s", "ey"``) at ``s``,
+        one array each: the values of :meth:`vx_at`, :meth:`ey_at`, :meth:`epsi_at`, the
+        lap wrapped once for all of them."""
+        sw = np.mod(np.asarray(s, dtype=float), self.L)
+        return [np.interp(sw, self._s, self._cols[_COLUMN[name]]) for name in names]
 
     def ey_at(self, s):
         """Lateral offset of the trajectory at ``s``."""

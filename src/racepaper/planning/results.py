@@ -12,6 +12,10 @@ from .geometry import RegionReference
 __all__ = ["Candidate", "PlannerResult"]
 
 
+#: The fields a candidate takes from its region reference (:meth:`Candidate.of`).
+_REF_FIELDS: tuple[str, ...] = tuple(f.name for f in fields(RegionReference))
+
+
 @dataclass(eq=False)
 class Candidate(RegionReference):
     """One region's reference path and the solve of its trajectory QP (eq. (7))."""
@@ -50,7 +54,7 @@ class Candidate(RegionReference):
     @classmethod
     def of(cls, ref: RegionReference, **outcome) -> Candidate:
         """The candidate of region ``ref`` with the solve's ``outcome`` fields."""
-        return cls(**{f.name: getattr(ref, f.name) for f in fields(RegionReference)}, **outcome)
+        return cls(**{name: getattr(ref, name) for name in _REF_FIELDS}, **outcome)
 
 
 @dataclass(eq=False)

@@ -79,6 +79,9 @@ from .selection import add_lookahead, corridor_distance, select, selection_pool
 __all__ = ["Candidate", "TimeOptimalTrajectory", "TrajectoryPlanner", "PlannerResult",
            "planner_model_from_laps", "WITNESSED_CHANGES"]
 
+#: ``np.max`` without its Python wrapper (the same reduction).
+_max = np.maximum.reduce
+
 #: The changes of :class:`racepaper.params.PlannerParams` whose effect a plan witnesses: at
 #: every :meth:`TrajectoryPlanner.plan` the planner also judges whether its result would have
 #: been another with that one field changed, and counts the steps where it would in
@@ -147,6 +150,13 @@ class TrajectoryPlanner:
         self.N = int(p.n_steps)
         self.M_max = int(p.max_opponents)
         self.dt = float(p.dt)
+        # per step, the same: the e_y entries of x_1..x_N in z, and 2 R1, 2 R2 of the rates'
+        # linear terms (the frozen params' values)
+        self._ey_idx = NX * np.arange(self.N) + 5
+        self._steps = (np.arange(1, self.N + 1), np.arange(1, self.N + 1) * self.dt)  # k, k dt
+        for a in (*self._steps, self._ey_idx):
+            a.flags.writeable = False
+        self._rate_weights = (2.0 * np.asarray(p.R_state_rate), 2.0 * np.asarray(p.R_input_rate))
         if p.lookahead_horizon is not None and not (
                 np.isfinite(p.lookahead_horizon) and p.lookahead_horizon > self.N * self.dt):
             raise ValueError(f"PlannerParams.lookahead_horizon must be None or a finite time "
@@ -237,6 +247,14 @@ class TrajectoryPlanner:
         self._bank.u_hi = np.tile(lim.u_max, N)
         self._bank.q_slack = np.concatenate([np.full(N, 10.0 * p.separation_slack_weight),
                                         np.full(N, 10.0 * p.track_slack_weight)])
+        # the rows' bounds that are the same at every step (the inputs', the slacks' >= 0,
+        # +-inf elsewhere): a step copies them and sets the rest
+        r = self._bank.rows
+        self._bank.lo_const = np.full(self._bank.m, -np.inf)
+        self._bank.hi_const = np.full(self._bank.m, np.inf)
+        self._bank.lo_const[r["u"]:r["u"] + nuv] = self._bank.u_lo
+        self._bank.hi_const[r["u"]:r["u"] + nuv] = self._bank.u_hi
+        self._bank.lo_const[r["pos"]:] = 0.0
         if p.condensed:
             # eliminate the states: X = T beq + Su U (T = the dynamics rows' inverse), so
             # z = Z w + z0 with w = [U, slacks], z0 = [T beq, 0]; every matrix is constant
@@ -319,29 +337,33 @@ class TrajectoryPlanner:
         o[:, 0] = x[4] + self.track.signed_ds(o[:, 0], x[4])
         return o, ids
 
-    def _separation(self, s_guess, eps: float | None = None) -> np.ndarray:
+    def _separation(self, s_guess, eps: float | None = None, epsi=None) -> np.ndarray:
         """Lateral separation of eq. (7) at each step [m]: ``d + epsilon``, or with
         :attr:`PlannerParams.separation_heading` the ego's footprint turned by the
         time-optimal lap's heading error there, ``d/2 + l/2 |sin e_psi| + d/2 cos e_psi +
         epsilon`` (the opponents drive along the track); ``eps`` is epsilon (default
-        :attr:`PlannerParams.separation_margin`)."""
+        :attr:`PlannerParams.separation_margin`); ``epsi``: the lap's heading error at
+        ``s_guess`` when the caller has it."""
         p, veh = self.params, self.vehicle
         eps = p.separation_margin if eps is None else eps
         if not p.separation_heading:
             return np.full(len(s_guess), veh.width + eps)
-        epsi = self.time_optimal.epsi_at(s_guess)
+        if epsi is None:
+            epsi = self.time_optimal.epsi_at(s_guess)
         return (0.5 * veh.width + 0.5 * veh.length * np.abs(np.sin(epsi))
                 + 0.5 * veh.width * np.cos(epsi) + eps)
 
-    def _lateral_limit(self, s_guess) -> np.ndarray:
+    def _lateral_limit(self, s_guess, epsi=None) -> np.ndarray:
         """The soft lateral bound on the ego's centre at each step [m]: ``ey_limit``, or with
         :attr:`PlannerParams.footprint_limit` the bound that keeps the footprint turned by the
         time-optimal lap's heading error within ``ey_limit + d/2``
-        (the reach of :func:`racepaper.controllers.base.footprint_reach` at that heading)."""
+        (the reach of :func:`racepaper.controllers.base.footprint_reach` at that heading);
+        ``epsi`` as in :meth:`_separation`."""
         p, veh = self.params, self.vehicle
         if not p.footprint_limit:
             return np.full(len(s_guess), p.ey_limit)
-        epsi = self.time_optimal.epsi_at(s_guess)
+        if epsi is None:
+            epsi = self.time_optimal.epsi_at(s_guess)
         return p.ey_limit + 0.5 * veh.width - footprint_reach(veh, epsi)
 
     def _horizon(self, x, o, eps: float) -> dict:
@@ -349,19 +371,20 @@ class TrajectoryPlanner:
         ``e_y`` there, the opponents' predictions and the guess's longitudinal overlaps with
         them, the curvature feed-forward of the model and the speed cap along the horizon;
         ``eps`` is epsilon at the ego's speed (:meth:`PlannerParams.separation_margin_at`)."""
-        p, N, veh = self.params, self.N, self.vehicle
-        k = np.arange(1, N + 1)
+        p, veh = self.params, self.vehicle
+        k, kdt = self._steps
         s_guess = float(x[4]) + float(x[0]) * k * self.dt          # s_ck, cumulative
-        s_opp = o[None, :, 0] + o[None, :, 2] * (k * self.dt)[:, None]   # (N, n)
+        s_opp = o[None, :, 0] + o[None, :, 2] * kdt[:, None]       # (N, n)
         kap = np.asarray(self.track.curvature(s_guess - float(x[0]) * self.dt), dtype=float)
-        cap = self.time_optimal.vx_at(s_guess) + p.vx_cap_margin
+        vx_T, ey_T, epsi_T = self.time_optimal.columns_at(s_guess, ("vx", "ey", "epsi"))
+        cap = vx_T + p.vx_cap_margin
         reach = float(x[0]) + self.limits.a_min * k * self.dt + 1e-3   # slowest reachable
-        return {"k": k, "s_guess": s_guess, "ey_T": self.time_optimal.ey_at(s_guess),
+        return {"k": k, "s_guess": s_guess, "ey_T": ey_T,
                 "s_opp": s_opp,
                 "overlap": np.abs(s_guess[:, None] - s_opp) < veh.length + eps,
                 "sep": veh.width + eps,
-                "sep_k": self._separation(s_guess, eps),
-                "ey_lim": self._lateral_limit(s_guess),
+                "sep_k": self._separation(s_guess, eps, epsi_T),
+                "ey_lim": self._lateral_limit(s_guess, epsi_T),
                 "c": self.model.C[None, :] + kap[:, None] * self.model.E[None, :],   # (N, 6)
                 # never below the slowest speed the car can reach: a measured speed above
                 # vx_max (m_shape's straights: 5.5 m/s) must not make the QP infeasible
@@ -439,34 +462,31 @@ class TrajectoryPlanner:
                                                                    "sep", "sep_k", "c"))
         # separation rows exist only for the opponents the ego overlaps at some step of the
         # horizon (eq. (7) imposes nothing for the others): the QPs of the bank sized for those
-        slot = np.cumsum(overlap.any(axis=0)) - 1          # opponent i -> its row slot
-        self._use(max(int(overlap.any(axis=0).sum()), 1))
+        overlapping = overlap.any(axis=0)
+        slot = np.cumsum(overlapping) - 1                  # opponent i -> its row slot
+        self._use(max(int(np.count_nonzero(overlapping)), 1))
         M = self._bank.M
         # vectors shared by every region
         xr = x.copy()
         xr[4] = 0.0
         beq = c.reshape(-1).copy()
         beq[:NX] += self.model.A @ xr
-        R1 = np.asarray(p.R_state_rate)
-        R2 = np.asarray(p.R_input_rate)
+        R1x2, R2x2 = self._rate_weights                   # 2 R1, 2 R2
         up = np.zeros(NU) if u_prev is None else np.asarray(u_prev, dtype=float)
         q_base = np.zeros(self._bank.nz)
-        q_base[:NX] -= 2.0 * R1 * xr                       # ||x_1 - x_0||_R1
+        q_base[:NX] -= R1x2 * xr                           # ||x_1 - x_0||_R1
         q_base[NX * (N - 1) + 4] -= p.K_d                  # -K_d (s_N - s_0)
-        q_base[self._bank.iu:self._bank.iu + NU] -= 2.0 * R2 * up    # ||u_0 - u_prev||_R2
+        q_base[self._bank.iu:self._bank.iu + NU] -= R2x2 * up    # ||u_0 - u_prev||_R2
         q_base[self._bank.isg:] = self._bank.q_slack
-        ey_idx = NX * np.arange(N) + 5
-        lo_base = np.full(self._bank.m, -np.inf)
-        hi_base = np.full(self._bank.m, np.inf)
+        ey_idx = self._ey_idx
+        lo_base = self._bank.lo_const.copy()
+        hi_base = self._bank.hi_const.copy()
         r = self._bank.rows
         lo_base[:NX * N] = hi_base[:NX * N] = beq
-        lo_base[r["u"]:r["u"] + NU * N] = self._bank.u_lo
-        hi_base[r["u"]:r["u"] + NU * N] = self._bank.u_hi
         lo_base[r["vx"]:r["vx"] + N] = self.limits.vx_min
         hi_base[r["vx"]:r["vx"] + N] = hz["vx_cap"]
         lo_base[r["tr_lo"]:r["tr_lo"] + N] = -hz["ey_lim"]
         hi_base[r["tr_hi"]:r["tr_hi"] + N] = hz["ey_lim"]
-        lo_base[r["pos"]:] = 0.0
         order = np.argsort(-o[:, 1], kind="stable")
         far = np.zeros((0, 3)) if beyond is None or len(beyond) == 0 \
             else self._opponents(x, beyond, None)[0]
@@ -543,16 +563,19 @@ class TrajectoryPlanner:
             cand = Candidate.of(ref, key=key, success=info["success"], status=info["status"],
                                 qp_ms=1e3 * info["solve_time"], nit=info["nit"])
             if z is not None:
-                X = np.vstack([xr, z[:NX * N].reshape(N, NX)])
+                X = np.empty((N + 1, NX))                 # np.vstack([xr, x_1..x_N])
+                X[0] = xr
+                X[1:] = z[:NX * N].reshape(N, NX)
                 X[:, 4] += s0
                 U = z[self._bank.iu:self._bank.iu + NU * N].reshape(N, NU)
                 # separation slack, and the track-bound slack beyond the excursion the car
                 # already has (a car 5 cm past ey_limit needs 5 cm of slack on any plan)
-                slack = float(max(np.max(z[self._bank.isg:self._bank.ie], initial=0.0),
-                                  np.max(z[self._bank.ie:], initial=0.0) - excursion))
+                # np.max(., initial=0.0) without its Python wrapper
+                slack = float(max(_max(z[self._bank.isg:self._bank.ie], initial=0.0),
+                                  _max(z[self._bank.ie:], initial=0.0) - excursion))
                 ds = s_opp - X[1:, 4:5]
                 dey = o_all[None, :, 1] - X[1:, 5:6]
-                n_inside = int(np.sum(rho2 * ds ** 2 + dey ** 2 - r2 < 0.0))
+                n_inside = int(np.count_nonzero(rho2 * ds ** 2 + dey ** 2 - r2 < 0.0))
                 J_free = -p.K_s * (X[-1, 4] - s0) + p.K_h * n_inside    # J without the switch
                 J = J_free + (p.switch_penalty if (self.last_key is not None
                                                    and key != self.last_key) else 0.0)
