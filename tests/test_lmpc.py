@@ -333,3 +333,28 @@ def test_the_condensed_qp_refuses_a_bad_multiplier_weight(tracks, model):
         LMPC(tracks["l_shape"], LMPCParams(lambda_reg=0.0), model=model)
     with pytest.raises(ValueError, match="daqp_max_iter must be >= 1"):
         LMPC(tracks["l_shape"], LMPCParams(daqp_max_iter=0), model=model)
+
+
+def test_condensing_rolls_the_ltv_model_out():
+    """``condense``: ``x_{k+1} = X0_k + sum_j S_kj u_j`` is the LTV model rolled out from
+    ``x_0`` (random models and inputs, to 1e-12), ``S_kk = B_k`` exactly and no input acts
+    before it is applied."""
+    from racepaper.controllers.base import condense
+    rng = np.random.default_rng(3)
+    N = 12
+    A = np.eye(6) + 0.1 * rng.standard_normal((N, 6, 6))
+    B = rng.standard_normal((N, 6, 2))
+    C = rng.standard_normal((N, 6))
+    x0 = rng.standard_normal(6)
+    X0, S = condense(A, B, C, x0)
+    U = rng.standard_normal((N, 2))
+    x, want = x0, []
+    for k in range(N):
+        x = A[k] @ x + B[k] @ U[k] + C[k]
+        want.append(x)
+    np.testing.assert_allclose((X0.reshape(-1) + S @ U.reshape(-1)).reshape(N, 6), want,
+                               rtol=0, atol=1e-12)
+    S4 = S.reshape(N, 6, N, 2)
+    for k in range(N):
+        assert np.array_equal(S4[k, :, k], B[k])
+        assert not S4[k, :, k + 1:].any()

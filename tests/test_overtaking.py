@@ -1084,3 +1084,38 @@ def test_a_pass_is_kept_while_its_corridor_stays_open_and_nearly_feasible(track,
     off = make_racer(track, data, variant="no_keep_pass")
     off._pass_key = (0, None)
     assert not off.keep_pass and not off._keeps_pass(result())
+
+
+def test_the_barrier_the_sqp_evaluated_at_its_solution_is_the_one_reported(track, monkeypatch):
+    """The condensed SQP hands back the barrier it evaluated at its solution (its stopping
+    rule), and MPCCBF.solve reports that instead of evaluating it again: the same ``h`` and
+    violation bit for bit as the evaluation along the returned prediction (here the SQP's
+    value withheld)."""
+    from racepaper.controllers.mpc_cbf_condensed import CondensedSQPBackend
+    s0 = 12.3
+    xr = np.zeros((13, 6))
+    xr[:, 0], xr[:, 4], xr[:, 5] = 2.0, s0 + 0.2 * np.arange(13), 0.2    # a move across
+    cases = [(np.array([1.6, 0.0, 0.0, 0.0, s0, 0.0]), np.array([[s0 + d, ey, 1.0]]))
+             for d in (1.3, 2.5, 6.0) for ey in (-0.3, 0.0, 0.2)]
+    evaluations = []
+    values = MPCCBF._cbf_values
+
+    def counted(self, *a):
+        evaluations[-1] += 1
+        return values(self, *a)
+
+    monkeypatch.setattr(MPCCBF, "_cbf_values", counted)
+    runs = []
+    for withheld in (False, True):
+        ctrl = MPCCBF(track, MPCCBFParams())
+        if withheld:
+            holds = CondensedSQPBackend._barrier_holds
+            monkeypatch.setattr(CondensedSQPBackend, "_barrier_holds",
+                                lambda self, *a: (holds(self, *a)[0], None))
+        evaluations.append(0)
+        runs.append([ctrl.solve(x, xr, None, o) for x, o in cases])
+    for a, b in zip(*runs):
+        assert a.success and b.success and a.nit == b.nit
+        assert a.h.tobytes() == b.h.tobytes() and a.x.tobytes() == b.x.tobytes()
+        assert a.constraint_violation == b.constraint_violation
+    assert evaluations[0] < evaluations[1]          # some solves reported the SQP's own

@@ -46,7 +46,10 @@ CACHE_ENV = "RACEPAPER_CODEGEN_DIR"
 #: code is small: -O3 compiles the track linearization in 0.3 s and runs 12 points in
 #: 0.44 ms (the same function unrolled, 79,000 instructions, took 8 s at -Og for 0.69 ms and
 #: 28 s at -O1).  No -ffast-math, no FMA contraction: results stay bit-identical to the VM's.
-CFLAGS: tuple[str, ...] = ("-O3", "-fPIC", "-shared", "-fno-fast-math", "-ffp-contract=off")
+#: -fno-math-errno: ``sqrt`` becomes the (correctly rounded) instruction instead of a libm
+#: call that sets errno, the same values; measured 5 % off the track linearization.
+CFLAGS: tuple[str, ...] = ("-O3", "-fPIC", "-shared", "-fno-fast-math", "-ffp-contract=off",
+                           "-fno-math-errno")
 
 
 def cache_dir() -> Path:

@@ -368,7 +368,7 @@ class Track:
     def _index(self, sw: np.ndarray) -> np.ndarray:
         """Segment index of already wrapped arc lengths."""
         # the starts of segments 1.. : the count at or below sw is the index, 0 .. n - 1
-        return np.searchsorted(self.s_start[1:], sw, side="right")
+        return self.s_start[1:].searchsorted(sw, side="right")     # np.searchsorted, unwrapped
 
     def segment_index(self, s: Any) -> Any:
         """Index of the segment that contains ``wrap(s)``.

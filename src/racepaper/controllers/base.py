@@ -78,13 +78,14 @@ def condense(A, B, C, x0):
     N = len(A)
     X0 = np.empty((N, NX))
     S = np.zeros((N, NX, N * NU))
+    steps = np.arange(N)
+    S.reshape(N, NX, N, NU)[steps, :, steps, :] = B    # the blocks S_kk = B_k, at once
     x = x0
     for k in range(N):
         x = A[k] @ x + C[k]
         X0[k] = x
         if k > 0:
-            S[k, :, :NU * k] = A[k] @ S[k - 1, :, :NU * k]
-        S[k, :, NU * k:NU * (k + 1)] = B[k]
+            np.matmul(A[k], S[k - 1, :, :NU * k], out=S[k, :, :NU * k])
     return X0, S.reshape(N * NX, N * NU)
 
 

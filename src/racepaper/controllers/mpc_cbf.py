@@ -54,6 +54,12 @@ from .mpc_cbf_sparse import SparseSQPBackend
 __all__ = ["MPCCBF"]
 
 
+#: The unit vector of ``s`` in the state (the model written in ``s`` relative to ``s_0``).
+_E_S = np.eye(NX)[4]
+_E_S.flags.writeable = False
+#: ``np.max`` without its Python wrapper (the same reduction).
+_max = np.maximum.reduce
+
 class MPCCBF:
     """MPC-DCBF tracking controller, eq. (8), built once.
 
@@ -99,6 +105,8 @@ class MPCCBF:
         self.N = int(p.N)
         self.max_opponents = int(p.max_opponents)
         self.dt = self.model.dt
+        self._tk = np.arange(self.N + 1) * self.dt          # t_k of x_0 .. x_N
+        self._tk.flags.writeable = False
         p.barrier_constants(self.vehicle)              # an unknown barrier shape fails here
         p.margin_at(0.0)                               # a bad margin_slow fails here
         self._margin_now = None
@@ -281,9 +289,7 @@ class MPCCBF:
         # the curvature is evaluated inside every sub-step, as the simulator does; the model is
         # then written in s relative to s0: x+ - s0 e_s = A (x - s0 e_s) + B u + C_rel
         lin = self.model.linearize_on_track(self.track, xl, ur)
-        e_s = np.zeros(NX)
-        e_s[4] = 1.0
-        lin = LinearModel(lin.A, lin.B, lin.C + s0 * (lin.A[:, :, 4] - e_s))
+        lin = LinearModel(lin.A, lin.B, lin.C + s0 * (lin.A[:, :, 4] - _E_S))
         x0 = x.copy()
         x0[4] = 0.0
         ref = xr[1:N + 1].copy()
@@ -299,7 +305,7 @@ class MPCCBF:
         oey = np.zeros((M, N + 1))
         oc = np.ones((M, N + 1))
         actv = np.zeros(M)
-        tk = np.arange(N + 1) * self.dt
+        tk = self._tk
         if n:
             ds0 = np.asarray(self.track.signed_ds(o[:, 0], s0), dtype=float)
             ods[:n] = ds0[:, None] + o[:, 2:3] * tk[None, :]
@@ -335,8 +341,8 @@ class MPCCBF:
             return res
         Xfull = np.vstack([x0, X])
         # the barrier along the prediction, and the worst violation of eq. (8)'s CBF rows
-        hv, cbf = self._cbf_values(Xfull, om, ods, oey, oc, grow)
-        viol = float(np.max(-cbf[actv > 0], initial=0.0))
+        hv, cbf = info.get("barrier") or self._cbf_values(Xfull, om, ods, oey, oc, grow)
+        viol = float(_max(-cbf[actv > 0], axis=None, initial=0.0))   # np.max, unwrapped
         res.constraint_violation = viol
         res.barrier_relaxed = bool(viol > p.barrier_tol)
         if res.barrier_relaxed:

@@ -18,6 +18,9 @@ from .mpc_cbf_sparse import Backend, sqp_problem
 
 __all__ = ["CondensedSQPBackend"]
 
+#: ``np.max`` and ``np.min`` without their Python wrappers (the same reductions).
+_max, _min = np.maximum.reduce, np.minimum.reduce
+
 
 class CondensedSQPBackend(Backend):
     """Each SQP iteration's QP condensed (the states eliminated) and scaled, on DAQP."""
@@ -88,6 +91,11 @@ class CondensedSQPBackend(Backend):
         b.bl[b.n_w:b.n_w + nuv], b.bu[b.n_w:b.n_w + nuv] = lo[:nuv], hi[:nuv]
         # the scaled rows' constant part: the track and speed rows on (omega, eps, nu)
         b.A_v[nuv + nw:, nuv:] = b.A_c[nw:, nuv:] / b.d
+        # and the barrier rows' on (omega, nu): constant but the omega entries (gamma h_k),
+        # which each iteration writes, scaled (d_w: their columns' scale)
+        b.A_v[nuv:nuv + nw, nuv:] = b.A_c[:nw, nuv:] / b.d
+        b.d_w = b.d[b.rows].copy()
+        b.av_rows = nuv + b.rows                        # the barrier rows in A_v
         b.model = DAQPWorkspace(iter_limit=2000)
 
     def _condense(self, lin, x0):
@@ -95,14 +103,15 @@ class CondensedSQPBackend(Backend):
         model (:func:`racepaper.controllers.base.condense`)."""
         return condense(lin.A, lin.B, lin.C, x0)
 
-    def _barrier_holds(self, x0, X, W, ods, oey, oc, on, tol, grow=None) -> bool:
-        """Every guarded car's CBF row ``h(x_{k+1}) - gamma w_k h(x_k)`` above ``tol`` at
-        ``(X, W)``."""
+    def _barrier_holds(self, x0, X, W, ods, oey, oc, on, tol, grow=None):
+        """Whether every guarded car's CBF row ``h(x_{k+1}) - gamma w_k h(x_k)`` is above
+        ``tol`` at ``(X, W)``, and the barrier ``(h, rows)`` there
+        (:meth:`racepaper.controllers.mpc_cbf.MPCCBF._cbf_values` along ``x_0, X``)."""
         Xp = np.empty((X.shape[0] + 1, NX))
         Xp[0] = x0
         Xp[1:] = X
-        g = self._cbf_values(Xp, W, ods, oey, oc, grow)[1]
-        return bool(g[on].min(initial=np.inf) > tol)
+        hg = self._cbf_values(Xp, W, ods, oey, oc, grow)
+        return bool(hg[1][on].min(initial=np.inf) > tol), hg
 
     def _solve_sqp_condensed(self, b, x0, lin, ref, ods, oey, oc, actv, u_prev, grow,
                              epsi_bar):
@@ -188,7 +197,7 @@ class CondensedSQPBackend(Backend):
             return np.eye(b.n_w), fv, Av, b.bu, b.bl, np.zeros(b.bu.size, dtype=np.int32)
 
         info = {"success": False, "status": "not solved", "nit": 0, "cost": np.nan}
-        U = None
+        U, done, barrier = None, False, None
         for it in range(max(1, int(p.max_iter))):
             # the rows h_i(x_{k+1}) - gamma w_ki h_i(x_k) + nu_ki >= 0 linearized at the
             # iterate (MPCCBF._barrier_lin), written in U: X = X0 + S U
@@ -196,8 +205,10 @@ class CondensedSQPBackend(Backend):
             g1s, g1e, g0s, g0e, gw, gval = self._barrier_lin(Xp, Wb, ods, oey, oc, on, grow)
             cu = g1s[:, :, None] * Ss[:, None, :] + g1e[:, :, None] * Se[:, None, :]
             cu[1:] += g0s[1:, :, None] * Ss[:-1, None, :] + g0e[1:, :, None] * Se[:-1, None, :]
-            A[:nw, :nuv] = cu.reshape(nw, nuv)
-            A[rows, cols_w] = gw.ravel()
+            cu = cu.reshape(nw, nuv)
+            A[:nw, :nuv] = cu
+            gw_flat = gw.ravel()
+            A[rows, cols_w] = gw_flat
             # right-hand side: the linearization's constant, from the deviation of the
             # iterate from the free response
             D = Xp - X0p
@@ -207,8 +218,8 @@ class CondensedSQPBackend(Backend):
                 lo[off_rows] = -INF
             lo_g[:nw] = np.minimum(np.maximum(lo, -INF), INF)
             b.bl[g0:g0 + nw] = lo_g[:nw]
-            Av[nuv:nuv + nw, :nuv] = A[:nw, :nuv] @ T
-            Av[nuv:nuv + nw, nuv:] = A[:nw, nuv:] / d
+            Av[nuv:nuv + nw, :nuv] = cu @ T                 # A[:nw, :nuv] @ T
+            Av[b.av_rows, cols_w] = gw_flat / b.d_w          # = A[:nw, nuv:] / d
             t0 = time.perf_counter()
             # the cost changes once per step, the rows at every iteration
             vsol, dinfo = b.model.solve(setup, A=Av, bupper=b.bu, blower=b.bl,
@@ -223,20 +234,26 @@ class CondensedSQPBackend(Backend):
             U = wsol[:nuv]
             Xn = (X0f + S @ U).reshape(N, NX)
             Wn = wsol[iw:ie].reshape(N, M)
-            step = max(float(np.abs(Xn[:, 4:6] - Xb[:, 4:6]).max()),
-                       float(np.abs(Wn - Wb).max()))
+            step = max(float(_max(np.abs(Xn[:, 4:6] - Xb[:, 4:6]), axis=None)),
+                       float(_max(np.abs(Wn - Wb), axis=None)))
             # converged, or every barrier row slack at the solution and the barrier itself
             # holding there (a row linearized at Xn is exact at Xn, so the QP linearized there
             # has this same solution: the iteration that would confirm it is skipped)
-            done = step < p.tol or (
-                it + 1 < p.max_iter
-                and bool((A[:nw] @ wsol - lo_g[:nw]).reshape(N, M)[:, on].min(
-                    initial=np.inf) > p.inactive_tol)
-                and self._barrier_holds(x0, Xn, Wn, ods, oey, oc, on, p.inactive_tol, grow))
+            done = step < p.tol
+            barrier = None
+            if not done and it + 1 < p.max_iter and bool(
+                    _min((A[:nw] @ wsol - lo_g[:nw]).reshape(N, M)[:, on], axis=None,
+                         initial=np.inf)
+                    > p.inactive_tol):
+                done, barrier = self._barrier_holds(x0, Xn, Wn, ods, oey, oc, on,
+                                                    p.inactive_tol, grow)
             Xb, Wb = Xn, Wn
             if done:
                 break
         info["solve_time"] = t_total
+        # the barrier at the solution when it was evaluated there (MPCCBF.solve's check
+        # reads it instead of computing it again)
+        info["barrier"] = barrier if U is not None and done else None
         if U is None:
             return None, None, None, info
         return U.reshape(N, NU), Wb, Xb, info
