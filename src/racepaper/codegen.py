@@ -46,10 +46,13 @@ CACHE_ENV = "RACEPAPER_CODEGEN_DIR"
 #: code is small: -O3 compiles the track linearization in 0.3 s and runs 12 points in
 #: 0.44 ms (the same function unrolled, 79,000 instructions, took 8 s at -Og for 0.69 ms and
 #: 28 s at -O1).  No -ffast-math, no FMA contraction: results stay bit-identical to the VM's.
-#: -fno-math-errno: ``sqrt`` becomes the (correctly rounded) instruction instead of a libm
-#: call that sets errno, the same values; measured 5 % off the track linearization.
+#: -fno-math-errno: ``sqrt`` the (correctly rounded) instruction, no errno: the same values.
+#: -funroll-loops: the same arithmetic, unrolled; the track linearization 6-9 % faster (paired
+#: runs of both libraries in one process, alternating calls: 0.91-0.94 against 0.98-1.00
+#: for two builds of the same flags; bit-identical outputs).  -march=native changed bits
+#: and was slower; -O2 slower; -fno-semantic-interposition gained nothing.
 CFLAGS: tuple[str, ...] = ("-O3", "-fPIC", "-shared", "-fno-fast-math", "-ffp-contract=off",
-                           "-fno-math-errno")
+                           "-fno-math-errno", "-funroll-loops")
 
 
 def cache_dir() -> Path:
