@@ -176,3 +176,11 @@ def test_interior_point_qp_refuses_a_changed_row_kind():
     np.testing.assert_allclose(z, [0.5, 0.5], atol=1e-6)
     with pytest.raises(ValueError, match="l and u must have 3 entries"):
         InteriorPointQP(sp.eye(2, format="csc"), np.zeros(2), A, lo[:2], hi)
+
+
+def test_dense_qp_without_rows_is_unconstrained():
+    """No constraint rows at all: every variable free, the minimizer of the cost."""
+    qp = DenseQP(np.diag([1.0, 4.0]), np.zeros(2), np.zeros((0, 2)), np.zeros(0), np.zeros(0))
+    z, info = qp.solve(q=np.array([1.0, -2.0]))
+    assert info["success"]
+    np.testing.assert_allclose(z, [-1.0, 0.5], atol=1e-12)

@@ -373,8 +373,6 @@ class DenseQP:
                 self._bound_row[j] = i
         self._general = np.setdiff1d(np.arange(self.m), self._bound_row[self._bound_row >= 0])
         self._has_bound = self._bound_row >= 0
-        self._bound_vars = np.flatnonzero(self._has_bound)       # variables with a bound row
-        self._bound_rows = self._bound_row[self._has_bound]      # ... and that row
         self._H = np.ascontiguousarray(0.5 * (P + P.T))
         self._A = np.ascontiguousarray(A[self._general])
         # persistent arrays: each solve writes into them and hands the same arrays to DAQP
@@ -382,11 +380,11 @@ class DenseQP:
         self._f = self._q0.copy()
         # the bounds DAQP sees, both in one array (one clip for both): row 0 lower, row 1
         # upper; entry i comes from row _gather[i] of l and u (a variable without a bound
-        # row: any row, then +-inf, _free)
+        # row: any row, then +-inf, _free; no rows at all: None)
         self._b = np.empty((2, self.n + self._general.size))
         self._bl, self._bu = self._b[0], self._b[1]
         self._gather = np.concatenate([np.where(self._has_bound, self._bound_row, 0),
-                                       self._general])
+                                       self._general]) if self.m else None
         self._free = np.flatnonzero(~self._has_bound)
         self._sense = np.zeros(self._bu.size, dtype=np.int32)
         self._ws = DAQPWorkspace(**settings)
@@ -394,6 +392,9 @@ class DenseQP:
         self.reset()
 
     def _set_bounds(self, l, u) -> None:
+        if self._gather is None:                    # no rows: every variable free
+            self._bl[:], self._bu[:] = -self.INF, self.INF
+            return
         np.take(l, self._gather, out=self._bl)
         np.take(u, self._gather, out=self._bu)
         if self._free.size:

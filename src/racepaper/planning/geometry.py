@@ -150,7 +150,7 @@ def homotopy_regions(ey_opps, track_half_width: float, ey_limit: float, width: f
     below = [*order, None]
     return [
         Region(index=j, lo=los[j], hi=his[j], above=above[j], below=below[j],
-               feasible_width=his[j] - los[j] >= width)
+               feasible_width=bool(his[j] - los[j] >= width))
         for j in range(len(order) + 1)
     ]
 
