@@ -63,3 +63,26 @@ def test_summary_gives_the_speed_probe_range_of_the_campaign_runs(tmp_path):
     (camp / "table3.run.json").unlink()
     assert not any(line.startswith("speed probe") for line in
                    summary(0.0, [], tmp_path / "campaigns", [], now=10.0).splitlines())
+
+
+def test_summary_names_the_probes_read_beside_another_stage(tmp_path):
+    """Under ``make -jN`` a probe may be read while another notebook runs: the summary says
+    which readings (by their campaign notebook's start and end) and gives the range of the
+    others; with no overlap there is no such line."""
+    nb, camp = tmp_path / "nb", tmp_path / "campaigns" / "l_shape"
+    # the campaign ran 10:00-10:02; a figure notebook 09:59:30-10:00:30 (at its start only)
+    _notebook(nb, "04_campaign_l_shape_table3", "2026-12-20T10:02:00+00:00", 120.0)
+    _notebook(nb, "03_overtaking", "2026-12-20T10:00:30+00:00", 60.0)
+    _notebook(nb, "04_campaign_l_shape_table2", "2026-12-20T10:05:00+00:00", 60.0)
+    camp.mkdir(parents=True)
+    for name, probe in [("table3", [5.1, 2.4]), ("table2", [2.6, 2.5])]:
+        (camp / f"{name}.run.json").write_text(json.dumps(
+            {"campaign": name, "track": "l_shape", "raced": 1, "probe_ms": probe}))
+    lines = summary(0.0, [nb], tmp_path / "campaigns", [], now=10.0).splitlines()
+    i = next(j for j, line in enumerate(lines) if line.startswith("speed probe"))
+    assert lines[i].startswith("speed probe: 2.40-5.10 ms")
+    assert lines[i + 1] == ("  of those, 5.10 ms read while another stage ran (03_overtaking); "
+                            "with none beside: 2.40-2.60 ms")
+    (nb / "03_overtaking.ipynb").unlink()
+    lines = summary(0.0, [nb], tmp_path / "campaigns", [], now=10.0).splitlines()
+    assert not any("another stage" in line for line in lines)

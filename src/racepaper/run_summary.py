@@ -1,6 +1,7 @@
 """The closing summary of ``make figures``: each stage's wall time, the campaigns' cases raced,
 taken from identical races and read from the cache, the machine's speed probe around the
-campaign runs, and where the outputs were written.
+campaign runs (and which of its readings shared the machine with another stage: under
+``make -jN`` a notebook may run beside a campaign), and where the outputs were written.
 
 Read from what the stages leave behind, nothing else: papermill's record in every executed
 notebook (``metadata.papermill``: start, end, duration) and the ``<campaign>.run.json`` that
@@ -52,6 +53,21 @@ def stage_times(folders) -> list[dict]:
     return sorted(out, key=lambda r: r["end"])
 
 
+def _beside(run: dict, stages: list[dict]) -> list[list[str]] | None:
+    """For each probe of a campaign run (one at its notebook's start, one at its end), the
+    other stages running then (under ``make -jN`` a notebook may run beside the campaign and
+    slow the probe, not only the machine's phase); None when the run's notebook
+    (``04_campaign_<track>_<group or campaign>``) is not among ``stages``."""
+    name = f"04_campaign_{run.get('track')}_{run.get('group') or run.get('campaign')}"
+    own = [st for st in stages if st["name"] == name]
+    if not own:
+        return None
+    end = own[-1]["end"]
+    start = end - own[-1]["duration_s"]
+    return [sorted(st["name"] for st in stages if st["name"] != name
+                   and st["end"] - st["duration_s"] < t < st["end"]) for t in (start, end)]
+
+
 def campaign_runs(folder) -> list[dict]:
     """The ``*.run.json`` records under ``folder`` (one per campaign run)."""
     out = []
@@ -67,6 +83,11 @@ def _count(folder: Path) -> str:
     files = [f for f in folder.rglob("*") if f.is_file() and f.name != ".gitkeep"] \
         if folder.is_dir() else []
     return f"{len(files)} files" if files else "nothing"
+
+
+def _span(values) -> str:
+    lo, hi = min(values), max(values)
+    return f"{lo:.2f} ms" if lo == hi else f"{lo:.2f}-{hi:.2f} ms"
 
 
 def summary(since: float, notebooks, campaigns, written, now: float | None = None) -> str:
@@ -94,6 +115,18 @@ def summary(since: float, notebooks, campaigns, written, now: float | None = Non
             lines.append(f"speed probe: {min(probes):.2f}-{max(probes):.2f} ms before and "
                          "after the campaign runs (racepaper.bench.report.speed_probe: a fixed "
                          "workload, longer when the machine runs slow)")
+            alone, shared, names = [], [], set()
+            for r in runs:
+                beside = _beside(r, stages)
+                for j, v in enumerate((r.get("probe_ms") or [])[:2]):
+                    if beside is None:
+                        continue
+                    (shared if beside[j] else alone).append(float(v))
+                    names.update(beside[j])
+            if shared:
+                lines.append(f"  of those, {_span(shared)} read while another stage ran "
+                             f"({', '.join(sorted(names))}); with none beside: "
+                             f"{_span(alone) if alone else 'none'}")
     lines.append("written: " + "; ".join(f"{Path(w)}/ {_count(Path(w))}" for w in written))
     return "\n".join(lines) + "\n"
 
