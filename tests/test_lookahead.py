@@ -204,8 +204,19 @@ def test_the_rollout_equals_its_builtin_min_max_form_bit_for_bit(track, to, look
         assert got == want and got_sides == want_sides
 
 
-def test_the_lap_columns_at_once_equal_each_lookup(to):
-    s = np.linspace(-3.0, 40.0, 57)
-    vx, ey, epsi = to.columns_at(s, ("vx", "ey", "epsi"))
-    assert np.array_equal(vx, to.vx_at(s)) and np.array_equal(ey, to.ey_at(s))
-    assert np.array_equal(epsi, to.epsi_at(s))
+def test_the_lap_columns_are_the_stored_lap_on_any_lap(track, data, to):
+    """``columns_at`` (behind ``vx_at``, ``ey_at``, ``epsi_at`` and ``state_at``): at the
+    stored lap's own samples it returns their states, the same a lap before and after, and
+    between two samples a value between theirs."""
+    lap = data.time_optimal.sort_values("s")
+    s = lap["s"].to_numpy()
+    names = ("vx", "ey", "epsi")
+    for shift in (0.0, track.lap_length, -track.lap_length):
+        got = to.columns_at(s + shift, names)
+        for name, g in zip(names, got):
+            np.testing.assert_allclose(g, lap[name].to_numpy(), rtol=0, atol=1e-12)
+    mid = to.columns_at(0.5 * (s[:-1] + s[1:]), names)
+    for name, g in zip(names, mid):
+        v = lap[name].to_numpy()
+        assert np.all(g >= np.minimum(v[:-1], v[1:]) - 1e-12)
+        assert np.all(g <= np.maximum(v[:-1], v[1:]) + 1e-12)

@@ -118,9 +118,9 @@ def summary(since: float, notebooks, campaigns, written, now: float | None = Non
             alone, shared, names = [], [], set()
             for r in runs:
                 beside = _beside(r, stages)
+                if beside is None:
+                    continue
                 for j, v in enumerate((r.get("probe_ms") or [])[:2]):
-                    if beside is None:
-                        continue
                     (shared if beside[j] else alone).append(float(v))
                     names.update(beside[j])
             if shared:

@@ -60,6 +60,7 @@ _E_S.flags.writeable = False
 #: ``np.max`` without its Python wrapper (the same reduction).
 _max = np.maximum.reduce
 
+
 class MPCCBF:
     """MPC-DCBF tracking controller, eq. (8), built once.
 
@@ -110,7 +111,6 @@ class MPCCBF:
         p.barrier_constants(self.vehicle)              # an unknown barrier shape fails here
         p.margin_at(0.0)                               # a bad margin_slow fails here
         self._margin_now = None
-        self._lin_memo = None        # _barrier_lin: the terms one solve's iterations share
         self._set_margin(p.margin)
         if p.solver != "sqp":
             backend = NLPBackend
@@ -169,32 +169,17 @@ class MPCCBF:
         gradients (their rows are left free by the caller); ``grow`` as :meth:`_shape`."""
         gam = self.params.gamma
         rho2, r2 = self._shape(Xp[:, 3], grow)
-        # what the SQP's iterations of one solve share (the same opponents' arrays): their
-        # transposes and, for a constant shape, rho^2 c^2 and 2 rho^2 c^2 (the products the
-        # expressions below would form first, the same numbers)
-        memo = self._lin_memo
-        if memo is None or memo[0] is not ods or memo[1] is not oey or memo[2] is not oc \
-                or memo[3] != (rho2 if isinstance(rho2, float) else None):
-            ocT = oc.T
-            oc2 = ocT * ocT
-            const = isinstance(rho2, float)
-            memo = self._lin_memo = (ods, oey, oc, rho2 if const else None, ods.T, oey.T, oc2,
-                                     rho2 * oc2 if const else None,
-                                     2.0 * rho2 * oc2 if const else None)
-        odsT, oeyT, oc2, a_s, b_s = memo[4:]
-        ds = Xp[:, 4:5] - odsT                          # (N + 1, M): ego - opponent
-        de = Xp[:, 5:6] - oeyT
-        if a_s is not None:
-            h = a_s * ds * ds + de * de - r2            # rho2 * oc2 * ds * ds + ...
-            dhs = b_s * ds                              # 2.0 * rho2 * oc2 * ds
-        else:
+        if not isinstance(rho2, float):
             rho2, r2 = self._by_step(rho2), self._by_step(r2)
-            h = rho2 * oc2 * ds * ds + de * de - r2
-            dhs = 2.0 * rho2 * oc2 * ds                 # dh/ds, dh/de_y = 2 de
+        ocT = oc.T
+        oc2 = ocT * ocT
+        ds = Xp[:, 4:5] - ods.T                         # (N + 1, M): ego - opponent
+        de = Xp[:, 5:6] - oey.T
+        h = rho2 * oc2 * ds * ds + de * de - r2
+        dhs = 2.0 * rho2 * oc2 * ds                     # dh/ds, dh/de_y = 2 de
         dhe = 2.0 * de
         gW = gam * Wb
-        neg_gW = -gW
-        g0s, g0e = neg_gW * dhs[:-1], neg_gW * dhe[:-1]
+        g0s, g0e = -gW * dhs[:-1], -gW * dhe[:-1]
         g0s[0] = g0e[0] = 0.0
         g1s, g1e = dhs[1:], dhe[1:]
         gw = -gam * h[:-1]

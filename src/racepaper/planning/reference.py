@@ -49,32 +49,27 @@ class TimeOptimalTrajectory:
 
     def state_at(self, s) -> np.ndarray:
         """Interpolated states at arc lengths ``s`` (any lap), shape ``s.shape + (6,)``."""
-        sw = np.mod(np.asarray(s, dtype=float), self.L)
-        out = np.stack([np.interp(sw, self._s, col) for col in self._cols], axis=-1)
+        out = np.stack(self.columns_at(s, STATE_NAMES), axis=-1)
         out[..., 4] = s
         return out
 
     def columns_at(self, s, names) -> list[np.ndarray]:
-        """The states named in ``names`` (of ``"vx", "vy", "wz", "epsi", "s", "ey"``) at ``s``,
-        one array each: the values of :meth:`vx_at`, :meth:`ey_at`, :meth:`epsi_at`, the
-        lap wrapped once for all of them."""
+        """The states named in ``names`` (of :data:`racepaper.params.STATE_NAMES`) at ``s``
+        (any lap), one array each, the lap wrapped once for all of them."""
         sw = np.mod(np.asarray(s, dtype=float), self.L)
         return [np.interp(sw, self._s, self._cols[_COLUMN[name]]) for name in names]
 
     def ey_at(self, s):
         """Lateral offset of the trajectory at ``s``."""
-        sw = np.mod(np.asarray(s, dtype=float), self.L)
-        return np.interp(sw, self._s, self._cols[5])
+        return self.columns_at(s, ("ey",))[0]
 
     def vx_at(self, s):
         """Speed of the trajectory at ``s``."""
-        sw = np.mod(np.asarray(s, dtype=float), self.L)
-        return np.interp(sw, self._s, self._cols[0])
+        return self.columns_at(s, ("vx",))[0]
 
     def epsi_at(self, s):
         """Heading error of the trajectory at ``s``."""
-        sw = np.mod(np.asarray(s, dtype=float), self.L)
-        return np.interp(sw, self._s, self._cols[3])
+        return self.columns_at(s, ("epsi",))[0]
 
 
 def planner_model_from_laps(track, laps, time_optimal: "TimeOptimalTrajectory | None" = None,
