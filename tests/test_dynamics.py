@@ -145,24 +145,35 @@ def test_threaded_linearization_is_bit_identical(tracks):
         VehicleModel(threads=0)
 
 
+def _linearizations(track, width, n, **reference):
+    """The compiled track linearization over ``n`` points built with the ``reference``
+    options and as built by default."""
+    from racepaper.codegen import BufferedFunction, compiled
+    model = VehicleModel()
+    return tuple(BufferedFunction(compiled(model._sensitivity_step(track, width, **kw)).map(n))
+                 for kw in (reference, {}))
+
+
+def _states_across_boundaries(rng, n):
+    """``n`` random states (``s`` over more than a lap, both sides of segment boundaries,
+    standstill included) and inputs."""
+    x = np.column_stack([rng.uniform(0.0, 5.5, n), rng.uniform(-0.5, 0.5, n),
+                         rng.uniform(-2, 2, n), rng.uniform(-0.6, 0.6, n),
+                         rng.uniform(-5, 60, n), rng.uniform(-0.9, 0.9, n)])
+    u = np.column_stack([rng.uniform(-1, 1, n), rng.uniform(-0.5, 0.5, n)])
+    return x, u
+
+
 @pytest.mark.parametrize("width", [None, 0.005])
 def test_structured_sensitivities_are_the_dense_ones_bit_for_bit(tracks, width):
     """The linearization carries only the entries of J_x, J_u that can be nonzero: the same
     x+, A and B as the dense sensitivity matrices, every bit, over random states on both
     sides of segment boundaries; the pattern is the fixed point of the products."""
-    from racepaper.codegen import BufferedFunction, compiled
-    track = tracks["m_shape_icra2022"]
-    model = VehicleModel()
     n = 12
-    dense = BufferedFunction(compiled(model._sensitivity_step(track, width,
-                                                              structured=False)).map(n))
-    fast = BufferedFunction(compiled(model._sensitivity_step(track, width)).map(n))
+    dense, fast = _linearizations(tracks["m_shape_icra2022"], width, n, structured=False)
     rng = np.random.default_rng(14)
     for _ in range(40):
-        x = np.column_stack([rng.uniform(0.0, 5.5, n), rng.uniform(-0.5, 0.5, n),
-                             rng.uniform(-2, 2, n), rng.uniform(-0.6, 0.6, n),
-                             rng.uniform(-5, 60, n), rng.uniform(-0.9, 0.9, n)])
-        u = np.column_stack([rng.uniform(-1, 1, n), rng.uniform(-0.5, 0.5, n)])
+        x, u = _states_across_boundaries(rng, n)
         for a, b in zip(dense(x.T, u.T), fast(x.T, u.T)):
             assert a.tobytes() == b.tobytes()
     # the pattern: dense f_x fills J_x; f_x with the speeds' rows blind to e_psi, s, e_y
@@ -177,6 +188,40 @@ def test_structured_sensitivities_are_the_dense_ones_bit_for_bit(tracks, width):
     block[3:, :] = 1
     sx, su = _sensitivity_pattern(ca.sparsify(block).sparsity(), ca.Sparsity.dense(6, 2))
     assert sx.nnz() == 27 and su.nnz() == 12
+
+
+@pytest.mark.parametrize("width", [None, 0.005])
+def test_steering_trig_taken_once_per_period_is_the_same_numbers(tracks, width):
+    """The sub-steps read sin and cos of the held steering angle instead of computing them
+    (_steering_trig_hoisted): compiled, the linearization's x+, A, B and the simulator's step
+    are the plain form's, every bit, and the sub-step has no sin or cos of the angle left."""
+    import casadi as ca
+
+    from racepaper.codegen import compiled
+    from racepaper.dynamics import _curvature_expr, _steering_trig_hoisted
+    track = tracks["l_shape"]
+    model = VehicleModel()
+    n = 12
+    plain, hoisted = _linearizations(track, width, n, hoist_trig=False)
+    kappa = (lambda s: _curvature_expr(s, track))
+    step_plain = compiled(model._euler_step(kappa, hoist_trig=False))
+    step = compiled(model._euler_step(kappa))
+    rng = np.random.default_rng(21)
+    for _ in range(30):
+        x, u = _states_across_boundaries(rng, n)
+        for a, b in zip(plain(x.T, u.T), hoisted(x.T, u.T)):
+            assert a.tobytes() == b.tobytes()
+        xg = np.concatenate([x[0], rng.uniform(-3, 3, 3)])
+        assert np.asarray(step_plain(xg, u[0])).tobytes() == np.asarray(step(xg, u[0])).tobytes()
+    # the rewritten sub-step: no sin or cos applied to its steering input, the rest kept
+    xs, us = ca.SX.sym("x", 2), ca.SX.sym("u", 2)
+    one = ca.Function("one", [xs, us], [ca.vertcat(ca.sin(us[1]) * xs[0] + ca.cos(us[1]),
+                                                   ca.sin(xs[1]) * us[0])])
+    two = _steering_trig_hoisted(one)
+    ops = [two.instruction_id(k) for k in range(two.n_instructions())]
+    assert ops.count(ca.OP_SIN) == 1 and ops.count(ca.OP_COS) == 0     # sin(x_1) stays
+    assert np.asarray(two([0.3, 0.7], [2.0, 0.4, 0.25, -0.5])).ravel().tolist() == \
+        [0.25 * 0.3 - 0.5, np.sin(0.7) * 2.0]
 
 
 @pytest.mark.parametrize("name", ["l_shape", "m_shape", "goggle", "ellipse"])

@@ -148,6 +148,61 @@ def _sensitivity_pattern(fx: ca.Sparsity, fu: ca.Sparsity) -> tuple[ca.Sparsity,
     return Jx.sparsity(), Ju.sparsity()
 
 
+#: Index of the steering angle in ``u``: held over a control period, so its sine and cosine are
+#: the same at every sub-step (:func:`_steering_trig_hoisted`).
+_DELTA = 1
+
+
+def _steering_trig_hoisted(one: ca.Function) -> ca.Function:
+    """A sub-step ``(z, u) -> z+`` rewritten as ``(z, [u, sin delta, cos delta]) -> z+``: every
+    ``sin`` and ``cos`` of the steering angle ``u[1]`` read from the two appended entries
+    instead of computed.
+
+    The loop over the sub-steps (``fold``) hands each sub-step its own column of the held
+    input, so the compiled loop took the sine and cosine of the same angle 100 times per
+    period (libm's ``sincos``, ``sin`` and ``cos`` were 24 % of the track linearization,
+    perf); the caller now computes them once.  Everything else is ``one``'s own algorithm
+    replayed instruction by instruction (the same operations on the same operands, in the
+    same order), so the results are the same numbers, bit for bit (tested against the
+    plain form, :meth:`VehicleModel._sensitivity_step` with ``hoist_trig=False``)."""
+    nz = one.nnz_in(0)
+    z = ca.SX.sym("z", nz)
+    v = ca.SX.sym("v", NU + 2)
+    ins = ([z[j] for j in range(nz)], [v[j] for j in range(NU)])
+    swap = {(ca.OP_SIN, 1, _DELTA): v[NU], (ca.OP_COS, 1, _DELTA): v[NU + 1]}
+    work, source = {}, {}
+    outs = [[ca.SX(0)] * one.nnz_out(j) for j in range(one.n_out())]
+    for k in range(one.n_instructions()):
+        op, i, o = one.instruction_id(k), one.instruction_input(k), one.instruction_output(k)
+        if op == ca.OP_INPUT:
+            work[o[0]], source[o[0]] = ins[i[0]][i[1]], (i[0], i[1])
+            continue
+        if op == ca.OP_OUTPUT:
+            outs[o[0]][o[1]] = work[i[0]]
+            continue
+        if op == ca.OP_CONST:
+            val = ca.SX(one.instruction_constant(k))
+        elif len(i) == 1:
+            val = swap.get((op, *source.get(i[0], (None, None))))
+            if val is None:
+                val = ca.SX.unary(op, work[i[0]])
+        else:
+            val = ca.SX.binary(op, work[i[0]], work[i[1]])
+        work[o[0]] = val
+        source.pop(o[0], None)
+    return ca.Function(one.name() + "_trig", [z, v],
+                       [ca.SX(one.sparsity_out(j), ca.vertcat(*outs[j]))
+                        for j in range(one.n_out())])
+
+
+def _held_input(us, n_sub: int, hoist_trig: bool):
+    """The sub-steps' input columns: ``u`` repeated, with ``sin delta, cos delta`` appended
+    when the sub-step reads them (:func:`_steering_trig_hoisted`)."""
+    if hoist_trig:
+        us = ca.vertcat(us, ca.sin(us[_DELTA]), ca.cos(us[_DELTA]))
+    return ca.repmat(us, 1, n_sub)
+
+
 @dataclass(frozen=True)
 class LinearModel:
     """Affine discrete-time model ``x+ = A x + B u + C``."""
@@ -324,7 +379,7 @@ class VehicleModel:
         return fn
 
     def _sensitivity_step(self, track, width: float | None,
-                          structured: bool = True) -> ca.Function:
+                          structured: bool = True, hoist_trig: bool = True) -> ca.Function:
         """``(x, u) -> (x+, A, B)`` over one control period: the simulator's sub-steps with the
         sensitivities carried along (forward-mode differentiation written out).
 
@@ -347,7 +402,10 @@ class VehicleModel:
         quarter of ``J_x`` stays 0), and the products skip the rest: the same sums without
         their exact-zero terms, so the same numbers, bit for bit (tested against
         ``structured=False``, the dense matrices), 10 % faster (12 points on
-        m_shape_icra2022: 0.32 -> 0.28 ms, with the boundary ramp 0.50 -> 0.46)."""
+        m_shape_icra2022: 0.32 -> 0.28 ms, with the boundary ramp 0.50 -> 0.46).
+
+        ``hoist_trig``: the steering angle's sine and cosine taken once per period, not at
+        each sub-step (:func:`_steering_trig_hoisted`; the same numbers, bit for bit)."""
         x = ca.SX.sym("x", NX)
         u = ca.SX.sym("u", NU)
         f = frenet_rhs(x, u, _curvature_expr(x[4], track), self.vehicle)
@@ -370,13 +428,15 @@ class VehicleModel:
         z = ca.vertcat(*states, Jx.nz[:], Ju.nz[:])
         z_next = ca.vertcat(*nexts, Jx_next.nz[:], Ju_next.nz[:])
         one = ca.Function("sens1", [z, u], [z_next])
+        if hoist_trig:
+            one = _steering_trig_hoisted(one)
         n_sub = int(self.sim.substeps)
         xs = ca.MX.sym("x", NX)
         us = ca.MX.sym("u", NU)
         eye = ca.DM(ca.Sparsity.diag(NX), 1.0)
         z0 = ca.vertcat(*([xs] * len(states)), ca.DM(ca.project(eye, sp_x).nz[:]),
                         ca.MX.zeros(sp_u.nnz()))
-        zN = one.fold(n_sub)(z0, ca.repmat(us, 1, n_sub))
+        zN = one.fold(n_sub)(z0, _held_input(us, n_sub, hoist_trig))
         off = NX * len(states)
         A = ca.densify(ca.MX(sp_x, zN[off:off + sp_x.nnz()]))
         B = ca.densify(ca.MX(sp_u, zN[off + sp_x.nnz():]))
@@ -393,17 +453,21 @@ class VehicleModel:
         self._sim_steps[key] = (fn, track)
         return fn
 
-    def _euler_step(self, kappa) -> ca.Function:
-        """One control period of 1 ms Euler sub-steps with the curvature ``kappa(s)``."""
+    def _euler_step(self, kappa, hoist_trig: bool = True) -> ca.Function:
+        """One control period of 1 ms Euler sub-steps with the curvature ``kappa(s)``
+        (``hoist_trig`` as :meth:`_sensitivity_step`)."""
         xg = ca.SX.sym("xg", NXG)
         u = ca.SX.sym("u", NU)
         xdot = ca.vertcat(frenet_rhs(xg[:NX], u, kappa(xg[4]), self.vehicle),
                           global_rhs(xg[:NX], xg[8]))
         one = ca.Function("euler1", [xg, u], [xg + self.h * xdot])
-        acc = one.fold(int(self.sim.substeps))
+        if hoist_trig:
+            one = _steering_trig_hoisted(one)
+        n_sub = int(self.sim.substeps)
+        acc = one.fold(n_sub)
         xs = ca.MX.sym("xg", NXG)
         us = ca.MX.sym("u", NU)
-        out = acc(xs, ca.repmat(us, 1, int(self.sim.substeps)))
+        out = acc(xs, _held_input(us, n_sub, hoist_trig))
         # not expanded: the sub-steps stay a loop (compiled: small code, fast to build; the
         # same operations in the same order as the expanded form, bit for bit, tested)
         return ca.Function("sim_step", [xs, us], [out], ["xg", "u"], ["xg_next"])
