@@ -51,8 +51,13 @@ CACHE_ENV = "RACEPAPER_CODEGEN_DIR"
 #: runs of both libraries in one process, alternating calls: 0.91-0.94 against 0.98-1.00
 #: for two builds of the same flags; bit-identical outputs).  -march=native changed bits
 #: and was slower; -O2 slower; -fno-semantic-interposition gained nothing.
+#: -fvisibility=hidden with GCC_HASCLASSVISIBILITY: only CasADi's API (CASADI_SYMBOL_EXPORT)
+#: is exported, so the generated helpers (``casadi_copy``, ``casadi_sq``) are called directly
+#: or inlined instead of through the PLT: the track linearization 5-6 % faster (paired, as
+#: above: 0.946 and 0.941; bit-identical outputs).
 CFLAGS: tuple[str, ...] = ("-O3", "-fPIC", "-shared", "-fno-fast-math", "-ffp-contract=off",
-                           "-fno-math-errno", "-funroll-loops")
+                           "-fno-math-errno", "-funroll-loops", "-fvisibility=hidden",
+                           "-DGCC_HASCLASSVISIBILITY")
 
 
 def cache_dir() -> Path:
@@ -170,6 +175,24 @@ class BufferedFunction:
             flat = None if sp.is_dense() else (np.asarray(rows, int)
                                                + np.asarray(cols, int) * sp.size1())
             self._out.append((a, fn.size_out(i), flat))
+
+    @property
+    def inputs(self) -> list[np.ndarray]:
+        """The flat (column-major) input buffers: written in place by a caller that then calls
+        :meth:`evaluate` (instead of passing arrays to the call)."""
+        return [buf for buf, _ in self._in]
+
+    @property
+    def outputs(self) -> list[np.ndarray]:
+        """The flat output buffers (the nonzeros, column-major), overwritten by every
+        evaluation: read them (or copy) before the next."""
+        return [buf for buf, _, _ in self._out]
+
+    def evaluate(self) -> None:
+        """Evaluate on the input buffers as they are (:attr:`inputs`) into :attr:`outputs`."""
+        self._eval()
+        if self._buf.ret() != 0:
+            raise RuntimeError(f"{self.function.name()} failed (return code {self._buf.ret()})")
 
     def __call__(self, *args) -> list[np.ndarray]:
         if len(args) != len(self._in):
