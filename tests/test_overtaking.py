@@ -1119,3 +1119,66 @@ def test_the_barrier_the_sqp_evaluated_at_its_solution_is_the_one_reported(track
         assert a.h.tobytes() == b.h.tobytes() and a.x.tobytes() == b.x.tobytes()
         assert a.constraint_violation == b.constraint_violation
     assert evaluations[0] < evaluations[1]          # some solves reported the SQP's own
+
+
+def _numpy_barrier_rows(ctrl, Xp, Wb, ods, oey, oc, on, grow, X0p, Ss, Se):
+    """The condensed SQP's barrier rows as numpy computed them before barrier_rows (the
+    oracle of the compiled form): coefficients on the inputs, on omega, lower bounds."""
+    g1s, g1e, g0s, g0e, gw, gval = ctrl._barrier_lin(Xp, Wb, ods, oey, oc, on, grow)
+    N, M = Wb.shape
+    cu = g1s[:, :, None] * Ss[:, None, :] + g1e[:, :, None] * Se[:, None, :]
+    cu[1:] += g0s[1:, :, None] * Ss[:-1, None, :] + g0e[1:, :, None] * Se[:-1, None, :]
+    D = Xp - X0p
+    lo = (g1s * D[1:, 4:5] + g1e * D[1:, 5:6] + g0s * D[:-1, 4:5] + g0e * D[:-1, 5:6]
+          + gw * Wb - gval).ravel()
+    return cu.reshape(N * M, -1), gw.ravel(), lo
+
+
+@pytest.mark.parametrize("barrier", ["ellipse", "footprint"])
+def test_the_compiled_barrier_rows_are_the_numpy_rows_bit_for_bit(track, barrier):
+    """BarrierRows (one compiled function per problem size) against the numpy rows: every
+    coefficient, omega entry, scaled omega entry and bound the same bits, with constant and
+    heading-dependent shapes, grown barriers, metric factors and switched-off opponents."""
+    from racepaper.controllers.barrier_rows import BarrierRows
+    ctrl = MPCCBF(track, MPCCBFParams(barrier=barrier, max_opponents=3))
+    N = ctrl.N
+    rng = np.random.default_rng(31)
+    checked = None
+    for M in (1, 3):
+        rows = BarrierRows(N, M)
+        for trial in range(25):
+            Xp = np.column_stack([rng.uniform(0.5, 4, N + 1), rng.normal(0, .2, N + 1),
+                                  rng.normal(0, .5, N + 1), rng.uniform(-.6, .6, N + 1),
+                                  np.cumsum(rng.uniform(0, .4, N + 1)),
+                                  rng.uniform(-.8, .8, N + 1)])
+            X0p = Xp + rng.normal(0, 0.05, Xp.shape)
+            X0p[0] = Xp[0]
+            Wb = rng.uniform(0, 1, (N, M))
+            ods = rng.uniform(-3, 3, (M, N + 1))
+            oey = rng.uniform(-.8, .8, (M, N + 1))
+            oc = rng.uniform(0.7, 1.3, (M, N + 1)) if trial % 2 else np.ones((M, N + 1))
+            on = rng.uniform(size=M) > (0.3 if trial % 3 == 0 else -1.0)
+            grow = None
+            if trial % 4 == 1:
+                g = rng.uniform(0, .1, (M, N + 1))
+                grow = (g, 0.5 * g)
+            Ss, Se = rng.normal(size=(N, 2 * N)), rng.normal(size=(N, 2 * N))
+            d_w = rng.uniform(0.5, 2, N * M)
+            ctrl._set_margin(rng.uniform(0.05, 0.2))
+            cu0, gw0, lo0 = _numpy_barrier_rows(ctrl, Xp, Wb, ods, oey, oc, on, grow, X0p,
+                                                Ss, Se)
+            rows.set_step(ods, oey, oc, X0p, Ss, Se, on, d_w, ctrl.params.gamma)
+            rho2, r2 = ctrl._barrier_shape(Xp[:, 3], grow)
+            cu, gw, gwd, lo = rows.rows(Xp, Wb, rho2, r2)
+            # a guarded opponent's rows: every bit; a switched-off one's: zeros (numpy's
+            # products of its zeroed gradients keep the sign of the factor, -0.0; CasADi
+            # folds the zeroing into the product, +0.0) and freed by the caller either way
+            live = np.repeat(on[None, :], N, axis=0).ravel()
+            assert cu[live].tobytes() == cu0[live].tobytes()
+            assert gw[live].tobytes() == gw0[live].tobytes()
+            assert lo[live].tobytes() == lo0[live].tobytes()
+            assert gwd[live].tobytes() == (gw0 / d_w)[live].tobytes()
+            assert not cu[~live].any() and not cu0[~live].any() and not gw[~live].any()
+            assert np.array_equal(lo[~live], lo0[~live])
+            checked = trial if on.all() else checked
+    assert checked is not None                      # some draws guard every car

@@ -161,6 +161,14 @@ class MPCCBF:
         v = np.asarray(v)
         return v.T if v.ndim == 2 else (v[:, None] if v.ndim == 1 else v)
 
+    def _barrier_shape(self, epsi, grow=None):
+        """``(rho^2, r^2)`` at the heading errors ``epsi`` (N+1,) as :meth:`_barrier_lin`
+        broadcasts them against (N+1, M): floats, or arrays of shape (N+1, 1) or (N+1, M)."""
+        rho2, r2 = self._shape(epsi, grow)
+        if not isinstance(rho2, float):
+            rho2, r2 = self._by_step(rho2), self._by_step(r2)
+        return rho2, r2
+
     def _barrier_lin(self, Xp, Wb, ods, oey, oc, on, grow=None):
         """The barrier rows ``h_i(x_{k+1}) - gamma w_ki h_i(x_k) >= 0`` linearized at the
         iterate ``Xp`` (``x_0 .. x_N``, (N+1, 6)) and ``Wb`` (N, M): the gradients on
@@ -168,9 +176,7 @@ class MPCCBF:
         ``x_0`` is not a variable (its gradients are 0); the opponents not ``on`` get zero
         gradients (their rows are left free by the caller); ``grow`` as :meth:`_shape`."""
         gam = self.params.gamma
-        rho2, r2 = self._shape(Xp[:, 3], grow)
-        if not isinstance(rho2, float):
-            rho2, r2 = self._by_step(rho2), self._by_step(r2)
+        rho2, r2 = self._barrier_shape(Xp[:, 3], grow)
         ocT = oc.T
         oc2 = ocT * ocT
         ds = Xp[:, 4:5] - ods.T                         # (N + 1, M): ego - opponent

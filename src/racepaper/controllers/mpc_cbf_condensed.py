@@ -13,6 +13,7 @@ from scipy.linalg import lapack as _lapack
 
 from ..params import NU, NX
 from ..qp import DAQPWorkspace
+from .barrier_rows import BarrierRows
 from .base import condense, footprint_rows
 from .mpc_cbf_sparse import Backend, sqp_problem
 
@@ -97,6 +98,7 @@ class CondensedSQPBackend(Backend):
         b.d_w = b.d[b.rows].copy()
         b.av_rows = nuv + b.rows                        # the barrier rows in A_v
         b.model = DAQPWorkspace(iter_limit=2000)
+        b.barrier_rows = BarrierRows(N, M)              # each iteration's rows, compiled
 
     def _condense(self, lin, x0):
         """Free response ``X0`` (N, 6) and input sensitivity ``S`` (6 N, 2 N) of the LTV
@@ -192,6 +194,8 @@ class CondensedSQPBackend(Backend):
         Xb = ref.copy()
         Wb = np.ones((N, M))
         t_total, nit = 0.0, 0
+        rows_fn = b.barrier_rows
+        rows_fn.set_step(ods, oey, oc, X0p, Ss, Se, on, b.d_w, p.gamma)
 
         def setup():
             return np.eye(b.n_w), fv, Av, b.bu, b.bl, np.zeros(b.bu.size, dtype=np.int32)
@@ -202,24 +206,19 @@ class CondensedSQPBackend(Backend):
             # the rows h_i(x_{k+1}) - gamma w_ki h_i(x_k) + nu_ki >= 0 linearized at the
             # iterate (MPCCBF._barrier_lin), written in U: X = X0 + S U
             Xp[1:] = Xb
-            g1s, g1e, g0s, g0e, gw, gval = self._barrier_lin(Xp, Wb, ods, oey, oc, on, grow)
-            cu = g1s[:, :, None] * Ss[:, None, :] + g1e[:, :, None] * Se[:, None, :]
-            cu[1:] += g0s[1:, :, None] * Ss[:-1, None, :] + g0e[1:, :, None] * Se[:-1, None, :]
-            cu = cu.reshape(nw, nuv)
+            # (barrier_rows: MPCCBF._barrier_lin and these rows in one compiled function, the
+            # same numbers; the right-hand side from the iterate's deviation from the free
+            # response)
+            rho2, r2 = self._barrier_shape(Xp[:, 3], grow)
+            cu, gw_flat, gwd, lo = rows_fn.rows(Xp, Wb, rho2, r2)
             A[:nw, :nuv] = cu
-            gw_flat = gw.ravel()
             A[rows, cols_w] = gw_flat
-            # right-hand side: the linearization's constant, from the deviation of the
-            # iterate from the free response
-            D = Xp - X0p
-            lo = (g1s * D[1:, 4:5] + g1e * D[1:, 5:6] + g0s * D[:-1, 4:5] + g0e * D[:-1, 5:6]
-                  + gw * Wb - gval).ravel()
             if off_rows is not None:                        # absent opponents: free rows
                 lo[off_rows] = -INF
             lo_g[:nw] = np.minimum(np.maximum(lo, -INF), INF)
             b.bl[g0:g0 + nw] = lo_g[:nw]
             Av[nuv:nuv + nw, :nuv] = cu @ T                 # A[:nw, :nuv] @ T
-            Av[b.av_rows, cols_w] = gw_flat / b.d_w          # = A[:nw, nuv:] / d
+            Av[b.av_rows, cols_w] = gwd                      # = A[:nw, nuv:] / d
             t0 = time.perf_counter()
             # the cost changes once per step, the rows at every iteration
             vsol, dinfo = b.model.solve(setup, A=Av, bupper=b.bu, blower=b.bl,

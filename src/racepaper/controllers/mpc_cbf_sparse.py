@@ -23,7 +23,7 @@ __all__ = ["Backend", "SQPProblem", "sqp_problem", "SparseSQPBackend"]
 class Backend:
     """What every MPC-CBF backend shares: the controller it solves for, whose settings
     (``params``, ``N``, ``limits``, ``track``, ``vehicle``) and barrier helpers
-    (``_barrier_lin``, ``_cbf_values``) it reads at each call (so a changed ``params`` is
+    (``_barrier_lin``, ``_barrier_shape``, ``_cbf_values``) it reads at each call (so a changed ``params`` is
     seen), and the interface ``build(M) -> problem``, ``solve(problem, x0, lin, ref, ods, oey,
     oc, actv, ur, u_prev, grow) -> (u, omega, X, info)`` (``grow``: the barrier's growth for
     predicted opponents, :meth:`racepaper.controllers.mpc_cbf.MPCCBF._shape`, or None)."""
@@ -42,6 +42,9 @@ class Backend:
 
     def _cbf_values(self, *args):
         return self.ctrl._cbf_values(*args)
+
+    def _barrier_shape(self, *args):
+        return self.ctrl._barrier_shape(*args)
 
     def build(self, M: int):
         raise NotImplementedError
