@@ -1143,7 +1143,7 @@ def test_the_compiled_barrier_rows_are_the_numpy_rows_bit_for_bit(track, barrier
     ctrl = MPCCBF(track, MPCCBFParams(barrier=barrier, max_opponents=3))
     N = ctrl.N
     rng = np.random.default_rng(31)
-    checked = None
+    switched_off = 0
     for M in (1, 3):
         rows = BarrierRows(N, M)
         for trial in range(25):
@@ -1170,15 +1170,10 @@ def test_the_compiled_barrier_rows_are_the_numpy_rows_bit_for_bit(track, barrier
             rows.set_step(ods, oey, oc, X0p, Ss, Se, on, d_w, ctrl.params.gamma)
             rho2, r2 = ctrl._barrier_shape(Xp[:, 3], grow)
             cu, gw, gwd, lo = rows.rows(Xp, Wb, rho2, r2)
-            # a guarded opponent's rows: every bit; a switched-off one's: zeros (numpy's
-            # products of its zeroed gradients keep the sign of the factor, -0.0; CasADi
-            # folds the zeroing into the product, +0.0) and freed by the caller either way
+            assert cu.tobytes() == cu0.tobytes()
+            assert gw.tobytes() == gw0.tobytes() and lo.tobytes() == lo0.tobytes()
+            assert gwd.tobytes() == (gw0 / d_w).tobytes()
             live = np.repeat(on[None, :], N, axis=0).ravel()
-            assert cu[live].tobytes() == cu0[live].tobytes()
-            assert gw[live].tobytes() == gw0[live].tobytes()
-            assert lo[live].tobytes() == lo0[live].tobytes()
-            assert gwd[live].tobytes() == (gw0 / d_w)[live].tobytes()
-            assert not cu[~live].any() and not cu0[~live].any() and not gw[~live].any()
-            assert np.array_equal(lo[~live], lo0[~live])
-            checked = trial if on.all() else checked
-    assert checked is not None                      # some draws guard every car
+            assert not cu[~live].any() and not gw[~live].any()     # switched off: zeros
+            switched_off += int((~live).any())
+    assert switched_off >= 5                        # the draws switch some cars off

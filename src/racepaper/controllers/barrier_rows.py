@@ -9,8 +9,7 @@ solves: 55 us of each iteration's 100 us outside DAQP).  :func:`barrier_rows_fun
 same arithmetic as one CasADi function, compiled (:mod:`racepaper.codegen`): every element is
 the numpy expression written out in numpy's order of operations (elementwise only, no sums
 reordered, no FMA), so the rows are the same numbers, bit for bit (tested against
-``_barrier_lin`` and the numpy form of the rows; a switched-off opponent's rows are zeros
-either way, +0.0 where numpy's products gave -0.0, and freed).  The products with the dense matrices
+``_barrier_lin`` and the numpy form of the rows).  The products with the dense matrices
 (``cu @ T``, DAQP) stay in numpy and DAQP.
 
 :class:`BarrierRows` holds one such function per problem size on preallocated buffers: the
@@ -45,61 +44,85 @@ def barrier_rows_function(N: int, M: int) -> ca.Function:
     Outputs: ``cu`` (2N, N M) [(N M, 2N)]: the rows' coefficients on the inputs; ``gw``
     (N M, 1): on omega; ``gwd``: ``gw / d_w``; ``lo`` (N M, 1): the rows' lower bounds
     before absent opponents are freed and the bounds clipped.  Row ``k M + i`` is step ``k``
-    and opponent ``i``."""
-    s, e = ca.SX.sym("s", N + 1), ca.SX.sym("e", N + 1)
-    W = ca.SX.sym("W", M, N)
-    rho2, r2 = ca.SX.sym("rho2", M, N + 1), ca.SX.sym("r2", M, N + 1)
-    ods, oey, oc = (ca.SX.sym(n, N + 1, M) for n in ("ods", "oey", "oc"))
-    s0, e0 = ca.SX.sym("s0", N + 1), ca.SX.sym("e0", N + 1)
-    Ss, Se = ca.SX.sym("Ss", NU * N, N), ca.SX.sym("Se", NU * N, N)
-    on = ca.SX.sym("on", M)
-    d_w = ca.SX.sym("d_w", N * M)
-    gam, zero = ca.SX.sym("gamma"), ca.SX.sym("zero")
-    nuv = NU * N
-    # _barrier_lin, element by element (numpy's left-to-right order)
-    h, dhs, dhe = {}, {}, {}
-    for k in range(N + 1):
-        for i in range(M):
-            ocv = oc[k, i]
-            oc2 = ocv * ocv
-            ds = s[k] - ods[k, i]
-            de = e[k] - oey[k, i]
-            h[k, i] = rho2[i, k] * oc2 * ds * ds + de * de - r2[i, k]
-            dhs[k, i] = 2.0 * rho2[i, k] * oc2 * ds
-            dhe[k, i] = 2.0 * de
-    mgam = -gam
-    cu = [[None] * (N * M) for _ in range(nuv)]
-    gw_out, gwd_out, lo_out = [], [], []
-    for k in range(N):
-        for i in range(M):
-            r = k * M + i
-            gW = gam * W[i, k]
-            if k == 0:
-                g0s = g0e = zero                       # x_0 is not a variable
-            else:
-                g0s, g0e = (-gW) * dhs[k, i], (-gW) * dhe[k, i]
-            g1s, g1e = dhs[k + 1, i], dhe[k + 1, i]
-            gw = mgam * h[k, i]
-            gval = h[k + 1, i] - gW * h[k, i]
-            # a switched-off opponent: its gradients 0 (its rows are freed by the caller)
-            g1s, g1e, g0s, g0e, gw = (ca.SX.binary(ca.OP_IF_ELSE_ZERO, on[i], g)
-                                      for g in (g1s, g1e, g0s, g0e, gw))
-            for j in range(nuv):
-                c = g1s * Ss[j, k] + g1e * Se[j, k]
-                if k > 0:
-                    c = c + (g0s * Ss[j, k - 1] + g0e * Se[j, k - 1])
-                cu[j][r] = c
-            D4n, D5n = s[k + 1] - s0[k + 1], e[k + 1] - e0[k + 1]
-            D4, D5 = s[k] - s0[k], e[k] - e0[k]
-            lo_out.append(g1s * D4n + g1e * D5n + g0s * D4 + g0e * D5 + gw * W[i, k] - gval)
-            gw_out.append(gw)
-            gwd_out.append(gw / d_w[r])
-    cu_m = ca.vertcat(*[ca.horzcat(*row) for row in cu])
-    return ca.Function(f"barrier_rows_{N}_{M}",
-                       [s, e, W, rho2, r2, ods, oey, oc, s0, e0, Ss, Se, on, d_w, gam, zero],
-                       [cu_m, ca.vertcat(*gw_out), ca.vertcat(*gwd_out), ca.vertcat(*lo_out)],
-                       ["s", "e", "W", "rho2", "r2", "ods", "oey", "oc", "s0", "e0", "Ss", "Se",
-                        "on", "d_w", "gamma", "zero"], ["cu", "gw", "gwd", "lo"])
+    and opponent ``i``.
+
+    Three small functions mapped (loops in C): the barrier at each point ``(k, i)``, each
+    row's gradients and bound, each row's coefficients; the code and its compilation stay
+    small whatever ``N`` and ``M`` (written out, six opponents took 8 s to compile)."""
+    nw, nuv = N * M, NU * N
+    x = {n: ca.SX.sym(n) for n in ("s", "e", "ods", "oey", "oc", "rho2", "r2")}
+    # the barrier and its gradients at one point (k, i), numpy's left-to-right order
+    oc2 = x["oc"] * x["oc"]
+    ds, de = x["s"] - x["ods"], x["e"] - x["oey"]
+    point = ca.Function("barrier_point", list(x.values()),
+                        [x["rho2"] * oc2 * ds * ds + de * de - x["r2"],
+                         2.0 * x["rho2"] * oc2 * ds, 2.0 * de])
+    # one row (k, i): its gradients (0 for a switched-off car), the scaled omega entry and
+    # the lower bound, from the point values at k and k+1 and the iterate's deviation from
+    # the free response there; at k = 0 the gradients on x_0 are the 0 numpy multiplies
+    y = {n: ca.SX.sym(n) for n in ("gamma", "w", "h0", "h1", "dhs0", "dhe0", "dhs1", "dhe1",
+                                   "on", "d4", "d5", "d4n", "d5n", "d_w", "zero")}
+    gW = y["gamma"] * y["w"]
+    rows = []
+    for first in (True, False):
+        g0s, g0e = ((y["zero"], y["zero"]) if first
+                    else ((-gW) * y["dhs0"], (-gW) * y["dhe0"]))
+        g1s, g1e, g0s, g0e, gw = (ca.SX.binary(ca.OP_IF_ELSE_ZERO, y["on"], g) for g in
+                                  (y["dhs1"], y["dhe1"], g0s, g0e, (-y["gamma"]) * y["h0"]))
+        gval = y["h1"] - gW * y["h0"]
+        lo = (g1s * y["d4n"] + g1e * y["d5n"] + g0s * y["d4"] + g0e * y["d5"] + gw * y["w"]
+              - gval)
+        rows.append(ca.Function("barrier_row", list(y.values()),
+                                [ca.vertcat(g1s, g1e, g0s, g0e), gw, gw / y["d_w"], lo]))
+    # the coefficients on the inputs: g1 . (S_s, S_e)_k (+ g0 . (S_s, S_e)_{k-1})
+    g = ca.SX.sym("g", 4)
+    ss1, se1, ss0, se0 = (ca.SX.sym(n, nuv) for n in ("ss1", "se1", "ss0", "se0"))
+    coef = [ca.Function("barrier_coef0", [g, ss1, se1], [g[0] * ss1 + g[1] * se1]),
+            ca.Function("barrier_coef", [g, ss1, se1, ss0, se0],
+                        [g[0] * ss1 + g[1] * se1 + (g[2] * ss0 + g[3] * se0)])]
+    names = ["s", "e", "W", "rho2", "r2", "ods", "oey", "oc", "s0", "e0", "Ss", "Se", "on",
+             "d_w", "gamma", "zero"]
+    shapes = [(N + 1, 1), (N + 1, 1), (M, N), (M, N + 1), (M, N + 1), (N + 1, M), (N + 1, M),
+              (N + 1, M), (N + 1, 1), (N + 1, 1), (nuv, N), (nuv, N), (M, 1), (nw, 1), (1, 1),
+              (1, 1)]
+    a = {n: ca.MX.sym(n, *sh) for n, sh in zip(names, shapes)}
+
+    def row_vector(v, idx):
+        """Entries ``idx`` (column-major) of ``v`` as a row (a mapped input)."""
+        return ca.reshape(v[idx], 1, len(idx))
+
+    # the points (k, i), k = 0..N, in the order k M + i
+    kk = [k for k in range(N + 1) for _ in range(M)]
+    ii = [i for _ in range(N + 1) for i in range(M)]
+    hv, dhs, dhe = point.map(len(kk))(
+        row_vector(a["s"], kk), row_vector(a["e"], kk),
+        *(row_vector(a[n], [k + i * (N + 1) for k, i in zip(kk, ii)])
+          for n in ("ods", "oey", "oc")),
+        *(row_vector(a[n], [i + k * M for k, i in zip(kk, ii)]) for n in ("rho2", "r2")))
+    D4, D5 = a["s"] - a["s0"], a["e"] - a["e0"]
+    outs = [[], [], [], [], []]
+    for first, ks in ((True, [0]), (False, list(range(1, N)))):
+        if not ks:
+            continue
+        r = [k * M + i for k in ks for i in range(M)]           # the rows
+        rk = [k for k in ks for _ in range(M)]
+        ri = [i for _ in ks for i in range(M)]
+        n = len(r)
+        at = (lambda v, sh: ca.reshape(v[:, [p + sh * M for p in r]], 1, n))
+        G, gw, gwd, lo = rows[0 if first else 1].map(n)(
+            ca.repmat(a["gamma"], 1, n), row_vector(a["W"], [i + k * M for k, i in zip(rk, ri)]),
+            at(hv, 0), at(hv, 1), at(dhs, 0), at(dhe, 0), at(dhs, 1), at(dhe, 1),
+            row_vector(a["on"], ri), row_vector(D4, rk), row_vector(D5, rk),
+            row_vector(D4, [k + 1 for k in rk]), row_vector(D5, [k + 1 for k in rk]),
+            row_vector(a["d_w"], r), ca.repmat(a["zero"], 1, n))
+        cargs = [G, a["Ss"][:, rk], a["Se"][:, rk]]
+        if not first:
+            cargs += [a["Ss"][:, [k - 1 for k in rk]], a["Se"][:, [k - 1 for k in rk]]]
+        for lst, v in zip(outs, (coef[0 if first else 1].map(n)(*cargs), gw, gwd, lo)):
+            lst.append(v)
+    cu, gw, gwd, lo = (ca.horzcat(*v) for v in outs[:4])
+    return ca.Function(f"barrier_rows_{N}_{M}", [a[n] for n in names],
+                       [cu, gw.T, gwd.T, lo.T], names, ["cu", "gw", "gwd", "lo"])
 
 
 class BarrierRows:
