@@ -53,8 +53,9 @@ CACHE_ENV = "RACEPAPER_CODEGEN_DIR"
 #: and was slower; -O2 slower; -fno-semantic-interposition gained nothing.
 #: -fvisibility=hidden with GCC_HASCLASSVISIBILITY: only CasADi's API (CASADI_SYMBOL_EXPORT)
 #: is exported, so the generated helpers (``casadi_copy``, ``casadi_sq``) are called directly
-#: or inlined instead of through the PLT: the track linearization 5-6 % faster (paired, as
-#: above: 0.946 and 0.941; bit-identical outputs).
+#: or inlined instead of through the PLT: the track linearization 5-6 % faster when the
+#: machine runs slow (paired, as above: 0.946 and 0.941), nothing measurable when it runs
+#: fast (1.00-1.02); bit-identical outputs.
 CFLAGS: tuple[str, ...] = ("-O3", "-fPIC", "-shared", "-fno-fast-math", "-ffp-contract=off",
                            "-fno-math-errno", "-funroll-loops", "-fvisibility=hidden",
                            "-DGCC_HASCLASSVISIBILITY")

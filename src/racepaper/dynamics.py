@@ -195,12 +195,14 @@ def _steering_trig_hoisted(one: ca.Function) -> ca.Function:
                         for j in range(one.n_out())])
 
 
-def _held_input(us, n_sub: int, hoist_trig: bool):
-    """The sub-steps' input columns: ``u`` repeated, with ``sin delta, cos delta`` appended
-    when the sub-step reads them (:func:`_steering_trig_hoisted`)."""
+def _over_period(one: ca.Function, z0, us, n_sub: int, hoist_trig: bool):
+    """``n_sub`` sub-steps ``one`` (a ``fold``: a loop, not expanded) from ``z0`` with the
+    input ``us`` held; with ``hoist_trig`` the sub-step reads the steering angle's sine and
+    cosine, taken once here (:func:`_steering_trig_hoisted`)."""
     if hoist_trig:
+        one = _steering_trig_hoisted(one)
         us = ca.vertcat(us, ca.sin(us[_DELTA]), ca.cos(us[_DELTA]))
-    return ca.repmat(us, 1, n_sub)
+    return one.fold(n_sub)(z0, ca.repmat(us, 1, n_sub))
 
 
 @dataclass(frozen=True)
@@ -428,15 +430,13 @@ class VehicleModel:
         z = ca.vertcat(*states, Jx.nz[:], Ju.nz[:])
         z_next = ca.vertcat(*nexts, Jx_next.nz[:], Ju_next.nz[:])
         one = ca.Function("sens1", [z, u], [z_next])
-        if hoist_trig:
-            one = _steering_trig_hoisted(one)
         n_sub = int(self.sim.substeps)
         xs = ca.MX.sym("x", NX)
         us = ca.MX.sym("u", NU)
         eye = ca.DM(ca.Sparsity.diag(NX), 1.0)
         z0 = ca.vertcat(*([xs] * len(states)), ca.DM(ca.project(eye, sp_x).nz[:]),
                         ca.MX.zeros(sp_u.nnz()))
-        zN = one.fold(n_sub)(z0, _held_input(us, n_sub, hoist_trig))
+        zN = _over_period(one, z0, us, n_sub, hoist_trig)
         off = NX * len(states)
         A = ca.densify(ca.MX(sp_x, zN[off:off + sp_x.nnz()]))
         B = ca.densify(ca.MX(sp_u, zN[off + sp_x.nnz():]))
@@ -461,13 +461,9 @@ class VehicleModel:
         xdot = ca.vertcat(frenet_rhs(xg[:NX], u, kappa(xg[4]), self.vehicle),
                           global_rhs(xg[:NX], xg[8]))
         one = ca.Function("euler1", [xg, u], [xg + self.h * xdot])
-        if hoist_trig:
-            one = _steering_trig_hoisted(one)
-        n_sub = int(self.sim.substeps)
-        acc = one.fold(n_sub)
         xs = ca.MX.sym("xg", NXG)
         us = ca.MX.sym("u", NU)
-        out = acc(xs, _held_input(us, n_sub, hoist_trig))
+        out = _over_period(one, xs, us, int(self.sim.substeps), hoist_trig)
         # not expanded: the sub-steps stay a loop (compiled: small code, fast to build; the
         # same operations in the same order as the expanded form, bit for bit, tested)
         return ca.Function("sim_step", [xs, us], [out], ["xg", "u"], ["xg_next"])

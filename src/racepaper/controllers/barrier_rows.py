@@ -5,7 +5,7 @@ linearizes eq. (8)'s CBF rows ``h_i(x_{k+1}) - gamma w_ki h_i(x_k) >= 0`` at its
 (:meth:`racepaper.controllers.mpc_cbf.MPCCBF._barrier_lin`) and writes them in the inputs
 through ``X = X0 + S U``.  In numpy that is some forty small array operations per iteration,
 a third of a solve with three opponents (measured on the safety and cluster sets' recorded
-solves: 55 us of each iteration's 100 us outside DAQP).  :func:`barrier_rows_function` is the
+solves: 55 us of each iteration's 75 us outside DAQP).  :func:`barrier_rows_function` is the
 same arithmetic as one CasADi function, compiled (:mod:`racepaper.codegen`): every element is
 the numpy expression written out in numpy's order of operations (elementwise only, no sums
 reordered, no FMA), so the rows are the same numbers, bit for bit (tested against
@@ -100,7 +100,7 @@ def barrier_rows_function(N: int, M: int) -> ca.Function:
           for n in ("ods", "oey", "oc")),
         *(row_vector(a[n], [i + k * M for k, i in zip(kk, ii)]) for n in ("rho2", "r2")))
     D4, D5 = a["s"] - a["s0"], a["e"] - a["e0"]
-    outs = [[], [], [], [], []]
+    outs = [[], [], [], []]
     for first, ks in ((True, [0]), (False, list(range(1, N)))):
         if not ks:
             continue
@@ -120,7 +120,7 @@ def barrier_rows_function(N: int, M: int) -> ca.Function:
             cargs += [a["Ss"][:, [k - 1 for k in rk]], a["Se"][:, [k - 1 for k in rk]]]
         for lst, v in zip(outs, (coef[0 if first else 1].map(n)(*cargs), gw, gwd, lo)):
             lst.append(v)
-    cu, gw, gwd, lo = (ca.horzcat(*v) for v in outs[:4])
+    cu, gw, gwd, lo = (ca.horzcat(*v) for v in outs)
     return ca.Function(f"barrier_rows_{N}_{M}", [a[n] for n in names],
                        [cu, gw.T, gwd.T, lo.T], names, ["cu", "gw", "gwd", "lo"])
 
