@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from racepaper.qp import DenseQP, InteriorPointQP, SparseQP
+from racepaper.qp import DAQPWorkspace, DenseQP, InteriorPointQP, SparseQP
 
 
 def random_qp(rng, n=12, m_gen=10):
@@ -76,6 +76,24 @@ def test_dense_qp_reports_infeasibility_and_recovers():
     z, info = qp.solve(l=np.array([0.0, 0.0, 1.5]), q=np.zeros(2))
     assert info["success"]
     np.testing.assert_allclose(z, [0.75, 0.75], atol=1e-10)
+
+
+def test_daqp_workspace_reports_a_refused_setup_and_starts_cold_after_it():
+    # three equality rows on two variables that contradict each other: DAQP's setup refuses
+    # them (exit flag -6) and never sets the model up; the solve must come back failed (the
+    # caller's fallback takes over), not raise, and the next solve set up afresh
+    H, f = np.eye(2), np.zeros(2)
+    A = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])
+    eq = np.full(3, 5, dtype=np.int32)                      # active and immutable: equalities
+    ws = DAQPWorkspace(iter_limit=100)
+    bad = np.array([1.0, 1.0, 3.0])
+    x, info = ws.solve(lambda: (H, f, A, bad, bad.copy(), eq))
+    assert x is None and not info["success"] and not ws.is_setup
+    assert info["status"] == "setup: initial working set overdetermined"
+    good = np.array([1.0, 1.0, 2.0])
+    x, info = ws.solve(lambda: (H, f, A, good, good.copy(), eq))
+    assert info["success"] and ws.is_setup
+    np.testing.assert_allclose(x, [1.0, 1.0], atol=1e-12)
 
 
 def test_dense_qp_rejects_bad_input():

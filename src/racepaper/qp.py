@@ -277,7 +277,8 @@ class InteriorPointQP:
 class DAQPWorkspace:
     """One DAQP workspace: set up at its first solve, then hot-started from its last working
     set with only the data given updated; dropped after a failed solve (a failed working set
-    is never carried on) and by :meth:`reset`, so the next solve starts cold.
+    is never carried on), after a setup DAQP refuses (a failed solve too, its status
+    ``"setup: ..."``) and by :meth:`reset`, so the next solve starts cold.
 
     Parameters
     ----------
@@ -320,7 +321,13 @@ class DAQPWorkspace:
         """
         if self._model is None:
             self._model = daqp.Model()
-            self._model.setup(*setup())
+            flag, _ = self._model.setup(*setup())
+            if flag < 0:
+                # DAQP refuses the data at setup (bounds crossing, equality rows that
+                # contradict each other: -6): a failed solve, and the next one starts cold
+                self._model = None
+                return None, {"success": False, "status": "setup: " + _DAQP_STATUS.get(
+                    int(flag), f"exitflag {int(flag)}"), "nit": 0, "cost": np.nan}
             settings = self._model.settings
             settings.update(self._settings)
             self._model.settings = settings
