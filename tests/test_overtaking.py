@@ -699,6 +699,29 @@ def test_barrier_shapes():
         MPCCBFParams(barrier="square").barrier_constants(veh)
 
 
+def test_the_corridor_check_starts_the_lane_change_at_the_ego_rate(track, planner):
+    """The S-bend case of ``PlannerParams.corridor_ego_rate`` on a straight: the ego at
+    e_y = -0.64, 2.85 m/s, a car 1.53 m ahead at e_y = 0.10 and 1.21 m/s.  The pass on its
+    left is closed for an ego driving straight (a lane change from rest reaches 0.81 m of
+    the 1.09 m needed in the 0.6 s to the overlap) and open for one heading left at 1.2 m/s
+    (``v_x sin e_psi``); the planner from rest (variant ``no_ego_rate``) closes it either
+    way, and the full planner counts the step where the two differ (its witness)."""
+    x = planner.time_optimal.state_at(13.5)
+    x[0], x[1], x[2], x[5] = 2.85, 0.0, 0.0, -0.64
+    opps = np.array([[x[4] + 1.53, 0.10, 1.21]])
+    rest = TrajectoryPlanner(track, planner.model, planner.time_optimal,
+                             replace(PlannerParams(), corridor_ego_rate=False))
+    left = (None, 0)
+    for epsi, opened in ((0.0, False), (float(np.arcsin(1.2 / 2.85)), True)):
+        x[3] = epsi
+        planner.reset()
+        rest.reset()
+        assert {c.key: c.open for c in planner.plan(x, opps).candidates}[left] is opened
+        assert {c.key: c.open for c in rest.plan(x, opps).candidates}[left] is False
+        assert planner.divergences["corridor_ego_rate=False"] == int(opened)
+        assert rest.divergences["corridor_ego_rate=False"] == 0
+
+
 def test_corridors_are_judged_by_the_cars_in_the_order_the_ego_meets_them(track, planner):
     """On the straight at 5 m/s: a car 3.2 m ahead at e_y = 0.05 and one 8 m beyond it at
     e_y = -0.36 (both in range).  Side by side the corridor between them would be closed
@@ -709,7 +732,7 @@ def test_corridors_are_judged_by_the_cars_in_the_order_the_ego_meets_them(track,
     on the first car's left needs 0.79 m across in 0.6 s: ``a T^2 / 4`` is 0.81 m at the
     lane change's 9 m/s^2 (open), 0.54 m at 6 (closed)."""
     x = planner.time_optimal.state_at(12.0)
-    x[0], x[3], x[5] = 5.0, 0.0, -0.39
+    x[0], x[1], x[3], x[5] = 5.0, 0.0, 0.0, -0.39        # driving straight: no lateral rate
     opps = np.array([[x[4] + 3.2, 0.05, 0.77], [x[4] + 11.1, -0.36, 0.5]])
     width = TrajectoryPlanner(track, planner.model, planner.time_optimal,
                               replace(PlannerParams(), corridor_rule="width"))

@@ -17,6 +17,7 @@ from racepaper.planning.geometry import (
     curve_conflicts,
     homotopy_regions,
     in_overtaking_range,
+    lane_change_reach,
     region_references,
     sweep_corridor,
 )
@@ -371,12 +372,70 @@ def test_a_slower_lane_change_never_opens_a_corridor_the_faster_one_closes():
     9: a slower lane change reaches a subset of the offsets, so a corridor closed at 9 is
     closed at 6 (checked on random corridors; and some open at 9 close at 6)."""
     closes = 0
-    for kw in _random_sweeps(1, 3000):
-        fast = sweep_corridor(**kw, min_width=0.15, lateral_accel=9.0)
-        slow = sweep_corridor(**kw, min_width=0.15, lateral_accel=SLOW_LANE_CHANGE)
+    rates = np.random.default_rng(2).uniform(-3.0, 3.0, 3000)
+    for j, kw in enumerate(_random_sweeps(1, 3000)):
+        rate = float(rates[j]) if j % 2 else 0.0        # half of them from the ego's rate
+        fast = sweep_corridor(**kw, min_width=0.15, lateral_accel=9.0, ey0_rate=rate)
+        slow = sweep_corridor(**kw, min_width=0.15, lateral_accel=SLOW_LANE_CHANGE,
+                              ey0_rate=rate)
         assert fast or not slow, kw
         closes += fast and not slow
     assert closes > 0
+
+
+def _bang_bang_reach(rate, accel, T, n=4000):
+    """The furthest up a lateral motion from ``rate`` gets at rest at ``T``, by brute force:
+    +accel then -accel switched at each of the n steps (integrated exactly on the steps),
+    those that end within one step's speed of rest."""
+    dt = T / n
+    best = -np.inf
+    t = np.arange(n) * dt
+    for k in range(n + 1):
+        acc = np.where(t < k * dt, accel, -accel)
+        v = rate + np.concatenate([[0.0], np.cumsum(acc) * dt])
+        if abs(v[-1]) <= accel * dt:
+            best = max(best, float(np.sum(0.5 * (v[1:] + v[:-1])) * dt))
+    return best
+
+
+@pytest.mark.parametrize("rate", [-1.5, -0.4, 0.0, 0.7, 2.0])
+def test_lane_change_reach_is_the_bang_bang_lane_change_from_the_ego_rate(rate):
+    """At rest it is the sweep's ``a T^2 / 4`` either way; from a rate it is the one-switch
+    bang-bang motion that ends at rest (brute force over the switch, within 2 mm), shifted
+    the way the ego already moves; a faster lane change reaches further either way."""
+    a, T = 9.0, 0.6
+    down, up = lane_change_reach(rate, a, T)
+    assert up == pytest.approx(_bang_bang_reach(rate, a, T), abs=2e-3)
+    assert down == pytest.approx(_bang_bang_reach(-rate, a, T), abs=2e-3)
+    if rate == 0.0:
+        assert down == up == pytest.approx(0.25 * a * T * T, rel=1e-12)
+    else:
+        assert (up > 0.25 * a * T * T) == (rate > 0) and (down > 0.25 * a * T * T) == (rate < 0)
+    for faster in (9.5, 12.0):
+        d2, u2 = lane_change_reach(rate, faster, T)
+        assert d2 >= down and u2 >= up
+    # a motion too fast to stop in T: as far on as from a T, and braking all the way back
+    assert lane_change_reach(10.0, a, T)[1] == pytest.approx(0.5 * a * T * T, rel=1e-12)
+    assert lane_change_reach(10.0, a, T)[0] == pytest.approx(0.5 * a * T * T - 10.0 * T)
+    assert lane_change_reach(-10.0, a, T) == lane_change_reach(10.0, a, T)[::-1]
+    assert lane_change_reach(rate, a, 0.0) == (0.0, 0.0)
+
+
+def test_the_ego_moving_into_a_corridor_opens_it_and_moving_away_closes_it():
+    """The S-bend of l_shape (development seed 8, hard case 105, t = 1.9 s): the ego at
+    e_y = -0.64 m, 2.85 m/s, a car 1.53 m ahead at e_y = +0.10 and 1.21 m/s; passing it on the
+    left needs e_y >= 0.45 when the two overlap, 0.6 s from now.  From rest a 9 m/s^2 lane
+    change reaches 0.81 m of the 1.09 m: closed.  Moving left at 1.2 m/s it reaches 1.13 m:
+    open.  Moving right at 1.2 m/s it cannot: closed; and the right-hand pass stays open."""
+    cars = np.array([[1.53, 0.10, 1.21]])
+    segments = corridor_segments(2.85, cars, lon=0.55, horizon=2.5)
+    kw = dict(ey0=-0.64, segments=segments, ey=[0.10], sep=0.35, ey_limit=0.8,
+              min_width=0.12, lateral_accel=9.0)
+    assert not sweep_corridor(**kw, sides=[1])
+    assert sweep_corridor(**kw, sides=[1], ey0_rate=1.2)
+    assert not sweep_corridor(**kw, sides=[1], ey0_rate=-1.2)
+    for rate in (0.0, 1.2, -1.2):
+        assert sweep_corridor(**kw, sides=[-1], ey0_rate=rate)
 
 
 def test_the_time_line_from_given_overlap_windows_is_the_same():

@@ -196,6 +196,15 @@ class PlannerParams:
     planner's horizon ``n_steps * dt``; ``inf``: every car in range on the region's side
     (the rule before, variant ``fixed_sides``).
     Tuning history: ``docs/tuning.md``, PlannerParams.corridor_side_horizon."""
+    corridor_ego_rate: bool = True
+    """In the corridor check (``corridor_rule="sequence"``), the ego's lane change over the
+    first stretch of the time line starts at its own lateral rate ``d e_y / dt = v_x sin
+    e_psi + v_y cos e_psi`` (:func:`racepaper.planning.geometry.lane_change_reach`), at rest
+    at its end as every later one.  False: from rest, as before (variant ``no_ego_rate``):
+    a corridor the ego is already moving into could count as closed because a lane change
+    from rest would not reach it (``l_shape``'s S-bend into the long left arc: the inside
+    pass closed, the outside one taken through the arc).
+    Tuning history: ``docs/tuning.md``, PlannerParams.corridor_ego_rate."""
     corridor_lateral_accel: float = 9.0
     """[m/s^2] Lateral acceleration of a lane change between two cars of the sequence: in a
     free time ``T`` the ego's centre moves across by at most ``a T^2 / 4``; 0.75-1.05 of the

@@ -49,6 +49,8 @@ __all__ = ["VARIANTS", "WITNESSES", "make_racer"]
 #: (``PlannerParams.lookahead_horizon``; ``paper`` has none either).  ``lane_change_6``: the
 #: corridor check's lane change at 6 m/s^2, as before the lookahead, not 9
 #: (``PlannerParams.corridor_lateral_accel``; ``paper`` judges corridors by their width).
+#: ``no_ego_rate``: the corridor check's lane change from rest, not from the ego's lateral
+#: rate (``PlannerParams.corridor_ego_rate``).
 VARIANTS = {
     "full": (True, {}, {}, {}),
     "mpc_cbf_only": (False, {}, {}, {}),
@@ -74,6 +76,7 @@ VARIANTS = {
                          {}, {}),
     "no_lookahead": (True, {"lookahead_horizon": None}, {}, {}),
     "lane_change_6": (True, {"corridor_lateral_accel": 6.0}, {}, {}),
+    "no_ego_rate": (True, {"corridor_ego_rate": False}, {}, {}),
     "paper": (True, {"separation_margin": 0.3, "corridor_rule": "width",
                      "separation_heading": False, "separation_margin_slow": None,
                      "edge_clearance": None, "corridor_min_width": 0.1,
@@ -101,6 +104,7 @@ WITNESSES: dict[str, tuple[str, str]] = {
     "no_keep_pass": ("strategy", "keep_pass=False"),
     "constant_margins": ("margins", "margin_slow=None"),
     "lane_change_6": ("planner", "corridor_lateral_accel=6"),
+    "no_ego_rate": ("planner", "corridor_ego_rate=False"),
 }
 
 

@@ -6,6 +6,8 @@ QPs.  The geometry it uses (the cars' overlap windows, the sweep through them) i
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .geometry import corridor_segments, overlap_windows, sweep_corridor
@@ -68,8 +70,9 @@ def judge_corridors(refs, x, o, seq, n: int, order, other_sides, *, sep: float, 
         The witnesses, :data:`racepaper.planning.trajectory.WITNESSED_CHANGES` -> bool, each
         True when some corridor's flag would differ with that change:
         ``"corridor_rule=width"`` (the width rule), ``"corridor_side_horizon=inf"`` (fixed
-        sides) and ``"corridor_lateral_accel=6"`` (the lane change at
-        :data:`SLOW_LANE_CHANGE`).  The last is judged by sweeping again only the corridors
+        sides), ``"corridor_lateral_accel=6"`` (the lane change at
+        :data:`SLOW_LANE_CHANGE`) and ``"corridor_ego_rate=False"`` (the ego's lane change
+        from rest, every corridor swept again).  The last is judged by sweeping again only the corridors
         found open: a slower lane change reaches a subset of the offsets at every stretch
         (each bound moved by less, rounding being monotone), so a corridor closed at the
         faster one is closed at the slower one too.
@@ -94,7 +97,11 @@ def judge_corridors(refs, x, o, seq, n: int, order, other_sides, *, sep: float, 
         t_side = p.n_steps * p.dt if p.corridor_side_horizon is None \
             else float(p.corridor_side_horizon)
         late = [t_in > t_side for t_in, _ in windows[:n]]
-    width_differs = sides_differ = accel_differs = False
+    # the ego's own lateral rate d e_y / dt = v_x sin e_psi + v_y cos e_psi, where its lane
+    # change starts (PlannerParams.corridor_ego_rate; 0: from rest)
+    ego_rate = (float(x[0]) * math.sin(float(x[3])) + float(x[1]) * math.cos(float(x[3]))
+                if p.corridor_ego_rate else 0.0)
+    width_differs = sides_differ = accel_differs = rate_differs = False
     min_width = p.corridor_min_width_at(float(x[0]))
     for ref in refs:   # the corridor the ego's centre may use (eq. (7)'s separation)
         lo_c = -p.ey_limit if ref.below is None else o[ref.below, 1] + sep
@@ -110,11 +117,12 @@ def judge_corridors(refs, x, o, seq, n: int, order, other_sides, *, sep: float, 
         sides = [0 if late[i] and i != ref.above and i != ref.below
                  else fixed[i] for i in range(n)] + base_sides[n:]
 
-        def sweep(sides_, accel=p.corridor_lateral_accel):
+        def sweep(sides_, accel=p.corridor_lateral_accel, rate=ego_rate):
             return sweep_corridor(
                 float(x[5]), segments, seq_ey, sides_, sep=sep, ey_limit=p.ey_limit,
                 min_width=min_width, lateral_accel=accel,
-                ey_rate=seq_rate, rate_horizon=p.corridor_lateral_rate_horizon)
+                ey_rate=seq_rate, rate_horizon=p.corridor_lateral_rate_horizon,
+                ey0_rate=rate)
 
         ref.open = sweep(sides)
         # the witnesses: would the width rule, fixed sides or the slower lane change judge
@@ -124,7 +132,10 @@ def judge_corridors(refs, x, o, seq, n: int, order, other_sides, *, sep: float, 
             sides_differ = sweep(fixed + base_sides[n:]) != ref.open
         if ref.open and not accel_differs and p.corridor_lateral_accel > SLOW_LANE_CHANGE:
             accel_differs = not sweep(sides, accel=SLOW_LANE_CHANGE)
+        if ego_rate and not rate_differs:
+            rate_differs = sweep(sides, rate=0.0) != ref.open
     # a lane change below the witnessed one is not judged: counted as differing
     accel_differs |= p.corridor_rule == "sequence" and p.corridor_lateral_accel < SLOW_LANE_CHANGE
     return {"corridor_rule=width": width_differs, "corridor_side_horizon=inf": sides_differ,
-            "corridor_lateral_accel=6": accel_differs}
+            "corridor_lateral_accel=6": accel_differs,
+            "corridor_ego_rate=False": rate_differs}

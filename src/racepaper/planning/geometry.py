@@ -559,14 +559,18 @@ def corridor_segments(vx: float, cars, *, lon: float, horizon: float,
 def sweep_corridor(ey0: float, segments: list, ey: list, sides: list, *, sep: float,
                    ey_limit: float, min_width: float, lateral_accel: float,
                    start_tol: float = 0.05, ey_rate: list | None = None,
-                   rate_horizon: float = 0.0) -> bool:
+                   rate_horizon: float = 0.0, ey0_rate: float = 0.0) -> bool:
     """The reachability sweep of :func:`corridor_traversable` over ``segments``
     (:func:`corridor_segments`), with the cars' ``e_y`` and the sides as plain lists.
 
     With ``ey_rate`` (per car, [m/s]) a car moves across at that rate for the first
     ``rate_horizon`` seconds (its offset clipped to ``+-ey_limit``), and over a stretch of
     the time line it takes the whole interval it covers there: the ego must stay above its
-    highest offset (side ``+1``) or below its lowest (``-1``)."""
+    highest offset (side ``+1``) or below its lowest (``-1``).
+
+    ``ey0_rate``: the ego's own lateral rate [m/s] now; over the first stretch its lane
+    change starts at that rate (:func:`lane_change_reach`), at rest at the end of it as every
+    later one.  0: from rest (the rule before)."""
     if not segments:
         return True
     e0 = min(max(float(ey0), -ey_limit), ey_limit)
@@ -574,7 +578,8 @@ def sweep_corridor(ey0: float, segments: list, ey: list, sides: list, *, sep: fl
     inf = float("inf")
     moving = ey_rate is not None and rate_horizon > 0.0 and any(ey_rate)
     ta = 0.0
-    for dt, active in segments:
+    for k, (dt, active) in enumerate(segments):
+        first = k == 0
         tb = ta + dt
         allowed = [(-ey_limit, ey_limit)]
         for i in active:
@@ -596,6 +601,30 @@ def sweep_corridor(ey0: float, segments: list, ey: list, sides: list, *, sep: fl
         reach = _intersect(reach, allowed)
         if not reach:
             return False
-        grow = 0.25 * lateral_accel * dt * dt
-        reach = _intersect([(lo - grow, hi + grow) for lo, hi in reach], allowed)
+        if ey0_rate and first:
+            down, up = lane_change_reach(ey0_rate, lateral_accel, dt)
+        else:
+            down = up = 0.25 * lateral_accel * dt * dt
+        reach = _intersect([(lo - down, hi + up) for lo, hi in reach], allowed)
     return True
+
+
+def lane_change_reach(rate: float, accel: float, T: float) -> tuple[float, float]:
+    """How far ``(down, up)`` [m] a lateral motion starting at ``rate`` [m/s] can go down and
+    up in time ``T`` and be at rest there, its acceleration bounded by ``accel`` (one switch
+    of a bang-bang acceleration): ``r T / 2 + a T^2 / 4 - r^2 / (4 a)`` the way it moves,
+    ``-r T / 2 + a T^2 / 4 - r^2 / (4 a)`` the other way (negative: it cannot help moving on
+    by that much); ``a T^2 / 4`` either way at rest.  A motion too fast to stop in ``T``
+    (``|r| > a T``) gets ``a T^2 / 2`` the way it moves (as from ``a T``) and at least
+    ``|r| T - a T^2 / 2`` on, braking all the way.  Both grow with ``accel`` (a slower lane
+    change reaches a subset)."""
+    a, T = float(accel), float(T)
+    if not (a > 0.0 and T > 0.0):
+        return 0.0, 0.0
+    r = abs(float(rate))
+    if r <= a * T:
+        rest = a * T * T / 4 - r * r / (4 * a)
+        along, against = r * T / 2 + rest, rest - r * T / 2
+    else:
+        along, against = a * T * T / 2, a * T * T / 2 - r * T
+    return (against, along) if rate >= 0.0 else (along, against)

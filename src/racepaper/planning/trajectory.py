@@ -91,10 +91,12 @@ _max = np.maximum.reduce
 #: ``switch_penalty=0``: the selection without the switch penalty picks another candidate;
 #: ``lookahead_horizon=None``: the selection by the progress at the plan's end picks another;
 #: ``corridor_lateral_accel=6``: some corridor's open flag differs with the lane change at
-#: 6 m/s^2 (:func:`racepaper.planning.corridors.judge_corridors`).
+#: 6 m/s^2 (:func:`racepaper.planning.corridors.judge_corridors`);
+#: ``corridor_ego_rate=False``: some corridor's open flag differs with the ego's lane change
+#: from rest.
 WITNESSED_CHANGES: tuple[str, ...] = ("corridor_rule=width", "corridor_side_horizon=inf",
                                       "switch_penalty=0", "lookahead_horizon=None",
-                                      "corridor_lateral_accel=6")
+                                      "corridor_lateral_accel=6", "corridor_ego_rate=False")
 
 
 class TrajectoryPlanner:
