@@ -72,10 +72,11 @@ def judge_corridors(refs, x, o, seq, n: int, order, other_sides, *, sep: float, 
         ``"corridor_rule=width"`` (the width rule), ``"corridor_side_horizon=inf"`` (fixed
         sides), ``"corridor_lateral_accel=6"`` (the lane change at
         :data:`SLOW_LANE_CHANGE`) and ``"corridor_ego_rate=False"`` (the ego's lane change
-        from rest, every corridor swept again).  The last is judged by sweeping again only the corridors
-        found open: a slower lane change reaches a subset of the offsets at every stretch
-        (each bound moved by less, rounding being monotone), so a corridor closed at the
-        faster one is closed at the slower one too.
+        from rest, every corridor swept again).  The lane change at 6 is judged by sweeping
+        again only the corridors found open: a slower lane change reaches a subset of the
+        offsets at every stretch (each bound moved by less, rounding being monotone; from
+        the ego's rate too, :func:`racepaper.planning.geometry.lane_change_reach`), so a
+        corridor closed at the faster one is closed at the slower one too.
     """
     p = params
     if p.corridor_rule == "sequence":
@@ -125,8 +126,8 @@ def judge_corridors(refs, x, o, seq, n: int, order, other_sides, *, sep: float, 
                 ey0_rate=rate)
 
         ref.open = sweep(sides)
-        # the witnesses: would the width rule, fixed sides or the slower lane change judge
-        # this corridor otherwise?
+        # the witnesses: would the width rule, fixed sides, the slower lane change or the
+        # lane change from rest judge this corridor otherwise?
         width_differs |= by_width != ref.open
         if not sides_differ and sides[:n] != fixed:
             sides_differ = sweep(fixed + base_sides[n:]) != ref.open
