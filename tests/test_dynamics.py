@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from racepaper.dynamics import VehicleModel
+from racepaper.dynamics import VehicleModel, frenet_rhs, lateral_rate
 from racepaper.params import Config, NoiseParams
 from racepaper.sim import Simulator
 
@@ -265,3 +265,20 @@ def test_noise_is_seeded_and_bounded(tracks, model):
 def test_noise_needs_a_generator(tracks):
     with pytest.raises(ValueError, match="rng"):
         Simulator(tracks["l_shape"], Config())
+
+
+def test_lateral_rate_is_the_e_y_row_of_the_frenet_dynamics():
+    """The planner's and the traffic's one-state ``d e_y / dt`` is :func:`frenet_rhs`' last
+    row (to rounding), on random states and curvatures (the row does not see the input or
+    the curvature)."""
+    import casadi as ca
+    from racepaper.params import VehicleParams
+    x, u, k = ca.SX.sym("x", 6), ca.SX.sym("u", 2), ca.SX.sym("k")
+    f = ca.Function("f", [x, u, k], [frenet_rhs(x, u, k, VehicleParams())[5]])
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        xs = np.array([rng.uniform(0.5, 5.0), rng.uniform(-1.0, 1.0), rng.uniform(-3.0, 3.0),
+                       rng.uniform(-1.5, 1.5), rng.uniform(0.0, 20.0), rng.uniform(-0.9, 0.9)])
+        us = rng.uniform(-1.0, 1.0, 2)
+        assert lateral_rate(xs) == pytest.approx(float(f(xs, us, rng.uniform(-1, 1))),
+                                                 rel=1e-14, abs=1e-15)

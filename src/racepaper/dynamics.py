@@ -16,6 +16,7 @@ State ``x = [vx, vy, wz, epsi, s, ey]`` and input ``u = [a, delta]``, the paper'
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import casadi as ca
@@ -24,7 +25,7 @@ import numpy as np
 from .codegen import BufferedFunction, compiled
 from .params import NU, NX, SimParams, VehicleParams
 
-__all__ = ["frenet_rhs", "global_rhs", "VehicleModel", "NX", "NU", "NXG"]
+__all__ = ["frenet_rhs", "global_rhs", "lateral_rate", "VehicleModel", "NX", "NU", "NXG"]
 
 #: Size of the simulator state: the six Frenet states plus the global pose (X, Y, psi).
 NXG = NX + 3
@@ -87,6 +88,14 @@ def frenet_rhs(x, u, kappa, vehicle: VehicleParams):
         s_dot,
         vx * ca.sin(epsi) + vy * ca.cos(epsi),
     )
+
+
+def lateral_rate(x) -> float:
+    """``d e_y / dt = v_x sin e_psi + v_y cos e_psi`` [m/s] of one numeric Frenet state ``x``
+    (:func:`frenet_rhs`' last row, in plain floats for the planner's and the traffic's
+    one-state uses)."""
+    epsi = float(x[3])
+    return float(x[0]) * math.sin(epsi) + float(x[1]) * math.cos(epsi)
 
 
 def global_rhs(x, psi):

@@ -38,6 +38,7 @@ from typing import ClassVar, Protocol
 import numpy as np
 import pandas as pd
 
+from .dynamics import lateral_rate
 from .params import NX, BlockParams, FollowParams, Limits, VehicleParams
 from .sim import (LOG_COLUMNS, ClosedLoopResult, Opponent, RaceState, SimulationError,
                   Simulator, check_opponents, collision_cause, rectangles_overlap)
@@ -87,11 +88,6 @@ class OpponentPolicy(Protocol):
     def reset(self) -> None: ...
 
     def control(self, t: float, me: int, cars: np.ndarray, track) -> np.ndarray: ...
-
-
-def _lateral_velocity(row) -> float:
-    """``d e_y / dt`` of a car's Frenet row ``(vx, vy, wz, epsi, s, ey)``."""
-    return float(row[0] * math.sin(row[3]) + row[1] * math.cos(row[3]))
 
 
 class FollowPolicy:
@@ -321,8 +317,8 @@ def predict(row, t: float, track=None) -> PredictedOpponent:
         vx = (vx * math.cos(row[3]) - float(row[1]) * math.sin(row[3])) \
             / max(1.0 - k * float(row[5]), 1e-3)
     vx = max(vx, 0.0)
-    ey_rate = float(row[0]) * math.sin(row[3]) + float(row[1]) * math.cos(row[3])
-    return PredictedOpponent(float(row[4]) - vx * float(t), float(row[5]), vx, ey_rate)
+    return PredictedOpponent(float(row[4]) - vx * float(t), float(row[5]), vx,
+                             lateral_rate(row))
 
 
 def contact_fault(row_a, pose_a, row_b, pose_b, length: float, width: float) -> tuple[str, str]:
@@ -339,8 +335,8 @@ def contact_fault(row_a, pose_a, row_b, pose_b, length: float, width: float) -> 
     if cause == "opponent_from_behind":
         return "rear_end", "b"
     side = math.copysign(1.0, float(row_b[5]) - float(row_a[5]))    # +1: b is to a's left
-    toward_a = side * _lateral_velocity(row_a)
-    toward_b = -side * _lateral_velocity(row_b)
+    toward_a = side * lateral_rate(row_a)
+    toward_b = -side * lateral_rate(row_b)
     if abs(toward_a - toward_b) < 1e-9:
         ds = float(row_b[4]) - float(row_a[4])
         return "side_contact", "a" if ds > 0 else "b"

@@ -6,10 +6,9 @@ QPs.  The geometry it uses (the cars' overlap windows, the sweep through them) i
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
+from ..dynamics import lateral_rate
 from .geometry import corridor_segments, overlap_windows, sweep_corridor
 
 __all__ = ["judge_corridors", "region_sides", "SLOW_LANE_CHANGE"]
@@ -98,10 +97,9 @@ def judge_corridors(refs, x, o, seq, n: int, order, other_sides, *, sep: float, 
         t_side = p.n_steps * p.dt if p.corridor_side_horizon is None \
             else float(p.corridor_side_horizon)
         late = [t_in > t_side for t_in, _ in windows[:n]]
-    # the ego's own lateral rate d e_y / dt = v_x sin e_psi + v_y cos e_psi, where its lane
-    # change starts (PlannerParams.corridor_ego_rate; 0: from rest)
-    ego_rate = (float(x[0]) * math.sin(float(x[3])) + float(x[1]) * math.cos(float(x[3]))
-                if p.corridor_ego_rate else 0.0)
+    # the ego's own lateral rate, where its lane change starts (PlannerParams.corridor_ego_rate;
+    # 0: from rest)
+    ego_rate = lateral_rate(x) if p.corridor_ego_rate else 0.0
     width_differs = sides_differ = accel_differs = rate_differs = False
     min_width = p.corridor_min_width_at(float(x[0]))
     for ref in refs:   # the corridor the ego's centre may use (eq. (7)'s separation)

@@ -578,8 +578,8 @@ def sweep_corridor(ey0: float, segments: list, ey: list, sides: list, *, sep: fl
     inf = float("inf")
     moving = ey_rate is not None and rate_horizon > 0.0 and any(ey_rate)
     ta = 0.0
-    for k, (dt, active) in enumerate(segments):
-        first = k == 0
+    rate = float(ey0_rate)       # the ego's, over the first stretch only
+    for dt, active in segments:
         tb = ta + dt
         allowed = [(-ey_limit, ey_limit)]
         for i in active:
@@ -601,8 +601,9 @@ def sweep_corridor(ey0: float, segments: list, ey: list, sides: list, *, sep: fl
         reach = _intersect(reach, allowed)
         if not reach:
             return False
-        if ey0_rate and first:
-            down, up = lane_change_reach(ey0_rate, lateral_accel, dt)
+        if rate:
+            down, up = lane_change_reach(rate, lateral_accel, dt)
+            rate = 0.0
         else:
             down = up = 0.25 * lateral_accel * dt * dt
         reach = _intersect([(lo - down, hi + up) for lo, hi in reach], allowed)
