@@ -722,6 +722,31 @@ def test_the_corridor_check_starts_the_lane_change_at_the_ego_rate(track, planne
         assert rest.divergences["corridor_ego_rate=False"] == 0
 
 
+@pytest.mark.parametrize("ds", [2.5, 3.5])
+def test_the_bezier_weight_keeps_a_planned_pass_nearer_the_racing_line(track, planner, ds):
+    """``PlannerParams.Q_ref`` (5; the authors' 20 is variant ``bezier_weight_20``, and
+    ``paper``'s): in the long left arc of ``l_shape`` (the racing line near its inside, e_y
+    0.6-0.7) a car 2.5-3.5 m ahead at e_y = 0.3 and the pass on its right (the arc's
+    outside).  Before the overlap the plan rides nearer the racing line with the lighter
+    weight on the region's Bezier path: its mean e_y at least 0.05 m higher (measured 0.06 /
+    0.14), with no separation slack in either."""
+    from racepaper.strategy import VARIANTS
+    assert planner.params.Q_ref == 5.0
+    assert VARIANTS["bezier_weight_20"][1] == {"Q_ref": 20.0}
+    assert VARIANTS["paper"][1]["Q_ref"] == 20.0
+    x = planner.time_optimal.state_at(8.0)
+    x[5] = 0.0
+    opps = np.array([[x[4] + ds, 0.3, 1.2]])
+    mean_ey = {}
+    for q in (5.0, 20.0):
+        p = TrajectoryPlanner(track, planner.model, planner.time_optimal,
+                              replace(planner.params, Q_ref=q, skip_closed=False))
+        right = [c for c in p.plan(x, opps).candidates if c.key == (0, None)][0]
+        assert right.success and right.max_slack == 0.0
+        mean_ey[q] = float(right.x[1:, 5].mean())
+    assert mean_ey[5.0] >= mean_ey[20.0] + 0.05, mean_ey
+
+
 def test_corridors_are_judged_by_the_cars_in_the_order_the_ego_meets_them(track, planner):
     """On the straight at 5 m/s: a car 3.2 m ahead at e_y = 0.05 and one 8 m beyond it at
     e_y = -0.36 (both in range).  Side by side the corridor between them would be closed

@@ -36,7 +36,7 @@ def test_every_cell_is_present_and_rates_are_proportions():
     assert (t3["ci_low"] <= t3["success_rate"] + 1e-9).all()
     assert (t3["success_rate"] <= t3["ci_high"] + 1e-9).all()
     ab = pd.read_csv(TABLES / "ablation.csv")
-    assert ab["success_rate"].between(0, 1).all() and len(ab) == len(T.ABLATION_VARIANTS) == 23
+    assert ab["success_rate"].between(0, 1).all() and len(ab) == len(T.ABLATION_VARIANTS) == 24
 
 
 def test_no_success_above_the_physical_bound():

@@ -77,8 +77,11 @@ class PlannerParams:
     """Terminal progress weight: the QP minimises ``-K_d (s_N - s_0)``, so driving farther
     lowers the cost (the paper writes ``p = K_d (s_N - s_0)``; the sign is chosen so that the
     minimiser advances)."""
-    Q_ref: float = 20.0
-    """Q1: weight on ``(e_y,k - e_y,Bezier(s_ck))^2``, the region's reference path."""
+    Q_ref: float = 5.0
+    """Q1: weight on ``(e_y,k - e_y,Bezier(s_ck))^2``, the region's reference path.  The
+    authors use 20 (variant ``bezier_weight_20``; ``paper`` keeps it too): with a quarter of
+    it the planned pass stays nearer the racing line (``Q_opt``), and the passes are shorter.
+    Tuning history: ``docs/tuning.md``, PlannerParams.Q_ref."""
     Q_opt: float = 2.0
     """Q2: weight on ``(e_y,k - e_y,T(s_ck))^2``, the time-optimal (LMPC) trajectory."""
     R_state_rate: tuple[float, float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0, 30.0)

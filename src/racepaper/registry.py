@@ -49,7 +49,8 @@ ABLATION_VARIANTS: tuple[str, ...] = (
     "plan_linearization", "centre_bound", "no_follow_margin", "width_corridor",
     "no_separation_heading", "frenet_ds", "fixed_sides", "sqp_max_iter_5",
     "no_keep_pass", "constant_margins", "boundary_reference", "steering_rate_5",
-    "narrow_corridors", "no_lookahead", "lane_change_6", "no_ego_rate", "paper")
+    "narrow_corridors", "no_lookahead", "lane_change_6", "no_ego_rate",
+    "bezier_weight_20", "paper")
 
 
 @dataclass(frozen=True)
@@ -75,7 +76,7 @@ class CampaignSpec:
     group: str | None = None
     """Campaigns of one group race together on each of their tracks: one papermill run of
     ``04_campaign.ipynb`` and one pool of workers for all of them, each still written to its
-    own CSV (the same bytes as raced alone).  The ablations form one: twenty-two small campaigns,
+    own CSV (the same bytes as raced alone).  The ablations form one: twenty-three small campaigns,
     each of which alone paid 7-8 s for starting papermill, its kernel and its workers.
     None: a run of its own."""
     reference: str | None = None

@@ -24,8 +24,8 @@ __all__ = ["VARIANTS", "WITNESSES", "make_racer"]
 #: along its own last prediction.  ``paper``: the paper's strategy as published wherever ours
 #: departs from it by a switch: its engagement, barrier and separation, the corridor judged
 #: by its width, no heading in the separation, no commit rule, plain Frenet ``ds`` in the
-#: barrier, the centre's lateral bound, the plan's linearization and corridors open from
-#: 0.10 m.  ``centre_bound``: the
+#: barrier, the centre's lateral bound, the plan's linearization, corridors open from
+#: 0.10 m and the authors' weight on the Bezier path.  ``centre_bound``: the
 #: MPC-DCBF bounds the car's centre, not its footprint.  ``no_follow_margin``: following at
 #: the planner's overlap distance.  ``width_corridor``: a corridor judged open by the gap
 #: between its two bounding cars (``PlannerParams.corridor_rule="width"``).
@@ -50,7 +50,9 @@ __all__ = ["VARIANTS", "WITNESSES", "make_racer"]
 #: corridor check's lane change at 6 m/s^2, as before the lookahead, not 9
 #: (``PlannerParams.corridor_lateral_accel``; ``paper`` judges corridors by their width).
 #: ``no_ego_rate``: the corridor check's lane change from rest, not from the ego's lateral
-#: rate (``PlannerParams.corridor_ego_rate``).
+#: rate (``PlannerParams.corridor_ego_rate``).  ``bezier_weight_20``: eq. (7)'s weight on the
+#: region's Bezier path at the authors' 20, not 5 (``PlannerParams.Q_ref``; ``paper`` keeps
+#: the 20 too).
 VARIANTS = {
     "full": (True, {}, {}, {}),
     "mpc_cbf_only": (False, {}, {}, {}),
@@ -77,7 +79,8 @@ VARIANTS = {
     "no_lookahead": (True, {"lookahead_horizon": None}, {}, {}),
     "lane_change_6": (True, {"corridor_lateral_accel": 6.0}, {}, {}),
     "no_ego_rate": (True, {"corridor_ego_rate": False}, {}, {}),
-    "paper": (True, {"separation_margin": 0.3, "corridor_rule": "width",
+    "bezier_weight_20": (True, {"Q_ref": 20.0}, {}, {}),
+    "paper": (True, {"separation_margin": 0.3, "corridor_rule": "width", "Q_ref": 20.0,
                      "separation_heading": False, "separation_margin_slow": None,
                      "edge_clearance": None, "corridor_min_width": 0.1,
                      "corridor_min_width_slow": None, "lookahead_horizon": None},
