@@ -12,7 +12,7 @@ from racepaper.offline import load_offline
 from racepaper.params import MPCCBFParams, PlannerParams, VehicleParams
 from racepaper.planning.trajectory import (TimeOptimalTrajectory, TrajectoryPlanner,
                                            planner_model_from_laps)
-from racepaper.strategy import make_racer
+from racepaper.strategy import VARIANTS, make_racer
 from racepaper.sysid import identify_curvature_lti
 from racepaper.track import Track
 
@@ -730,7 +730,6 @@ def test_the_bezier_weight_keeps_a_planned_pass_nearer_the_racing_line(track, pl
     outside).  Before the overlap the plan rides nearer the racing line with the lighter
     weight on the region's Bezier path: its mean e_y at least 0.05 m higher (measured 0.06 /
     0.14), with no separation slack in either."""
-    from racepaper.strategy import VARIANTS
     assert planner.params.Q_ref == 5.0
     assert VARIANTS["bezier_weight_20"][1] == {"Q_ref": 20.0}
     assert VARIANTS["paper"][1]["Q_ref"] == 20.0

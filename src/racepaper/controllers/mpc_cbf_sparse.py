@@ -24,8 +24,9 @@ class Backend:
     """What every MPC-CBF backend shares: the controller it solves for, whose settings
     (``params``, ``N``, ``limits``, ``track``, ``vehicle``) and barrier helpers
     (``_barrier_lin``, ``_barrier_shape``, ``_cbf_values``) it reads at each call (so a
-    changed ``params`` is seen), and the interface ``build(M) -> problem``, ``solve(problem, x0, lin, ref, ods, oey,
-    oc, actv, ur, u_prev, grow) -> (u, omega, X, info)`` (``grow``: the barrier's growth for
+    changed ``params`` is seen), and the interface ``build(M) -> problem``,
+    ``solve(problem, x0, lin, ref, ods, oey, oc, actv, ur, u_prev, grow) -> (u, omega, X,
+    info)`` (``grow``: the barrier's growth for
     predicted opponents, :meth:`racepaper.controllers.mpc_cbf.MPCCBF._shape`, or None)."""
 
     def __init__(self, ctrl):
